@@ -1,0 +1,276 @@
+//! Linear port-Hamiltonian systems: H = ½xᵀMx with constant J, R, G (the Corollary).
+//! The paper's controller Σ2 is the scalar case J = 0, R = ζc, G = 1, M = K.
+
+use super::{
+    asymmetry, min_eigenvalue, ConstantStructure, HessianBounds, PortHamiltonian, StructureError,
+};
+use nalgebra::DMatrix;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearPh {
+    j: DMatrix<f64>,
+    r: DMatrix<f64>,
+    g: DMatrix<f64>,
+    m: DMatrix<f64>,
+    /// (J − R)M, precomputed for the hot loop.
+    drift: DMatrix<f64>,
+    /// GᵀM, precomputed for the output.
+    out: DMatrix<f64>,
+}
+
+/// Symmetry tolerance relative to the matrix size.
+fn tol(a: &DMatrix<f64>) -> f64 {
+    1e-9 * (1.0 + a.amax())
+}
+
+impl LinearPh {
+    /// Validates the pH structure: J skew, R = Rᵀ ⪰ 0, M = Mᵀ ≻ 0, shapes consistent.
+    pub fn new(
+        j: DMatrix<f64>,
+        r: DMatrix<f64>,
+        g: DMatrix<f64>,
+        m: DMatrix<f64>,
+    ) -> Result<Self, StructureError> {
+        let n = j.nrows();
+        let p = g.ncols();
+        for (name, a, rows, cols) in [
+            ("J", &j, n, n),
+            ("R", &r, n, n),
+            ("G", &g, n, p),
+            ("M", &m, n, n),
+        ] {
+            if a.nrows() != rows || a.ncols() != cols {
+                return Err(StructureError::Shape {
+                    name,
+                    rows,
+                    cols,
+                    got_rows: a.nrows(),
+                    got_cols: a.ncols(),
+                });
+            }
+            if a.iter().any(|v| !v.is_finite()) {
+                return Err(StructureError::NonFinite(name));
+            }
+        }
+        if n == 0 || p == 0 {
+            return Err(StructureError::Shape {
+                name: "G",
+                rows: n.max(1),
+                cols: p.max(1),
+                got_rows: n,
+                got_cols: p,
+            });
+        }
+        let skew = asymmetry(&j, true);
+        if skew > tol(&j) {
+            return Err(StructureError::JNotSkew(skew));
+        }
+        let asym = asymmetry(&r, false);
+        if asym > tol(&r) {
+            return Err(StructureError::RNotSymmetric(asym));
+        }
+        let rmin = min_eigenvalue(&r);
+        if rmin < -tol(&r) {
+            return Err(StructureError::RNotPsd(rmin));
+        }
+        let asym = asymmetry(&m, false);
+        if asym > tol(&m) {
+            return Err(StructureError::MNotSymmetric(asym));
+        }
+        let mmin = min_eigenvalue(&m);
+        if mmin <= 0.0 {
+            return Err(StructureError::MNotPd(mmin));
+        }
+        let drift = (&j - &r) * &m;
+        let out = g.transpose() * &m;
+        Ok(Self {
+            j,
+            r,
+            g,
+            m,
+            drift,
+            out,
+        })
+    }
+
+    /// The paper's controller Σ2: H2 = k/2·x², J = 0, R = ζc, G = 1.
+    pub fn spring_damper(k: f64, zeta_c: f64) -> Result<Self, StructureError> {
+        if !k.is_finite() || k <= 0.0 {
+            return Err(StructureError::Parameter {
+                name: "k",
+                requirement: "finite and > 0",
+                value: k,
+            });
+        }
+        if !zeta_c.is_finite() || zeta_c < 0.0 {
+            return Err(StructureError::Parameter {
+                name: "zeta_c",
+                requirement: "finite and ≥ 0",
+                value: zeta_c,
+            });
+        }
+        let one = |v: f64| DMatrix::from_element(1, 1, v);
+        Self::new(one(0.0), one(zeta_c), one(1.0), one(k))
+    }
+
+    pub fn m(&self) -> &DMatrix<f64> {
+        &self.m
+    }
+}
+
+impl PortHamiltonian for LinearPh {
+    fn state_dim(&self) -> usize {
+        self.m.nrows()
+    }
+    fn port_dim(&self) -> usize {
+        self.g.ncols()
+    }
+    fn name(&self) -> &'static str {
+        "linear"
+    }
+    fn hamiltonian(&self, x: &[f64]) -> f64 {
+        let n = self.state_dim();
+        let mut acc = 0.0;
+        for i in 0..n {
+            for k in 0..n {
+                acc += x[i] * self.m[(i, k)] * x[k];
+            }
+        }
+        0.5 * acc
+    }
+    fn gradient(&self, x: &[f64], out: &mut [f64]) {
+        let n = self.state_dim();
+        for (i, o) in out.iter_mut().enumerate().take(n) {
+            *o = (0..n).map(|k| self.m[(i, k)] * x[k]).sum();
+        }
+    }
+    fn hessian(&self, _x: &[f64]) -> DMatrix<f64> {
+        self.m.clone()
+    }
+    fn structure(&self, _x: &[f64]) -> DMatrix<f64> {
+        self.j.clone()
+    }
+    fn dissipation(&self, _x: &[f64]) -> DMatrix<f64> {
+        self.r.clone()
+    }
+    fn input_matrix(&self, _x: &[f64]) -> DMatrix<f64> {
+        self.g.clone()
+    }
+    fn constant_structure(&self) -> Option<ConstantStructure> {
+        Some(ConstantStructure {
+            j: self.j.clone(),
+            r: self.r.clone(),
+            g: self.g.clone(),
+        })
+    }
+    fn hessian_bounds(&self) -> HessianBounds {
+        HessianBounds::constant(self.m.clone())
+    }
+    fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
+        let n = self.state_dim();
+        for (i, d) in dx.iter_mut().enumerate().take(n) {
+            let mut acc = 0.0;
+            for k in 0..n {
+                acc += self.drift[(i, k)] * x[k];
+            }
+            for (k, uk) in u.iter().enumerate() {
+                acc += self.g[(i, k)] * uk;
+            }
+            *d = acc;
+        }
+    }
+    fn output(&self, x: &[f64], y: &mut [f64]) {
+        let n = self.state_dim();
+        for (k, yk) in y.iter_mut().enumerate() {
+            *yk = (0..n).map(|i| self.out[(k, i)] * x[i]).sum();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{matrix_form_dynamics, power_balance};
+    use super::*;
+    use proptest::prelude::*;
+
+    fn random_linear(n: usize, p: usize, seed: &[f64]) -> LinearPh {
+        // Build J = S − Sᵀ, R = LLᵀ, M = NNᵀ + I from the seed values.
+        let mut it = seed.iter().cycle().copied();
+        let s = DMatrix::from_fn(n, n, |_, _| it.next().unwrap());
+        let l = DMatrix::from_fn(n, n, |_, _| it.next().unwrap());
+        let q = DMatrix::from_fn(n, n, |_, _| it.next().unwrap());
+        let g = DMatrix::from_fn(n, p, |_, _| it.next().unwrap());
+        LinearPh::new(
+            &s - s.transpose(),
+            &l * l.transpose(),
+            g,
+            &q * q.transpose() + DMatrix::identity(n, n),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn spring_damper_is_the_papers_controller() {
+        let c = LinearPh::spring_damper(3.0, 1.0).unwrap();
+        let mut dx = [0.0];
+        c.dynamics(&[2.0], &[0.5], &mut dx);
+        assert_eq!(dx[0], -3.0 * 2.0 + 0.5);
+        let mut y = [0.0];
+        c.output(&[2.0], &mut y);
+        assert_eq!(y[0], 6.0);
+        assert_eq!(c.hamiltonian(&[2.0]), 6.0);
+    }
+
+    #[test]
+    fn a_non_skew_j_is_rejected() {
+        let e = LinearPh::new(
+            DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 1.0, 0.0]),
+            DMatrix::zeros(2, 2),
+            DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+            DMatrix::identity(2, 2),
+        );
+        assert!(matches!(e, Err(StructureError::JNotSkew(_))));
+    }
+
+    #[test]
+    fn an_indefinite_r_is_rejected() {
+        let e = LinearPh::new(
+            DMatrix::zeros(2, 2),
+            DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1.0]),
+            DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+            DMatrix::identity(2, 2),
+        );
+        assert!(matches!(e, Err(StructureError::RNotPsd(_))));
+    }
+
+    #[test]
+    fn a_non_positive_m_and_wrong_shapes_are_rejected() {
+        let one = |v: f64| DMatrix::from_element(1, 1, v);
+        assert!(matches!(
+            LinearPh::new(one(0.0), one(1.0), one(1.0), one(-1.0)),
+            Err(StructureError::MNotPd(_))
+        ));
+        assert!(matches!(
+            LinearPh::new(one(0.0), DMatrix::zeros(2, 2), one(1.0), one(1.0)),
+            Err(StructureError::Shape { name: "R", .. })
+        ));
+        assert!(LinearPh::spring_damper(0.0, 1.0).is_err());
+        assert!(LinearPh::spring_damper(1.0, -1.0).is_err());
+    }
+
+    proptest! {
+        #[test]
+        fn power_balance_holds_for_random_linear_systems(
+            seed in proptest::collection::vec(-2.0..2.0f64, 40),
+            x in proptest::collection::vec(-5.0..5.0f64, 3),
+            u in proptest::collection::vec(-5.0..5.0f64, 2),
+        ) {
+            let sys = random_linear(3, 2, &seed);
+            let (res, scale) = power_balance::residual(&sys, &x, &u);
+            prop_assert!(res.abs() <= 1e-10 * scale, "residual {res}");
+            let fast = { let mut d = vec![0.0; 3]; sys.dynamics(&x, &u, &mut d); d };
+            let slow = matrix_form_dynamics(&sys, &x, &u);
+            for (a, b) in fast.iter().zip(&slow) { prop_assert!((a - b).abs() <= 1e-10 * (1.0 + b.abs())); }
+        }
+    }
+}

@@ -1,0 +1,186 @@
+//! Port-Hamiltonian systems  ẋ = (J(x) − R(x))∇H(x) + G(x)u,  y = G(x)ᵀ∇H(x).
+//!
+//! The trait works on slices so that the simulator's inner loop allocates nothing;
+//! the matrix-valued accessors (J, R, G, ∇²H) return `DMatrix` because they are used
+//! for analysis (interconnection, certification, validation), not in the hot loop.
+
+mod linear;
+mod pendulum;
+
+pub use linear::LinearPh;
+pub use pendulum::Pendulum;
+
+use nalgebra::DMatrix;
+
+/// Constant structure matrices of a pH system (the paper's Assumption 3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConstantStructure {
+    pub j: DMatrix<f64>,
+    pub r: DMatrix<f64>,
+    pub g: DMatrix<f64>,
+}
+
+/// Per-entry bounds of the Hessian ∇²H over the whole state space (Assumption 4):
+/// `lower[(i, j)] ≤ ∇²H(x)[(i, j)] ≤ upper[(i, j)]` for every x.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HessianBounds {
+    pub lower: DMatrix<f64>,
+    pub upper: DMatrix<f64>,
+}
+
+impl HessianBounds {
+    /// A constant Hessian: both bounds equal.
+    pub fn constant(h: DMatrix<f64>) -> Self {
+        Self {
+            lower: h.clone(),
+            upper: h,
+        }
+    }
+}
+
+/// A port-Hamiltonian system. Implementations must keep the fast slice methods
+/// (`gradient`, `dynamics`, `output`) consistent with the matrix accessors; the
+/// property tests of each implementation check exactly that.
+pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
+    /// Dimension n of the state x.
+    fn state_dim(&self) -> usize;
+    /// Dimension m of the port (u and y).
+    fn port_dim(&self) -> usize;
+    /// Short name used in messages ("pendulum", "linear").
+    fn name(&self) -> &'static str;
+    /// The Hamiltonian H(x).
+    fn hamiltonian(&self, x: &[f64]) -> f64;
+    /// ∇H(x), written into `out` (length n).
+    fn gradient(&self, x: &[f64], out: &mut [f64]);
+    /// ∇²H(x).
+    fn hessian(&self, x: &[f64]) -> DMatrix<f64>;
+    /// Structure matrix J(x) (skew-symmetric).
+    fn structure(&self, x: &[f64]) -> DMatrix<f64>;
+    /// Dissipation matrix R(x) (symmetric positive semidefinite).
+    fn dissipation(&self, x: &[f64]) -> DMatrix<f64>;
+    /// Input matrix G(x) (n × m).
+    fn input_matrix(&self, x: &[f64]) -> DMatrix<f64>;
+    /// J, R, G when they do not depend on the state (Assumption 3), `None` otherwise.
+    fn constant_structure(&self) -> Option<ConstantStructure>;
+    /// Bounds of the Hessian entries over the state space (Assumption 4).
+    fn hessian_bounds(&self) -> HessianBounds;
+
+    /// ẋ = (J − R)∇H + G u, written into `dx`. Implementations override this with
+    /// an allocation-free version; the default evaluates the matrix form.
+    fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
+        dx.copy_from_slice(&matrix_form_dynamics(self, x, u));
+    }
+
+    /// y = Gᵀ∇H, written into `y`.
+    fn output(&self, x: &[f64], y: &mut [f64]) {
+        let n = self.state_dim();
+        let mut grad = vec![0.0; n];
+        self.gradient(x, &mut grad);
+        let g = self.input_matrix(x);
+        for (k, yk) in y.iter_mut().enumerate() {
+            *yk = (0..n).map(|i| g[(i, k)] * grad[i]).sum();
+        }
+    }
+}
+
+/// ẋ = (J(x) − R(x))∇H(x) + G(x)u evaluated from the matrix accessors: the reference
+/// that every fast `dynamics` implementation is tested against.
+pub fn matrix_form_dynamics<S: PortHamiltonian + ?Sized>(sys: &S, x: &[f64], u: &[f64]) -> Vec<f64> {
+    let n = sys.state_dim();
+    let mut grad = vec![0.0; n];
+    sys.gradient(x, &mut grad);
+    let b = sys.structure(x) - sys.dissipation(x);
+    let g = sys.input_matrix(x);
+    (0..n)
+        .map(|i| {
+            (0..n).map(|k| b[(i, k)] * grad[k]).sum::<f64>()
+                + u.iter().enumerate().map(|(k, uk)| g[(i, k)] * uk).sum::<f64>()
+        })
+        .collect()
+}
+
+/// Why a set of pH matrices is not a valid pH system.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StructureError {
+    #[error("{name} must be {rows}×{cols}, got {got_rows}×{got_cols}")]
+    Shape {
+        name: &'static str,
+        rows: usize,
+        cols: usize,
+        got_rows: usize,
+        got_cols: usize,
+    },
+    #[error("J must be skew-symmetric (J = −Jᵀ); |J + Jᵀ| reaches {0:e}")]
+    JNotSkew(f64),
+    #[error("R must be symmetric; |R − Rᵀ| reaches {0:e}")]
+    RNotSymmetric(f64),
+    #[error("R must be positive semidefinite; its smallest eigenvalue is {0:e}")]
+    RNotPsd(f64),
+    #[error("M must be symmetric; |M − Mᵀ| reaches {0:e}")]
+    MNotSymmetric(f64),
+    #[error("M must be positive definite (H = ½xᵀMx > 0); its smallest eigenvalue is {0:e}")]
+    MNotPd(f64),
+    #[error("{0} has a non-finite entry")]
+    NonFinite(&'static str),
+    #[error("{name} must be {requirement}, got {value}")]
+    Parameter {
+        name: &'static str,
+        requirement: &'static str,
+        value: f64,
+    },
+}
+
+/// Largest |A − Aᵀ| entry (or |A + Aᵀ| with `skew`).
+pub(crate) fn asymmetry(a: &DMatrix<f64>, skew: bool) -> f64 {
+    let sign = if skew { 1.0 } else { -1.0 };
+    let mut worst: f64 = 0.0;
+    for i in 0..a.nrows() {
+        for j in 0..a.ncols() {
+            worst = worst.max((a[(i, j)] + sign * a[(j, i)]).abs());
+        }
+    }
+    worst
+}
+
+/// Smallest eigenvalue of a symmetric matrix (symmetrised first).
+pub fn min_eigenvalue(a: &DMatrix<f64>) -> f64 {
+    let s = (a + a.transpose()) * 0.5;
+    s.symmetric_eigenvalues().iter().copied().fold(f64::INFINITY, f64::min)
+}
+
+/// Largest eigenvalue of a symmetric matrix (symmetrised first).
+pub fn max_eigenvalue(a: &DMatrix<f64>) -> f64 {
+    let s = (a + a.transpose()) * 0.5;
+    s.symmetric_eigenvalues()
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+#[cfg(test)]
+pub(crate) mod power_balance {
+    //! Shared check: Ḣ = ∇Hᵀẋ = yᵀu − ∇HᵀR∇H for any pH system.
+    use super::PortHamiltonian;
+
+    pub fn residual(sys: &dyn PortHamiltonian, x: &[f64], u: &[f64]) -> (f64, f64) {
+        let n = sys.state_dim();
+        let m = sys.port_dim();
+        let mut grad = vec![0.0; n];
+        let mut dx = vec![0.0; n];
+        let mut y = vec![0.0; m];
+        sys.gradient(x, &mut grad);
+        sys.dynamics(x, u, &mut dx);
+        sys.output(x, &mut y);
+        let h_dot: f64 = grad.iter().zip(&dx).map(|(a, b)| a * b).sum();
+        let r = sys.dissipation(x);
+        let mut dissipated = 0.0;
+        for i in 0..n {
+            for j in 0..n {
+                dissipated += grad[i] * r[(i, j)] * grad[j];
+            }
+        }
+        let supplied: f64 = y.iter().zip(u).map(|(a, b)| a * b).sum();
+        let scale = 1.0 + h_dot.abs() + supplied.abs() + dissipated.abs();
+        (h_dot - (supplied - dissipated), scale)
+    }
+}

@@ -1,0 +1,129 @@
+//! The damped normalised pendulum Σ1 of the paper's Section IV:
+//! x = (q, p), H = p²/2 + 1 − cos q, J = [[0,1],[−1,0]], R = diag(0, ζ), G = [0; 1].
+
+use super::{ConstantStructure, HessianBounds, PortHamiltonian, StructureError};
+use nalgebra::{dmatrix, DMatrix};
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pendulum {
+    zeta: f64,
+}
+
+impl Pendulum {
+    /// A pendulum with damping ζ ≥ 0.
+    pub fn new(zeta: f64) -> Result<Self, StructureError> {
+        if !zeta.is_finite() || zeta < 0.0 {
+            return Err(StructureError::Parameter {
+                name: "zeta",
+                requirement: "finite and ≥ 0",
+                value: zeta,
+            });
+        }
+        Ok(Self { zeta })
+    }
+
+    pub fn zeta(&self) -> f64 {
+        self.zeta
+    }
+}
+
+impl PortHamiltonian for Pendulum {
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn port_dim(&self) -> usize {
+        1
+    }
+    fn name(&self) -> &'static str {
+        "pendulum"
+    }
+    fn hamiltonian(&self, x: &[f64]) -> f64 {
+        0.5 * x[1] * x[1] + (1.0 - x[0].cos())
+    }
+    fn gradient(&self, x: &[f64], out: &mut [f64]) {
+        out[0] = x[0].sin();
+        out[1] = x[1];
+    }
+    fn hessian(&self, x: &[f64]) -> DMatrix<f64> {
+        dmatrix![x[0].cos(), 0.0; 0.0, 1.0]
+    }
+    fn structure(&self, _x: &[f64]) -> DMatrix<f64> {
+        dmatrix![0.0, 1.0; -1.0, 0.0]
+    }
+    fn dissipation(&self, _x: &[f64]) -> DMatrix<f64> {
+        dmatrix![0.0, 0.0; 0.0, self.zeta]
+    }
+    fn input_matrix(&self, _x: &[f64]) -> DMatrix<f64> {
+        dmatrix![0.0; 1.0]
+    }
+    fn constant_structure(&self) -> Option<ConstantStructure> {
+        Some(ConstantStructure {
+            j: self.structure(&[0.0, 0.0]),
+            r: self.dissipation(&[0.0, 0.0]),
+            g: self.input_matrix(&[0.0, 0.0]),
+        })
+    }
+    /// cos q ∈ [−1, 1]; the rest of the Hessian is constant.
+    fn hessian_bounds(&self) -> HessianBounds {
+        HessianBounds {
+            lower: dmatrix![-1.0, 0.0; 0.0, 1.0],
+            upper: dmatrix![1.0, 0.0; 0.0, 1.0],
+        }
+    }
+    /// q̇ = p, ṗ = −sin q − ζp + u (the hot path of every simulation).
+    fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
+        dx[0] = x[1];
+        dx[1] = -x[0].sin() - self.zeta * x[1] + u[0];
+    }
+    fn output(&self, x: &[f64], y: &mut [f64]) {
+        y[0] = x[1];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::power_balance;
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn negative_damping_is_rejected() {
+        assert!(Pendulum::new(-0.1).is_err());
+        assert!(Pendulum::new(f64::NAN).is_err());
+    }
+
+    #[test]
+    fn hessian_stays_inside_its_bounds() {
+        let p = Pendulum::new(0.1).unwrap();
+        let b = p.hessian_bounds();
+        for k in 0..100 {
+            let q = -10.0 + 0.2 * k as f64;
+            let h = p.hessian(&[q, 0.3]);
+            for i in 0..2 {
+                for j in 0..2 {
+                    assert!(b.lower[(i, j)] <= h[(i, j)] && h[(i, j)] <= b.upper[(i, j)]);
+                }
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn power_balance_holds(q in -10.0..10.0f64, p in -10.0..10.0f64, u in -10.0..10.0f64, zeta in 0.0..2.0f64) {
+            let sys = Pendulum::new(zeta).unwrap();
+            let (res, scale) = power_balance::residual(&sys, &[q, p], &[u]);
+            prop_assert!(res.abs() <= 1e-12 * scale);
+        }
+
+        #[test]
+        fn fast_dynamics_match_the_matrix_form(q in -10.0..10.0f64, p in -10.0..10.0f64, u in -10.0..10.0f64) {
+            let sys = Pendulum::new(0.3).unwrap();
+            let mut fast = [0.0; 2];
+            sys.dynamics(&[q, p], &[u], &mut fast);
+            let lin = matrix_form_dynamics(&sys, &[q, p], &[u]);
+            prop_assert!((fast[0] - lin[0]).abs() < 1e-12 && (fast[1] - lin[1]).abs() < 1e-12);
+        }
+    }
+
+    use super::super::matrix_form_dynamics;
+}

@@ -1,0 +1,341 @@
+//! One TOML file describes a whole experiment. Parsing is serde with
+//! `deny_unknown_fields` everywhere; `--set key=value` overrides are applied to the TOML
+//! tree before deserialisation, so an override of a misspelt key fails like a misspelt key
+//! in the file. Validation errors name the dotted key and the problem.
+
+mod overrides;
+mod validate;
+
+pub use overrides::{apply_override, parse_override};
+
+use crate::delay::DelayModel;
+use crate::metrics::MetricSignal;
+use crate::ph::{LinearPh, Pendulum, PortHamiltonian};
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+/// A problem with a scenario, naming the dotted key it is about.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{key}: {problem}")]
+pub struct ScenarioError {
+    pub key: String,
+    pub problem: String,
+}
+
+impl ScenarioError {
+    pub fn new(key: impl Into<String>, problem: impl Into<String>) -> Self {
+        Self {
+            key: key.into(),
+            problem: problem.into(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub plant: PlantConfig,
+    pub controller: ControllerConfig,
+    pub trigger: TriggerConfig,
+    pub network: NetworkConfig,
+    pub experiment: ExperimentConfig,
+    #[serde(default)]
+    pub certify: CertifyConfig,
+}
+
+/// Σ1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum PlantConfig {
+    /// The damped pendulum, damping `zeta`.
+    Pendulum { zeta: f64 },
+    /// A linear pH system with H = ½xᵀmx.
+    Linear(LinearConfig),
+}
+
+/// Σ2.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ControllerConfig {
+    /// H2 = k/2·x², R2 = zeta_c, G2 = 1.
+    SpringDamper { k: f64, zeta_c: f64 },
+    /// A linear pH controller with H = ½xᵀmx.
+    Linear(LinearConfig),
+}
+
+/// Matrices of a linear pH system, as lists of rows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinearConfig {
+    pub j: Vec<Vec<f64>>,
+    pub r: Vec<Vec<f64>>,
+    pub g: Vec<Vec<f64>>,
+    pub m: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TriggerConfig {
+    /// Sampling period h.
+    pub h: f64,
+    /// Threshold σ ≥ 0.
+    pub sigma: f64,
+    /// Weighting matrix Ω ≻ 0 (rows).
+    pub omega: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkConfig {
+    pub delay: DelayConfig,
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    #[serde(default = "default_true")]
+    pub first_packet_undelayed: bool,
+    #[serde(default = "default_true")]
+    pub drop_stale: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DelayKind {
+    Constant,
+    Uniform,
+    Trace,
+}
+
+/// The delay model. `min` and `max` are accepted for every kind so that switching the
+/// kind with `--set` never breaks a file; `constant` uses `max`; `max = 0` is no delay.
+/// `trace` replays `values` (or the file `file`, which the binaries read, relative to the
+/// scenario file).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DelayConfig {
+    pub kind: DelayKind,
+    #[serde(default)]
+    pub min: f64,
+    #[serde(default)]
+    pub max: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub values: Option<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Initial state (x1, x2).
+    pub x0: Vec<f64>,
+    /// Horizon T in seconds.
+    pub duration: f64,
+    #[serde(default)]
+    pub metric: MetricSignal,
+    /// Step of the grid integrator and of the distributed emulator.
+    #[serde(default = "default_dt")]
+    pub dt: f64,
+}
+
+/// Which LMI condition gates a launch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Condition {
+    /// Hessian at the equilibrium only: local asymptotic stability (Theorem 1).
+    Local,
+    /// Every vertex of the Hessian polytope: global asymptotic stability (Theorem 2).
+    #[default]
+    Global,
+}
+
+impl Condition {
+    pub fn name(self) -> &'static str {
+        match self {
+            Condition::Local => "local",
+            Condition::Global => "global",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct CertifyConfig {
+    #[serde(default)]
+    pub condition: Condition,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+fn default_true() -> bool {
+    true
+}
+fn default_dt() -> f64 {
+    0.001
+}
+
+pub(crate) fn matrix(key: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>, ScenarioError> {
+    let nrows = rows.len();
+    let ncols = rows.first().map_or(0, Vec::len);
+    if nrows == 0 || ncols == 0 {
+        return Err(ScenarioError::new(key, "must be a non-empty matrix (a list of rows)"));
+    }
+    if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != ncols) {
+        return Err(ScenarioError::new(
+            key,
+            format!("row {i} has {} entries, row 0 has {ncols}", r.len()),
+        ));
+    }
+    if rows.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(ScenarioError::new(key, "has a non-finite entry"));
+    }
+    Ok(DMatrix::from_fn(nrows, ncols, |i, j| rows[i][j]))
+}
+
+fn linear(key: &str, c: &LinearConfig) -> Result<LinearPh, ScenarioError> {
+    LinearPh::new(
+        matrix(&format!("{key}.j"), &c.j)?,
+        matrix(&format!("{key}.r"), &c.r)?,
+        matrix(&format!("{key}.g"), &c.g)?,
+        matrix(&format!("{key}.m"), &c.m)?,
+    )
+    .map_err(|e| ScenarioError::new(key, e.to_string()))
+}
+
+impl Scenario {
+    /// Parses TOML text, applies `key=value` overrides, deserialises and validates.
+    pub fn from_toml_str(text: &str, overrides: &[String]) -> Result<Self, ScenarioError> {
+        Self::from_toml_str_with_files(text, overrides, &|path| {
+            Err(format!("no file access here (asked for `{path}`)"))
+        })
+    }
+
+    /// Like [`Scenario::from_toml_str`], and a `trace` delay with a `file` gets its
+    /// `values` from `read_file(path)` (the caller does the IO; paths are as written).
+    pub fn from_toml_str_with_files(
+        text: &str,
+        overrides: &[String],
+        read_file: &dyn Fn(&str) -> Result<String, String>,
+    ) -> Result<Self, ScenarioError> {
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ScenarioError::new("<file>", e.to_string().trim().replace('\n', " ")))?;
+        for o in overrides {
+            let (key, value) = parse_override(o)?;
+            apply_override(&mut table, &key, value)?;
+        }
+        let delay = table
+            .get_mut("network")
+            .and_then(|n| n.get_mut("delay"))
+            .and_then(|d| d.as_table_mut());
+        if let Some(d) = delay {
+            let is_trace = d.get("kind").and_then(|k| k.as_str()) == Some("trace");
+            if is_trace && !d.contains_key("values") {
+                if let Some(path) = d.get("file").and_then(|f| f.as_str()).map(str::to_string) {
+                    let text = read_file(&path).map_err(|e| {
+                        ScenarioError::new("network.delay.file", format!("cannot read `{path}`: {e}"))
+                    })?;
+                    let values = crate::delay::parse_delay_list(&text).map_err(|e| {
+                        ScenarioError::new("network.delay.file", format!("`{path}`: {e}"))
+                    })?;
+                    d.insert(
+                        "values".into(),
+                        toml::Value::Array(values.into_iter().map(toml::Value::Float).collect()),
+                    );
+                }
+            }
+        }
+        Self::from_table(table)
+    }
+
+    /// Deserialises an already-merged TOML tree and validates it.
+    pub fn from_table(table: toml::Table) -> Result<Self, ScenarioError> {
+        let value = toml::Value::Table(table);
+        let scenario: Scenario = serde_path_to_error::deserialize(value).map_err(|e| {
+            let path = e.path().to_string();
+            let key = if path == "." || path.is_empty() {
+                "<file>".to_string()
+            } else {
+                path
+            };
+            ScenarioError::new(key, e.into_inner().to_string())
+        })?;
+        scenario.validate()?;
+        Ok(scenario)
+    }
+
+    pub fn build_plant(&self) -> Result<Box<dyn PortHamiltonian>, ScenarioError> {
+        Ok(match &self.plant {
+            PlantConfig::Pendulum { zeta } => Box::new(
+                Pendulum::new(*zeta).map_err(|e| ScenarioError::new("plant.zeta", e.to_string()))?,
+            ),
+            PlantConfig::Linear(c) => Box::new(linear("plant", c)?),
+        })
+    }
+
+    pub fn build_controller(&self) -> Result<Box<dyn PortHamiltonian>, ScenarioError> {
+        Ok(match &self.controller {
+            ControllerConfig::SpringDamper { k, zeta_c } => Box::new(
+                LinearPh::spring_damper(*k, *zeta_c).map_err(|e| {
+                    let key = if e.to_string().starts_with("k ") {
+                        "controller.k"
+                    } else {
+                        "controller.zeta_c"
+                    };
+                    ScenarioError::new(key, e.to_string())
+                })?,
+            ),
+            ControllerConfig::Linear(c) => Box::new(linear("controller", c)?),
+        })
+    }
+
+    pub fn omega(&self) -> DMatrix<f64> {
+        DMatrix::from_fn(self.trigger.omega.len(), self.trigger.omega.len(), |i, j| {
+            self.trigger.omega[i][j]
+        })
+    }
+
+    /// The delay model; a `trace` must have had its `values` filled in (from `file` by
+    /// the binaries) before this is called, which validation guarantees.
+    pub fn delay_model(&self) -> DelayModel {
+        let d = &self.network.delay;
+        match d.kind {
+            DelayKind::Constant => DelayModel::Constant(d.max),
+            DelayKind::Uniform if d.max == 0.0 => DelayModel::Constant(0.0),
+            DelayKind::Uniform => DelayModel::Uniform {
+                min: d.min,
+                max: d.max,
+            },
+            DelayKind::Trace => DelayModel::Replay(d.values.clone().unwrap_or_default()),
+        }
+    }
+
+    /// (τm, τM) of the delay model: what certification uses.
+    pub fn delay_bounds(&self) -> (f64, f64) {
+        self.delay_model().bounds()
+    }
+
+    /// δ_M = h + τM.
+    pub fn delta_max(&self) -> f64 {
+        self.trigger.h + self.delay_bounds().1
+    }
+
+    /// Number of grid steps per sampling period (h / dt, validated to be an integer).
+    pub fn steps_per_sample(&self) -> u64 {
+        (self.trigger.h / self.experiment.dt).round() as u64
+    }
+
+    /// Canonical TOML of the resolved scenario (overrides applied).
+    pub fn to_canonical_toml(&self) -> String {
+        toml::to_string(self).expect("a validated scenario serialises")
+    }
+
+    /// SHA-256 of the canonical TOML, hex: what certificates and peers compare.
+    pub fn hash(&self) -> String {
+        let digest = Sha256::digest(self.to_canonical_toml().as_bytes());
+        digest.iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,114 @@
+use super::*;
+
+pub(crate) const PAPER: &str = include_str!("../../../scenarios/paper.toml");
+
+fn with(overrides: &[&str]) -> Result<Scenario, ScenarioError> {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Scenario::from_toml_str(PAPER, &o)
+}
+
+fn key_of(overrides: &[&str]) -> String {
+    with(overrides).expect_err("should be rejected").key
+}
+
+#[test]
+fn the_paper_scenario_parses() {
+    let s = with(&[]).unwrap();
+    assert_eq!(s.trigger.h, 0.2);
+    assert_eq!(s.experiment.x0, vec![1.0, 1.0, 0.0]);
+    assert_eq!(s.certify.condition, Condition::Global);
+    assert!((s.delta_max() - 0.3).abs() < 1e-12);
+    assert_eq!(s.steps_per_sample(), 200);
+}
+
+#[test]
+fn overrides_switch_kinds_and_values() {
+    let s = with(&["trigger.sigma=0.5", "network.delay.kind=constant", "experiment.x0=[0.5,0.0,0.0]"]).unwrap();
+    assert_eq!(s.trigger.sigma, 0.5);
+    assert_eq!(s.delay_model(), crate::delay::DelayModel::Constant(0.1));
+    assert_eq!(s.experiment.x0[0], 0.5);
+    let s = with(&["network.delay.kind=trace", "network.delay.values=[0.01,0.02]"]).unwrap();
+    assert_eq!(s.delay_bounds(), (0.01, 0.02));
+}
+
+#[test]
+fn every_validation_error_names_its_key() {
+    assert_eq!(key_of(&["trigger.h=0"]), "trigger.h");
+    assert_eq!(key_of(&["trigger.h=-0.1"]), "trigger.h");
+    assert_eq!(key_of(&["trigger.sigma=-1"]), "trigger.sigma");
+    assert_eq!(key_of(&["trigger.omega=[[0.0]]"]), "trigger.omega");
+    assert_eq!(key_of(&["trigger.omega=[[1.0,0.0],[0.0,1.0]]"]), "trigger.omega");
+    assert_eq!(key_of(&["network.delay.max=0.05", "network.delay.min=0.1"]), "network.delay.max");
+    assert_eq!(key_of(&["network.delay.min=-1"]), "network.delay.min");
+    assert_eq!(key_of(&["network.delay.kind=trace"]), "network.delay.values");
+    assert_eq!(key_of(&["network.delay.kind=trace", "network.delay.values=[0.5]"]), "network.delay.max");
+    assert_eq!(key_of(&["network.delay.kind=trace", "network.delay.values=[]"]), "network.delay.values");
+    assert_eq!(key_of(&["experiment.x0=[1.0,0.0]"]), "experiment.x0");
+    assert_eq!(key_of(&["experiment.dt=0.0007"]), "experiment.dt");
+    assert_eq!(key_of(&["experiment.dt=0"]), "experiment.dt");
+    assert_eq!(key_of(&["experiment.dt=0.5"]), "experiment.dt");
+    assert_eq!(key_of(&["experiment.duration=0"]), "experiment.duration");
+    assert_eq!(key_of(&["plant.zeta=-0.1"]), "plant.zeta");
+    assert_eq!(key_of(&["controller.k=0"]), "controller.k");
+    assert_eq!(key_of(&["controller.zeta_c=-1"]), "controller.zeta_c");
+}
+
+#[test]
+fn unknown_keys_and_wrong_types_name_their_path() {
+    assert_eq!(key_of(&["trigger.sigmaa=0.1"]), "trigger.sigmaa");
+    assert_eq!(key_of(&["trigger.sigma=high"]), "trigger.sigma");
+    assert_eq!(key_of(&["plant.kind=rocket"]), "plant.kind");
+    assert_eq!(key_of(&["experiment.metric=energy"]), "experiment.metric");
+    assert!(with(&["trigger.sigmaa=0.1"]).unwrap_err().problem.contains("sigmaa"));
+    let e = Scenario::from_toml_str("[plant\n", &[]).unwrap_err();
+    assert_eq!(e.key, "<file>");
+}
+
+#[test]
+fn linear_plants_are_validated_as_ph_systems() {
+    let base = [
+        "plant.kind=linear",
+        "plant.j=[[0.0,1.0],[-1.0,0.0]]",
+        "plant.r=[[0.0,0.0],[0.0,0.5]]",
+        "plant.g=[[0.0],[1.0]]",
+        "plant.m=[[2.0,0.0],[0.0,1.0]]",
+    ];
+    let mut ok: Vec<&str> = base.to_vec();
+    ok.push("plant.zeta=0.1");
+    // `zeta` does not belong to a linear plant.
+    assert_eq!(with(&ok).unwrap_err().key, "plant");
+    let mut t: toml::Table = PAPER.parse().unwrap();
+    t["plant"].as_table_mut().unwrap().remove("zeta");
+    for o in base {
+        let (k, v) = parse_override(o).unwrap();
+        apply_override(&mut t, &k, v).unwrap();
+    }
+    assert!(Scenario::from_table(t.clone()).is_ok());
+    let (k, v) = parse_override("plant.j=[[0.0,1.0],[1.0,0.0]]").unwrap();
+    apply_override(&mut t, &k, v).unwrap();
+    let e = Scenario::from_table(t).unwrap_err();
+    assert_eq!(e.key, "plant");
+    assert!(e.problem.contains("skew"), "{}", e.problem);
+}
+
+#[test]
+fn the_hash_follows_the_resolved_content() {
+    assert_eq!(with(&[]).unwrap().hash(), with(&[]).unwrap().hash());
+    assert_ne!(with(&[]).unwrap().hash(), with(&["trigger.sigma=0.2"]).unwrap().hash());
+    assert_eq!(with(&[]).unwrap().hash().len(), 64);
+}
+
+#[test]
+fn a_trace_file_is_read_through_the_callers_reader() {
+    let o: Vec<String> = ["network.delay.kind=trace", "network.delay.file=d.txt"].iter().map(|s| s.to_string()).collect();
+    let s = Scenario::from_toml_str_with_files(PAPER, &o, &|p| {
+        assert_eq!(p, "d.txt");
+        Ok("0.01\n0.05 # slow\n".into())
+    })
+    .unwrap();
+    assert_eq!(s.network.delay.values, Some(vec![0.01, 0.05]));
+    let e = Scenario::from_toml_str_with_files(PAPER, &o, &|_| Err("gone".into())).unwrap_err();
+    assert_eq!(e.key, "network.delay.file");
+    let e = Scenario::from_toml_str_with_files(PAPER, &o, &|_| Ok("x".into())).unwrap_err();
+    assert_eq!(e.key, "network.delay.file");
+}

@@ -1,0 +1,165 @@
+//! Scenario validation: every check names the dotted key it is about.
+
+use super::{matrix, DelayKind, MetricSignal, Scenario, ScenarioError};
+use crate::ph::{asymmetry, min_eigenvalue};
+
+fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(ScenarioError::new(key, format!("must be finite, got {v}")))
+    }
+}
+
+impl Scenario {
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let plant = self.build_plant()?;
+        let controller = self.build_controller()?;
+        let (n1, n2, m) = (plant.state_dim(), controller.state_dim(), plant.port_dim());
+        if controller.port_dim() != m {
+            return Err(ScenarioError::new(
+                "controller",
+                format!(
+                    "has {} port(s) but the plant has {m}: u2 = ŷ1 and u1 = −y2 need equal port dimensions",
+                    controller.port_dim()
+                ),
+            ));
+        }
+
+        let t = &self.trigger;
+        finite("trigger.h", t.h)?;
+        if t.h <= 0.0 {
+            return Err(ScenarioError::new("trigger.h", format!("must be > 0, got {}", t.h)));
+        }
+        finite("trigger.sigma", t.sigma)?;
+        if t.sigma < 0.0 {
+            return Err(ScenarioError::new(
+                "trigger.sigma",
+                format!("must be ≥ 0, got {}", t.sigma),
+            ));
+        }
+        let omega = matrix("trigger.omega", &t.omega)?;
+        if omega.nrows() != m || omega.ncols() != m {
+            return Err(ScenarioError::new(
+                "trigger.omega",
+                format!(
+                    "must be {m}×{m} (the dimension of y1), got {}×{}",
+                    omega.nrows(),
+                    omega.ncols()
+                ),
+            ));
+        }
+        let asym = asymmetry(&omega, false);
+        if asym > 1e-12 * (1.0 + omega.amax()) {
+            return Err(ScenarioError::new(
+                "trigger.omega",
+                format!("must be symmetric; |Ω − Ωᵀ| reaches {asym:e}"),
+            ));
+        }
+        let lmin = min_eigenvalue(&omega);
+        if lmin <= 0.0 {
+            return Err(ScenarioError::new(
+                "trigger.omega",
+                format!("must be positive definite; its smallest eigenvalue is {lmin}"),
+            ));
+        }
+
+        let d = &self.network.delay;
+        finite("network.delay.min", d.min)?;
+        finite("network.delay.max", d.max)?;
+        if d.min < 0.0 {
+            return Err(ScenarioError::new(
+                "network.delay.min",
+                format!("must be ≥ 0, got {}", d.min),
+            ));
+        }
+        if d.max < d.min {
+            return Err(ScenarioError::new(
+                "network.delay.max",
+                format!("τM = {} must be ≥ τm = network.delay.min = {}", d.max, d.min),
+            ));
+        }
+        if d.kind == DelayKind::Trace {
+            let Some(values) = &d.values else {
+                let problem = if d.file.is_some() {
+                    "the trace file was not loaded (only the binaries read files)"
+                } else {
+                    "kind = \"trace\" needs `values = [...]` or `file = \"...\"`"
+                };
+                return Err(ScenarioError::new("network.delay.values", problem));
+            };
+            if values.is_empty() {
+                return Err(ScenarioError::new("network.delay.values", "must not be empty"));
+            }
+            if let Some((i, v)) = values
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !v.is_finite() || **v < 0.0)
+            {
+                return Err(ScenarioError::new(
+                    "network.delay.values",
+                    format!("entry {i} is {v}; delays must be finite and ≥ 0"),
+                ));
+            }
+            if d.max > 0.0 {
+                if let Some(v) = values.iter().find(|v| **v > d.max) {
+                    return Err(ScenarioError::new(
+                        "network.delay.max",
+                        format!("the trace has a delay {v} above τM = {}", d.max),
+                    ));
+                }
+            }
+            if let Some(v) = values.iter().find(|v| **v < d.min) {
+                return Err(ScenarioError::new(
+                    "network.delay.min",
+                    format!("the trace has a delay {v} below τm = {}", d.min),
+                ));
+            }
+        }
+
+        let e = &self.experiment;
+        if e.x0.len() != n1 + n2 {
+            return Err(ScenarioError::new(
+                "experiment.x0",
+                format!(
+                    "must have {} entries (plant {n1} + controller {n2}), got {}",
+                    n1 + n2,
+                    e.x0.len()
+                ),
+            ));
+        }
+        if let Some(v) = e.x0.iter().find(|v| !v.is_finite()) {
+            return Err(ScenarioError::new("experiment.x0", format!("has a non-finite entry {v}")));
+        }
+        finite("experiment.duration", e.duration)?;
+        if e.duration <= 0.0 {
+            return Err(ScenarioError::new(
+                "experiment.duration",
+                format!("must be > 0, got {}", e.duration),
+            ));
+        }
+        finite("experiment.dt", e.dt)?;
+        if e.dt <= 0.0 {
+            return Err(ScenarioError::new("experiment.dt", format!("must be > 0, got {}", e.dt)));
+        }
+        let ratio = t.h / e.dt;
+        if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 * ratio.max(1.0) {
+            return Err(ScenarioError::new(
+                "experiment.dt",
+                format!("dt = {} must divide trigger.h = {} (h/dt = {ratio})", e.dt, t.h),
+            ));
+        }
+        let needed = match e.metric {
+            MetricSignal::Q => 1,
+            MetricSignal::P => 2,
+            _ => 0,
+        };
+        if n1 < needed {
+            return Err(ScenarioError::new(
+                "experiment.metric",
+                format!("`{}` needs a plant with at least {needed} states", e.metric.name()),
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,172 @@
+//! The closed loop of Σ1 and Σ2 with u1 = −y2 (direct) and u2 = ŷ1 (held), plus the
+//! quadrature states of the metric. Also the per-process grid step functions that the
+//! distributed emulator calls, so that lock-step runs are bit-identical to `grid`.
+
+use super::ode::{rk4_step, OdeWork};
+use crate::metrics::{quadrature_rates, MetricSignal, QUADRATURE_STATES};
+use crate::ph::PortHamiltonian;
+use crate::scenario::{Scenario, ScenarioError};
+
+/// Value of the metric signal from the plant state and the controller energy H2.
+#[inline]
+pub fn metric_value(
+    metric: MetricSignal,
+    plant: &dyn PortHamiltonian,
+    x1: &[f64],
+    h2: f64,
+) -> f64 {
+    match metric {
+        MetricSignal::H1 => plant.hamiltonian(x1),
+        MetricSignal::Q => x1[0],
+        MetricSignal::P => x1[1],
+        MetricSignal::H => plant.hamiltonian(x1) + h2,
+    }
+}
+
+/// Plant side of one grid step: Σ1 and the metric quadratures advance by one RK4 step of
+/// dt with u1 and H2 held constant (the plant only knows y2 and H2 at the step start).
+#[derive(Debug)]
+pub struct PlantStepper {
+    plant: Box<dyn PortHamiltonian>,
+    metric: MetricSignal,
+    /// [x1, ISE, IAE, ITAE]
+    state: Vec<f64>,
+    work: OdeWork,
+}
+
+impl PlantStepper {
+    pub fn new(plant: Box<dyn PortHamiltonian>, metric: MetricSignal, x1: &[f64]) -> Self {
+        let n1 = plant.state_dim();
+        let mut state = vec![0.0; n1 + QUADRATURE_STATES];
+        state[..n1].copy_from_slice(x1);
+        Self {
+            plant,
+            metric,
+            state,
+            work: OdeWork::new(n1 + QUADRATURE_STATES),
+        }
+    }
+
+    pub fn step(&mut self, t: f64, u1: &[f64], h2: f64, dt: f64) {
+        let plant = &*self.plant;
+        let metric = self.metric;
+        let n1 = plant.state_dim();
+        let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
+            plant.dynamics(&y[..n1], u1, &mut dy[..n1]);
+            let s = metric_value(metric, plant, &y[..n1], h2);
+            quadrature_rates(t, s, &mut dy[n1..]);
+        };
+        rk4_step(&mut f, t, &mut self.state, dt, &mut self.work);
+    }
+
+    pub fn x1(&self) -> &[f64] {
+        &self.state[..self.plant.state_dim()]
+    }
+
+    /// (ISE, IAE, ITAE) so far.
+    pub fn indices(&self) -> [f64; 3] {
+        let n1 = self.plant.state_dim();
+        [self.state[n1], self.state[n1 + 1], self.state[n1 + 2]]
+    }
+
+    pub fn output(&self, y1: &mut [f64]) {
+        self.plant.output(self.x1(), y1);
+    }
+
+    pub fn system(&self) -> &dyn PortHamiltonian {
+        &*self.plant
+    }
+}
+
+/// Controller side of one grid step: Σ2 advances by one RK4 step with u2 = ŷ1 held.
+#[derive(Debug)]
+pub struct ControllerStepper {
+    controller: Box<dyn PortHamiltonian>,
+    state: Vec<f64>,
+    work: OdeWork,
+}
+
+impl ControllerStepper {
+    pub fn new(controller: Box<dyn PortHamiltonian>, x2: &[f64]) -> Self {
+        let n2 = controller.state_dim();
+        Self {
+            controller,
+            state: x2.to_vec(),
+            work: OdeWork::new(n2),
+        }
+    }
+
+    pub fn step(&mut self, t: f64, u2: &[f64], dt: f64) {
+        let c = &*self.controller;
+        let mut f = |_t: f64, y: &[f64], dy: &mut [f64]| c.dynamics(y, u2, dy);
+        rk4_step(&mut f, t, &mut self.state, dt, &mut self.work);
+    }
+
+    pub fn x2(&self) -> &[f64] {
+        &self.state
+    }
+
+    pub fn output(&self, y2: &mut [f64]) {
+        self.controller.output(&self.state, y2);
+    }
+
+    pub fn energy(&self) -> f64 {
+        self.controller.hamiltonian(&self.state)
+    }
+}
+
+/// Both systems as one ODE for the exact integrator: y = [x1, x2, ISE, IAE, ITAE].
+#[derive(Debug)]
+pub struct ClosedLoop {
+    pub plant: Box<dyn PortHamiltonian>,
+    pub controller: Box<dyn PortHamiltonian>,
+    pub metric: MetricSignal,
+    pub n1: usize,
+    pub n2: usize,
+    pub m: usize,
+    y2: Vec<f64>,
+    u1: Vec<f64>,
+}
+
+impl ClosedLoop {
+    pub fn from_scenario(s: &Scenario) -> Result<Self, ScenarioError> {
+        let plant = s.build_plant()?;
+        let controller = s.build_controller()?;
+        let (n1, n2, m) = (plant.state_dim(), controller.state_dim(), plant.port_dim());
+        Ok(Self {
+            plant,
+            controller,
+            metric: s.experiment.metric,
+            n1,
+            n2,
+            m,
+            y2: vec![0.0; m],
+            u1: vec![0.0; m],
+        })
+    }
+
+    pub fn dim(&self) -> usize {
+        self.n1 + self.n2 + QUADRATURE_STATES
+    }
+
+    /// ξ̇ and the quadrature rates with u2 = ŷ1 held.
+    #[inline]
+    pub fn rhs(&mut self, t: f64, y: &[f64], y_hat: &[f64], dy: &mut [f64]) {
+        let (n1, n2) = (self.n1, self.n2);
+        let x1 = &y[..n1];
+        let x2 = &y[n1..n1 + n2];
+        self.controller.output(x2, &mut self.y2);
+        for (u, v) in self.u1.iter_mut().zip(&self.y2) {
+            *u = -v;
+        }
+        self.plant.dynamics(x1, &self.u1, &mut dy[..n1]);
+        self.controller.dynamics(x2, y_hat, &mut dy[n1..n1 + n2]);
+        let h2 = if self.metric == MetricSignal::H {
+            self.controller.hamiltonian(x2)
+        } else {
+            0.0
+        };
+        let s = metric_value(self.metric, &*self.plant, x1, h2);
+        quadrature_rates(t, s, &mut dy[n1 + n2..]);
+    }
+}

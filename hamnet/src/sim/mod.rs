@@ -1,0 +1,385 @@
+//! The deterministic in-process reference simulator.
+//!
+//! Two semantics of the same loop:
+//! - `exact` / `adaptive`: the paper's continuous time. The coupled ODE is integrated
+//!   piecewise between breakpoints (every sampling instant ℓh and every arrival t_k + τ_k)
+//!   so the held input is constant on each piece; `exact` uses RK4 with step ≤ h/100
+//!   (what ERRATA shows reproduces the tolerance-1e-10 event sequences), `adaptive` uses
+//!   Dormand–Prince 5(4) with a tolerance (1e-10 by default): an independent check.
+//! - `grid`: the co-simulation semantics of the distributed emulator. Plant and controller
+//!   each take fixed RK4 steps of dt holding the other's output from the step start;
+//!   samples at multiples of h; an arrival takes effect at the first grid time ≥ it.
+
+mod closed_loop;
+pub mod ode;
+mod trace;
+
+pub use closed_loop::{metric_value, ClosedLoop, ControllerStepper, PlantStepper};
+pub use trace::{column_names, PacketRecord, Trace};
+
+use crate::delay::DelayGenerator;
+use crate::link::{NetworkLink, Packet};
+use crate::metrics::Metrics;
+use crate::scenario::{PlantConfig, Scenario, ScenarioError};
+use crate::trigger::Trigger;
+use ode::{dopri_piece, rk4_piece, OdeWork};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    /// Piecewise RK4, step ≤ h/100, breakpoints at samples and arrivals.
+    #[default]
+    Exact,
+    /// Piecewise Dormand–Prince 5(4) with a tolerance.
+    Adaptive,
+    /// Fixed-step co-simulation on the dt grid (the distributed emulator's semantics).
+    Grid,
+}
+
+impl Integrator {
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Exact => "exact",
+            Integrator::Adaptive => "adaptive",
+            Integrator::Grid => "grid",
+        }
+    }
+}
+
+impl std::str::FromStr for Integrator {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "exact" => Ok(Self::Exact),
+            "adaptive" => Ok(Self::Adaptive),
+            "grid" => Ok(Self::Grid),
+            _ => Err(format!("unknown integrator `{s}` (exact, adaptive or grid)")),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    pub integrator: Integrator,
+    /// Record the time series.
+    pub trace: bool,
+    /// RK4 steps per sampling period for `exact` (≥ 100).
+    pub rk4_steps_per_period: u32,
+    /// Tolerance of `adaptive`.
+    pub tolerance: f64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            integrator: Integrator::Exact,
+            trace: false,
+            rk4_steps_per_period: 100,
+            tolerance: 1e-10,
+        }
+    }
+}
+
+impl SimOptions {
+    pub fn with(integrator: Integrator) -> Self {
+        Self {
+            integrator,
+            ..Self::default()
+        }
+    }
+}
+
+/// Everything a run produces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimResult {
+    pub metrics: Metrics,
+    pub packets: Vec<PacketRecord>,
+    pub trace: Option<Trace>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error("the state became non-finite at t = {t}: the loop diverged")]
+    NonFinite { t: f64 },
+    #[error(transparent)]
+    Ode(#[from] ode::OdeError),
+}
+
+/// Runs the scenario with the chosen semantics.
+pub fn simulate(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
+    s.validate()?;
+    match opts.integrator {
+        Integrator::Grid => run_grid(s, opts),
+        _ => run_piecewise(s, opts),
+    }
+}
+
+/// The link of a scenario (trigger + delay + stale discard): the network's behaviour.
+pub fn link_for(s: &Scenario) -> NetworkLink {
+    NetworkLink::new(
+        Trigger::new(s.trigger.sigma, s.omega()),
+        DelayGenerator::new(s.delay_model(), s.network.seed),
+        s.network.first_packet_undelayed,
+        s.network.drop_stale,
+    )
+}
+
+/// Index of the last sampling instant in [0, T] and the time of sample ℓ (the one that
+/// falls on T within rounding is put exactly on T).
+pub fn sample_schedule(s: &Scenario) -> (u64, impl Fn(u64) -> f64) {
+    let (h, t_end) = (s.trigger.h, s.experiment.duration);
+    let last = (t_end / h + 1e-9).floor() as u64;
+    (last, move |l: u64| {
+        let t = l as f64 * h;
+        if (t - t_end).abs() <= 1e-9 * t_end { t_end } else { t }
+    })
+}
+
+fn is_pendulum(s: &Scenario) -> bool {
+    matches!(s.plant, PlantConfig::Pendulum { .. })
+}
+
+fn record(row: &mut Vec<f64>, t: f64, x1: &[f64], x2: &[f64], u1: &[f64], u2: &[f64], h1: f64) {
+    row.clear();
+    row.push(t);
+    row.extend_from_slice(x1);
+    row.extend_from_slice(x2);
+    row.extend_from_slice(u1);
+    row.extend_from_slice(u2);
+    row.push(h1);
+}
+
+fn metrics_from(
+    s: &Scenario,
+    integrator: Integrator,
+    indices: [f64; 3],
+    link: &NetworkLink,
+    final_state: Vec<f64>,
+    final_h1: f64,
+) -> Metrics {
+    let st = link.stats();
+    let t = s.experiment.duration;
+    Metrics {
+        metric: s.experiment.metric,
+        integrator: integrator.name().into(),
+        duration: t,
+        ise: indices[0],
+        iae: indices[1],
+        itae: indices[2],
+        transmissions: st.transmissions,
+        inter_event_time: t / st.transmissions.max(1) as f64,
+        samples: st.samples,
+        delivered: st.delivered,
+        dropped: st.dropped_stale,
+        final_state,
+        final_h1,
+    }
+}
+
+fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
+    let mut cl = ClosedLoop::from_scenario(s)?;
+    let (n1, n2, m) = (cl.n1, cl.n2, cl.m);
+    let nx = n1 + n2;
+    let mut y = vec![0.0; cl.dim()];
+    y[..nx].copy_from_slice(&s.experiment.x0);
+    let mut y_hat = vec![0.0; m];
+    let mut y1 = vec![0.0; m];
+    let mut link = link_for(s);
+    let (last_sample, sample_time) = sample_schedule(s);
+    let t_end = s.experiment.duration;
+    let max_step = s.trigger.h / f64::from(opts.rk4_steps_per_period.max(1));
+    let mut work = OdeWork::new(cl.dim());
+    // In flight, ordered by arrival time then sequence number.
+    let mut pending: Vec<Packet> = Vec::new();
+    let mut packets: Vec<PacketRecord> = Vec::new();
+    let mut trace = opts.trace.then(|| Trace {
+        columns: column_names(n1, n2, m, is_pendulum(s)),
+        rows: Vec::new(),
+    });
+    let mut row = Vec::new();
+    let mut y2 = vec![0.0; m];
+
+    let mut t = 0.0;
+    let mut next_sample = 0u64;
+    loop {
+        if next_sample <= last_sample && sample_time(next_sample) <= t {
+            cl.plant.output(&y[..n1], &mut y1);
+            if let Some(p) = link.on_sample(next_sample, t, &y1) {
+                packets.push(PacketRecord {
+                    seq: p.seq,
+                    sample_index: p.sample_index,
+                    t_sample: p.t_sample,
+                    delay: p.delay,
+                    t_arrival: p.t_arrival,
+                    t_applied: None,
+                    y: p.y.clone(),
+                });
+                let at = pending
+                    .iter()
+                    .position(|q| (q.t_arrival, q.seq) > (p.t_arrival, p.seq))
+                    .unwrap_or(pending.len());
+                pending.insert(at, p);
+            }
+            next_sample += 1;
+        }
+        while pending.first().is_some_and(|p| p.t_arrival <= t) {
+            let p = pending.remove(0);
+            if link.on_arrival(&p) {
+                y_hat.copy_from_slice(&p.y);
+                packets[p.seq as usize].t_applied = Some(t);
+            }
+        }
+        if let Some(tr) = trace.as_mut() {
+            cl.controller.output(&y[n1..nx], &mut y2);
+            let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
+            record(&mut row, t, &y[..n1], &y[n1..nx], &u1, &y_hat, cl.plant.hamiltonian(&y[..n1]));
+            tr.rows.push(row.clone());
+        }
+        if y.iter().any(|v| !v.is_finite()) {
+            return Err(SimError::NonFinite { t });
+        }
+        if t >= t_end {
+            break;
+        }
+        let mut t_next = t_end;
+        if next_sample <= last_sample {
+            t_next = t_next.min(sample_time(next_sample));
+        }
+        if let Some(p) = pending.first() {
+            t_next = t_next.min(p.t_arrival);
+        }
+        if t_next > t {
+            let mut f = |tt: f64, yy: &[f64], dy: &mut [f64]| cl.rhs(tt, yy, &y_hat, dy);
+            let record_steps = trace.is_some();
+            let mut steps: Vec<(f64, Vec<f64>)> = Vec::new();
+            let mut observe = |tt: f64, yy: &[f64]| {
+                if record_steps && tt < t_next {
+                    steps.push((tt, yy[..nx].to_vec()));
+                }
+            };
+            match opts.integrator {
+                Integrator::Adaptive => {
+                    dopri_piece(&mut f, t, t_next, &mut y, opts.tolerance, &mut work, &mut observe)?
+                }
+                _ => rk4_piece(&mut f, t, t_next, &mut y, max_step, &mut work, &mut observe),
+            }
+            if let Some(tr) = trace.as_mut() {
+                // Inner steps of the piece; the piece end is recorded at the loop top.
+                for (tt, xi) in steps {
+                    cl.controller.output(&xi[n1..], &mut y2);
+                    let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
+                    record(&mut row, tt, &xi[..n1], &xi[n1..], &u1, &y_hat, cl.plant.hamiltonian(&xi[..n1]));
+                    tr.rows.push(row.clone());
+                }
+            }
+        }
+        t = t_next;
+    }
+    let final_h1 = cl.plant.hamiltonian(&y[..n1]);
+    let metrics = metrics_from(
+        s,
+        opts.integrator,
+        [y[nx], y[nx + 1], y[nx + 2]],
+        &link,
+        y[..nx].to_vec(),
+        final_h1,
+    );
+    Ok(SimResult {
+        metrics,
+        packets,
+        trace,
+    })
+}
+
+/// Grid tick at which a packet sent at tick `sample_tick` with delay τ takes effect:
+/// the first grid time ≥ t_sample + τ (a relative 1e-9 guard absorbs rounding of τ/dt).
+pub fn arrival_tick(sample_tick: u64, delay: f64, dt: f64) -> u64 {
+    sample_tick + ((delay / dt) - 1e-9).ceil().max(0.0) as u64
+}
+
+fn run_grid(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
+    let plant = s.build_plant()?;
+    let controller = s.build_controller()?;
+    let (n1, n2, m) = (plant.state_dim(), controller.state_dim(), plant.port_dim());
+    let x0 = &s.experiment.x0;
+    let mut ps = PlantStepper::new(plant, s.experiment.metric, &x0[..n1]);
+    let mut cs = ControllerStepper::new(controller, &x0[n1..]);
+    let mut link = link_for(s);
+    let dt = s.experiment.dt;
+    let sps = s.steps_per_sample();
+    let ticks = (s.experiment.duration / dt).round() as u64;
+    let (last_sample, _) = sample_schedule(s);
+    let mut y1 = vec![0.0; m];
+    let mut y2 = vec![0.0; m];
+    let mut u1 = vec![0.0; m];
+    let mut y_hat = vec![0.0; m];
+    let mut pending: Vec<(u64, Packet)> = Vec::new();
+    let mut packets: Vec<PacketRecord> = Vec::new();
+    let mut trace = opts.trace.then(|| Trace {
+        columns: column_names(n1, n2, m, is_pendulum(s)),
+        rows: Vec::new(),
+    });
+    let mut row = Vec::new();
+    for k in 0..=ticks {
+        let t = k as f64 * dt;
+        if k % sps == 0 && k / sps <= last_sample {
+            ps.output(&mut y1);
+            if let Some(p) = link.on_sample(k / sps, t, &y1) {
+                packets.push(PacketRecord {
+                    seq: p.seq,
+                    sample_index: p.sample_index,
+                    t_sample: p.t_sample,
+                    delay: p.delay,
+                    t_arrival: p.t_arrival,
+                    t_applied: None,
+                    y: p.y.clone(),
+                });
+                let tick = arrival_tick(k, p.delay, dt);
+                let at = pending
+                    .iter()
+                    .position(|(qt, q)| (*qt, q.seq) > (tick, p.seq))
+                    .unwrap_or(pending.len());
+                pending.insert(at, (tick, p));
+            }
+        }
+        while pending.first().is_some_and(|(tick, _)| *tick <= k) {
+            let (_, p) = pending.remove(0);
+            if link.on_arrival(&p) {
+                y_hat.copy_from_slice(&p.y);
+                packets[p.seq as usize].t_applied = Some(t);
+            }
+        }
+        cs.output(&mut y2);
+        for (u, v) in u1.iter_mut().zip(&y2) {
+            *u = -v;
+        }
+        if let Some(tr) = trace.as_mut() {
+            record(&mut row, t, ps.x1(), cs.x2(), &u1, &y_hat, ps.system().hamiltonian(ps.x1()));
+            tr.rows.push(row.clone());
+        }
+        if ps.x1().iter().chain(cs.x2()).any(|v| !v.is_finite()) {
+            return Err(SimError::NonFinite { t });
+        }
+        if k == ticks {
+            break;
+        }
+        let h2 = cs.energy();
+        ps.step(t, &u1, h2, dt);
+        cs.step(t, &y_hat, dt);
+    }
+    let mut final_state = ps.x1().to_vec();
+    final_state.extend_from_slice(cs.x2());
+    let final_h1 = ps.system().hamiltonian(ps.x1());
+    let metrics = metrics_from(s, Integrator::Grid, ps.indices(), &link, final_state, final_h1);
+    Ok(SimResult {
+        metrics,
+        packets,
+        trace,
+    })
+}
+
+#[cfg(test)]
+mod tests;

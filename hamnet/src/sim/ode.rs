@@ -1,0 +1,228 @@
+//! Explicit Runge–Kutta integrators on flat slices. No allocation per step: the caller
+//! owns the work buffers, because these run millions of times in a table run.
+
+/// Work buffers of an integrator for states of dimension `n`.
+#[derive(Debug, Clone)]
+pub struct OdeWork {
+    k: [Vec<f64>; 7],
+    tmp: Vec<f64>,
+    y_new: Vec<f64>,
+    /// Step size the adaptive integrator will try next (kept across pieces).
+    pub next_step: f64,
+    /// Accepted and rejected steps (adaptive) or steps (fixed), for statistics.
+    pub steps: u64,
+    pub rejected: u64,
+}
+
+impl OdeWork {
+    pub fn new(n: usize) -> Self {
+        Self {
+            k: std::array::from_fn(|_| vec![0.0; n]),
+            tmp: vec![0.0; n],
+            y_new: vec![0.0; n],
+            next_step: 0.0,
+            steps: 0,
+            rejected: 0,
+        }
+    }
+}
+
+/// One classical RK4 step of size `dt` from (t, y), in place.
+pub fn rk4_step<F>(f: &mut F, t: f64, y: &mut [f64], dt: f64, w: &mut OdeWork)
+where
+    F: FnMut(f64, &[f64], &mut [f64]),
+{
+    let n = y.len();
+    let [k1, k2, k3, k4, ..] = &mut w.k;
+    f(t, y, k1);
+    for i in 0..n {
+        w.tmp[i] = y[i] + 0.5 * dt * k1[i];
+    }
+    f(t + 0.5 * dt, &w.tmp, k2);
+    for i in 0..n {
+        w.tmp[i] = y[i] + 0.5 * dt * k2[i];
+    }
+    f(t + 0.5 * dt, &w.tmp, k3);
+    for i in 0..n {
+        w.tmp[i] = y[i] + dt * k3[i];
+    }
+    f(t + dt, &w.tmp, k4);
+    for i in 0..n {
+        y[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+    w.steps += 1;
+}
+
+/// Integrates over [t0, t1] with equal RK4 steps no longer than `max_step`, calling
+/// `observe(t, y)` after every step.
+pub fn rk4_piece<F, O>(
+    f: &mut F,
+    t0: f64,
+    t1: f64,
+    y: &mut [f64],
+    max_step: f64,
+    w: &mut OdeWork,
+    mut observe: O,
+) where
+    F: FnMut(f64, &[f64], &mut [f64]),
+    O: FnMut(f64, &[f64]),
+{
+    let len = t1 - t0;
+    let n = ((len / max_step) - 1e-9).ceil().max(1.0) as u64;
+    let dt = len / n as f64;
+    for s in 0..n {
+        let t = t0 + s as f64 * dt;
+        rk4_step(f, t, y, dt, w);
+        let te = if s + 1 == n { t1 } else { t0 + (s + 1) as f64 * dt };
+        observe(te, y);
+    }
+}
+
+/// Why an adaptive integration failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OdeError {
+    #[error("step size underflow at t = {t}: the solution is not smooth or not finite there")]
+    StepUnderflow { t: f64 },
+}
+
+// Dormand–Prince 5(4) tableau.
+const C: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
+const A: [[f64; 6]; 7] = [
+    [0.0; 6],
+    [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
+    [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0],
+    [19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0, 0.0, 0.0],
+    [9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0, 0.0],
+    [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0],
+];
+/// 5th-order weights (= last row of A: FSAL).
+const B5: [f64; 7] = [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0, 0.0];
+/// 4th-order weights.
+const B4: [f64; 7] = [
+    5179.0 / 57600.0,
+    0.0,
+    7571.0 / 16695.0,
+    393.0 / 640.0,
+    -92097.0 / 339200.0,
+    187.0 / 2100.0,
+    1.0 / 40.0,
+];
+
+/// Integrates over [t0, t1] with the adaptive Dormand–Prince 5(4) pair, mixed
+/// absolute/relative tolerance `tol`, landing exactly on t1.
+pub fn dopri_piece<F, O>(
+    f: &mut F,
+    t0: f64,
+    t1: f64,
+    y: &mut [f64],
+    tol: f64,
+    w: &mut OdeWork,
+    mut observe: O,
+) -> Result<(), OdeError>
+where
+    F: FnMut(f64, &[f64], &mut [f64]),
+    O: FnMut(f64, &[f64]),
+{
+    let n = y.len();
+    let mut t = t0;
+    let mut dt = if w.next_step > 0.0 { w.next_step } else { (t1 - t0) * 0.1 };
+    while t < t1 {
+        let last = t + dt >= t1 - 1e-14 * t1.abs().max(1.0);
+        let step = if last { t1 - t } else { dt };
+        f(t, y, &mut w.k[0]);
+        for s in 1..7 {
+            for i in 0..n {
+                let mut acc = y[i];
+                for (j, a) in A[s].iter().enumerate().take(s) {
+                    acc += step * a * w.k[j][i];
+                }
+                w.tmp[i] = acc;
+            }
+            let (head, tail) = w.k.split_at_mut(s);
+            let _ = head;
+            f(t + C[s] * step, &w.tmp, &mut tail[0]);
+        }
+        let mut err = 0.0;
+        for i in 0..n {
+            let mut y5 = y[i];
+            let mut e = 0.0;
+            for s in 0..7 {
+                y5 += step * B5[s] * w.k[s][i];
+                e += step * (B5[s] - B4[s]) * w.k[s][i];
+            }
+            w.y_new[i] = y5;
+            let scale = tol * (1.0 + y[i].abs().max(y5.abs()));
+            err += (e / scale) * (e / scale);
+        }
+        let err = (err / n as f64).sqrt();
+        if err <= 1.0 && err.is_finite() {
+            t = if last { t1 } else { t + step };
+            y.copy_from_slice(&w.y_new);
+            w.steps += 1;
+            observe(t, y);
+            let grow = if err == 0.0 { 5.0 } else { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) };
+            if !last || step >= dt {
+                dt = step * grow;
+            }
+        } else {
+            w.rejected += 1;
+            let shrink = if err.is_finite() { (0.9 * err.powf(-0.2)).clamp(0.1, 0.5) } else { 0.1 };
+            dt = step * shrink;
+            if dt < 1e-14 * t1.abs().max(1.0) {
+                return Err(OdeError::StepUnderflow { t });
+            }
+        }
+    }
+    w.next_step = dt;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// ẏ = −y with quadratures of s = y: ∫y², ∫|y|, ∫t|y| have closed forms.
+    fn decay(_t: f64, y: &[f64], dy: &mut [f64]) {
+        dy[0] = -y[0];
+        crate::metrics::quadrature_rates(_t, y[0], &mut dy[1..]);
+    }
+
+    fn exact(t: f64) -> [f64; 4] {
+        let e = (-t).exp();
+        [e, (1.0 - e * e) / 2.0, 1.0 - e, 1.0 - (1.0 + t) * e]
+    }
+
+    #[test]
+    fn rk4_integrates_signals_with_known_integrals() {
+        let mut y = [1.0, 0.0, 0.0, 0.0];
+        let mut w = OdeWork::new(4);
+        rk4_piece(&mut decay, 0.0, 3.0, &mut y, 1e-3, &mut w, |_, _| {});
+        for (a, b) in y.iter().zip(exact(3.0)) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+        assert_eq!(w.steps, 3000);
+    }
+
+    #[test]
+    fn dopri_meets_its_tolerance_and_lands_on_the_end() {
+        let mut y = [1.0, 0.0, 0.0, 0.0];
+        let mut w = OdeWork::new(4);
+        let mut last_t = 0.0;
+        dopri_piece(&mut decay, 0.0, 3.0, &mut y, 1e-10, &mut w, |t, _| last_t = t).unwrap();
+        assert_eq!(last_t, 3.0);
+        for (a, b) in y.iter().zip(exact(3.0)) {
+            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn dopri_reports_a_blow_up_instead_of_hanging() {
+        // ẏ = y², y(0) = 1 blows up at t = 1.
+        let mut f = |_t: f64, y: &[f64], dy: &mut [f64]| dy[0] = y[0] * y[0];
+        let mut y = [1.0];
+        let mut w = OdeWork::new(1);
+        let r = dopri_piece(&mut f, 0.0, 2.0, &mut y, 1e-8, &mut w, |_, _| {});
+        assert!(matches!(r, Err(OdeError::StepUnderflow { t }) if t < 1.0 + 1e-6));
+    }
+}

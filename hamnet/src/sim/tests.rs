@@ -1,0 +1,124 @@
+use super::*;
+use crate::PAPER_SCENARIO;
+
+fn paper(overrides: &[&str]) -> Scenario {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Scenario::from_toml_str(PAPER_SCENARIO, &o).unwrap()
+}
+
+#[test]
+fn the_paper_loop_converges_by_sixty_seconds() {
+    let s = paper(&["experiment.duration=60"]);
+    for integ in [Integrator::Exact, Integrator::Grid] {
+        let r = simulate(&s, SimOptions::with(integ)).unwrap();
+        assert!(r.metrics.final_h1 < 1e-6, "{integ:?}: H1(60) = {}", r.metrics.final_h1);
+    }
+}
+
+#[test]
+fn grid_runs_are_bit_identical_for_the_same_seed() {
+    let s = paper(&[]);
+    let mut o = SimOptions::with(Integrator::Grid);
+    o.trace = true;
+    let a = simulate(&s, o).unwrap();
+    let b = simulate(&s, o).unwrap();
+    assert_eq!(a, b);
+    let c = simulate(&paper(&["network.seed=2"]), o).unwrap();
+    assert_ne!(a.metrics.ise.to_bits(), c.metrics.ise.to_bits());
+}
+
+#[test]
+fn exact_agrees_with_an_independent_tolerance_1e_10_integration() {
+    // RK4 at h/100 vs Dormand–Prince at tolerance 1e-10 (different method, same
+    // breakpoints): the indices agree to about 1e-6 when the event sequences agree.
+    for o in [&["trigger.sigma=0.1"][..], &["network.delay.max=0.3", "network.seed=5"][..]] {
+        let s = paper(o);
+        let a = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap();
+        let b = simulate(&s, SimOptions::with(Integrator::Adaptive)).unwrap();
+        assert_eq!(a.metrics.transmissions, b.metrics.transmissions);
+        for (x, y) in [(a.metrics.ise, b.metrics.ise), (a.metrics.iae, b.metrics.iae), (a.metrics.itae, b.metrics.itae)] {
+            assert!((x - y).abs() < 1e-6, "{x} vs {y}");
+        }
+    }
+}
+
+#[test]
+fn grid_agrees_with_exact_within_a_stated_tolerance_at_one_millisecond() {
+    // The grid semantics differ from the continuous ones by O(dt): arrivals are moved to
+    // the next grid time and each subsystem holds the other's output over a step.
+    // At dt = 1 ms that is a relative difference of well under 1 % in the indices.
+    let s = paper(&["network.delay.max=0.0"]);
+    let a = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap().metrics;
+    let b = simulate(&s, SimOptions::with(Integrator::Grid)).unwrap().metrics;
+    // Late trigger decisions (y1 ~ 1e-6) are decided by rounding-level differences, so
+    // compare the event sequences only while the loop is far from rest.
+    let ra = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap().packets;
+    let rb = simulate(&s, SimOptions::with(Integrator::Grid)).unwrap().packets;
+    let early = |p: &Vec<PacketRecord>| -> Vec<u64> {
+        p.iter().filter(|p| p.t_sample < 8.0).map(|p| p.sample_index).collect()
+    };
+    assert_eq!(early(&ra), early(&rb));
+    for (x, y) in [(a.ise, b.ise), (a.iae, b.iae), (a.itae, b.itae)] {
+        assert!((x - y).abs() / x < 5e-3, "exact {x} vs grid {y}");
+    }
+}
+
+#[test]
+fn zero_sigma_transmits_every_sample() {
+    let s = paper(&["trigger.sigma=0.0", "network.delay.max=0.0"]);
+    let m = simulate(&s, SimOptions::default()).unwrap().metrics;
+    assert_eq!(m.samples, 101);
+    assert_eq!(m.transmissions, 101);
+    assert_eq!(m.delivered, 101);
+}
+
+#[test]
+fn stale_packets_are_dropped_only_with_long_delays() {
+    let short = simulate(&paper(&["network.delay.max=0.15"]), SimOptions::default()).unwrap().metrics;
+    assert_eq!(short.dropped, 0);
+    let long = paper(&["network.delay.max=0.6", "trigger.sigma=0.0"]);
+    let m = simulate(&long, SimOptions::default()).unwrap().metrics;
+    assert!(m.dropped > 0);
+    // Packets still in flight at T are neither delivered nor dropped: at most ⌈τM/h⌉.
+    let in_flight = m.transmissions - m.delivered - m.dropped;
+    assert!(in_flight <= 3, "{in_flight} in flight");
+}
+
+#[test]
+fn grid_arrivals_take_effect_at_the_next_grid_time() {
+    assert_eq!(arrival_tick(200, 0.1, 0.001), 300);
+    assert_eq!(arrival_tick(200, 0.1000001, 0.001), 301);
+    assert_eq!(arrival_tick(200, 0.0, 0.001), 200);
+    let mut o = SimOptions::with(Integrator::Grid);
+    o.trace = true;
+    let r = simulate(&paper(&[]), o).unwrap();
+    for p in r.packets.iter().filter(|p| p.t_arrival <= 20.0) {
+        let applied = p.t_applied.unwrap();
+        assert!(applied >= p.t_arrival - 1e-12 && applied < p.t_arrival + 0.001 + 1e-12);
+    }
+}
+
+#[test]
+fn a_trace_has_the_documented_columns() {
+    let mut o = SimOptions::default();
+    o.trace = true;
+    let r = simulate(&paper(&[]), o).unwrap();
+    let tr = r.trace.unwrap();
+    assert_eq!(tr.columns, ["t", "q", "p", "x2", "u1", "u2", "H1"]);
+    let t = tr.column("t").unwrap();
+    assert_eq!(t[0], 0.0);
+    assert_eq!(*t.last().unwrap(), 20.0);
+    assert!(t.windows(2).all(|w| w[1] > w[0]));
+    assert!(tr.to_csv().starts_with("t,q,p,x2,u1,u2,H1\n"));
+}
+
+#[test]
+fn a_diverging_loop_is_reported_not_returned() {
+    // Positive feedback through a negative damping is rejected by validation, so make the
+    // loop diverge with a huge gain and a huge delay instead.
+    let s = paper(&["controller.k=1e6", "network.delay.kind=constant", "network.delay.max=0.2", "experiment.duration=200"]);
+    match simulate(&s, SimOptions::with(Integrator::Grid)) {
+        Err(SimError::NonFinite { .. }) => {}
+        other => panic!("expected a non-finite error, got {other:?}"),
+    }
+}
