@@ -12,10 +12,21 @@ pub struct LinearPh {
     r: DMatrix<f64>,
     g: DMatrix<f64>,
     m: DMatrix<f64>,
-    /// (J − R)M, precomputed for the hot loop.
-    drift: DMatrix<f64>,
-    /// GᵀM, precomputed for the output.
-    out: DMatrix<f64>,
+    /// (J − R)M row-major, precomputed for the hot loop.
+    drift: Vec<f64>,
+    /// G row-major.
+    g_rows: Vec<f64>,
+    /// GᵀM row-major, precomputed for the output.
+    out: Vec<f64>,
+}
+
+fn row_major(a: &DMatrix<f64>) -> Vec<f64> {
+    a.transpose().as_slice().to_vec()
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// Symmetry tolerance relative to the matrix size.
@@ -81,14 +92,16 @@ impl LinearPh {
         if mmin <= 0.0 {
             return Err(StructureError::MNotPd(mmin));
         }
-        let drift = (&j - &r) * &m;
-        let out = g.transpose() * &m;
+        let drift = row_major(&((&j - &r) * &m));
+        let out = row_major(&(g.transpose() * &m));
+        let g_rows = row_major(&g);
         Ok(Self {
             j,
             r,
             g,
             m,
             drift,
+            g_rows,
             out,
         })
     }
@@ -166,23 +179,22 @@ impl PortHamiltonian for LinearPh {
     fn hessian_bounds(&self) -> HessianBounds {
         HessianBounds::constant(self.m.clone())
     }
+    #[inline]
     fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        let n = self.state_dim();
-        for (i, d) in dx.iter_mut().enumerate().take(n) {
-            let mut acc = 0.0;
-            for k in 0..n {
-                acc += self.drift[(i, k)] * x[k];
-            }
-            for (k, uk) in u.iter().enumerate() {
-                acc += self.g[(i, k)] * uk;
-            }
-            *d = acc;
+        let n = x.len();
+        let m = u.len();
+        for ((d, a), g) in dx
+            .iter_mut()
+            .zip(self.drift.chunks_exact(n))
+            .zip(self.g_rows.chunks_exact(m))
+        {
+            *d = dot(a, x) + dot(g, u);
         }
     }
+    #[inline]
     fn output(&self, x: &[f64], y: &mut [f64]) {
-        let n = self.state_dim();
-        for (k, yk) in y.iter_mut().enumerate() {
-            *yk = (0..n).map(|i| self.out[(k, i)] * x[i]).sum();
+        for (yk, row) in y.iter_mut().zip(self.out.chunks_exact(x.len())) {
+            *yk = dot(row, x);
         }
     }
 }

@@ -5,9 +5,11 @@
 //! for analysis (interconnection, certification, validation), not in the hot loop.
 
 mod linear;
+mod model;
 mod pendulum;
 
 pub use linear::LinearPh;
+pub use model::Model;
 pub use pendulum::Pendulum;
 
 use nalgebra::DMatrix;
@@ -69,6 +71,13 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
     /// an allocation-free version; the default evaluates the matrix form.
     fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         dx.copy_from_slice(&matrix_form_dynamics(self, x, u));
+    }
+
+    /// ẋ into `dx` and H(x) returned, in one call: the simulator needs both at every
+    /// stage, and a system may share work between them (the pendulum's sin/cos).
+    fn dynamics_and_energy(&self, x: &[f64], u: &[f64], dx: &mut [f64]) -> f64 {
+        self.dynamics(x, u, dx);
+        self.hamiltonian(x)
     }
 
     /// y = Gᵀ∇H, written into `y`.

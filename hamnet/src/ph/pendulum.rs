@@ -75,6 +75,12 @@ impl PortHamiltonian for Pendulum {
         dx[0] = x[1];
         dx[1] = -x[0].sin() - self.zeta * x[1] + u[0];
     }
+    fn dynamics_and_energy(&self, x: &[f64], u: &[f64], dx: &mut [f64]) -> f64 {
+        let (sin, cos) = x[0].sin_cos();
+        dx[0] = x[1];
+        dx[1] = -sin - self.zeta * x[1] + u[0];
+        0.5 * x[1] * x[1] + (1.0 - cos)
+    }
     fn output(&self, x: &[f64], y: &mut [f64]) {
         y[0] = x[1];
     }

@@ -10,7 +10,7 @@ pub use overrides::{apply_override, parse_override};
 
 use crate::delay::DelayModel;
 use crate::metrics::MetricSignal;
-use crate::ph::{LinearPh, Pendulum, PortHamiltonian};
+use crate::ph::{LinearPh, Model, Pendulum};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -264,18 +264,18 @@ impl Scenario {
         Ok(scenario)
     }
 
-    pub fn build_plant(&self) -> Result<Box<dyn PortHamiltonian>, ScenarioError> {
+    pub fn build_plant(&self) -> Result<Model, ScenarioError> {
         Ok(match &self.plant {
-            PlantConfig::Pendulum { zeta } => Box::new(
+            PlantConfig::Pendulum { zeta } => Model::Pendulum(
                 Pendulum::new(*zeta).map_err(|e| ScenarioError::new("plant.zeta", e.to_string()))?,
             ),
-            PlantConfig::Linear(c) => Box::new(linear("plant", c)?),
+            PlantConfig::Linear(c) => Model::Linear(linear("plant", c)?),
         })
     }
 
-    pub fn build_controller(&self) -> Result<Box<dyn PortHamiltonian>, ScenarioError> {
+    pub fn build_controller(&self) -> Result<Model, ScenarioError> {
         Ok(match &self.controller {
-            ControllerConfig::SpringDamper { k, zeta_c } => Box::new(
+            ControllerConfig::SpringDamper { k, zeta_c } => Model::Linear(
                 LinearPh::spring_damper(*k, *zeta_c).map_err(|e| {
                     let key = if e.to_string().starts_with("k ") {
                         "controller.k"
@@ -285,7 +285,7 @@ impl Scenario {
                     ScenarioError::new(key, e.to_string())
                 })?,
             ),
-            ControllerConfig::Linear(c) => Box::new(linear("controller", c)?),
+            ControllerConfig::Linear(c) => Model::Linear(linear("controller", c)?),
         })
     }
 

@@ -1,7 +1,7 @@
 //! Scenario validation: every check names the dotted key it is about.
 
 use super::{matrix, DelayKind, MetricSignal, Scenario, ScenarioError};
-use crate::ph::{asymmetry, min_eigenvalue};
+use crate::ph::{asymmetry, min_eigenvalue, PortHamiltonian};
 
 fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() {

@@ -4,7 +4,7 @@
 
 use super::ode::{rk4_step, OdeWork};
 use crate::metrics::{quadrature_rates, MetricSignal, QUADRATURE_STATES};
-use crate::ph::PortHamiltonian;
+use crate::ph::{Model, PortHamiltonian};
 use crate::scenario::{Scenario, ScenarioError};
 
 /// Value of the metric signal from the plant state and the controller energy H2.
@@ -23,11 +23,22 @@ pub fn metric_value(
     }
 }
 
+/// The metric signal when H1 is already known.
+#[inline]
+fn metric_from_parts(metric: MetricSignal, x1: &[f64], h1: f64, h2: f64) -> f64 {
+    match metric {
+        MetricSignal::H1 => h1,
+        MetricSignal::Q => x1[0],
+        MetricSignal::P => x1[1],
+        MetricSignal::H => h1 + h2,
+    }
+}
+
 /// Plant side of one grid step: Σ1 and the metric quadratures advance by one RK4 step of
 /// dt with u1 and H2 held constant (the plant only knows y2 and H2 at the step start).
 #[derive(Debug)]
 pub struct PlantStepper {
-    plant: Box<dyn PortHamiltonian>,
+    plant: Model,
     metric: MetricSignal,
     /// [x1, ISE, IAE, ITAE]
     state: Vec<f64>,
@@ -35,7 +46,7 @@ pub struct PlantStepper {
 }
 
 impl PlantStepper {
-    pub fn new(plant: Box<dyn PortHamiltonian>, metric: MetricSignal, x1: &[f64]) -> Self {
+    pub fn new(plant: Model, metric: MetricSignal, x1: &[f64]) -> Self {
         let n1 = plant.state_dim();
         let mut state = vec![0.0; n1 + QUADRATURE_STATES];
         state[..n1].copy_from_slice(x1);
@@ -48,12 +59,12 @@ impl PlantStepper {
     }
 
     pub fn step(&mut self, t: f64, u1: &[f64], h2: f64, dt: f64) {
-        let plant = &*self.plant;
+        let plant = &self.plant;
         let metric = self.metric;
         let n1 = plant.state_dim();
         let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
-            plant.dynamics(&y[..n1], u1, &mut dy[..n1]);
-            let s = metric_value(metric, plant, &y[..n1], h2);
+            let h1 = plant.dynamics_and_energy(&y[..n1], u1, &mut dy[..n1]);
+            let s = metric_from_parts(metric, &y[..n1], h1, h2);
             quadrature_rates(t, s, &mut dy[n1..]);
         };
         rk4_step(&mut f, t, &mut self.state, dt, &mut self.work);
@@ -73,21 +84,21 @@ impl PlantStepper {
         self.plant.output(self.x1(), y1);
     }
 
-    pub fn system(&self) -> &dyn PortHamiltonian {
-        &*self.plant
+    pub fn system(&self) -> &Model {
+        &self.plant
     }
 }
 
 /// Controller side of one grid step: Σ2 advances by one RK4 step with u2 = ŷ1 held.
 #[derive(Debug)]
 pub struct ControllerStepper {
-    controller: Box<dyn PortHamiltonian>,
+    controller: Model,
     state: Vec<f64>,
     work: OdeWork,
 }
 
 impl ControllerStepper {
-    pub fn new(controller: Box<dyn PortHamiltonian>, x2: &[f64]) -> Self {
+    pub fn new(controller: Model, x2: &[f64]) -> Self {
         let n2 = controller.state_dim();
         Self {
             controller,
@@ -97,7 +108,7 @@ impl ControllerStepper {
     }
 
     pub fn step(&mut self, t: f64, u2: &[f64], dt: f64) {
-        let c = &*self.controller;
+        let c = &self.controller;
         let mut f = |_t: f64, y: &[f64], dy: &mut [f64]| c.dynamics(y, u2, dy);
         rk4_step(&mut f, t, &mut self.state, dt, &mut self.work);
     }
@@ -118,8 +129,8 @@ impl ControllerStepper {
 /// Both systems as one ODE for the exact integrator: y = [x1, x2, ISE, IAE, ITAE].
 #[derive(Debug)]
 pub struct ClosedLoop {
-    pub plant: Box<dyn PortHamiltonian>,
-    pub controller: Box<dyn PortHamiltonian>,
+    pub plant: Model,
+    pub controller: Model,
     pub metric: MetricSignal,
     pub n1: usize,
     pub n2: usize,
@@ -159,14 +170,14 @@ impl ClosedLoop {
         for (u, v) in self.u1.iter_mut().zip(&self.y2) {
             *u = -v;
         }
-        self.plant.dynamics(x1, &self.u1, &mut dy[..n1]);
+        let h1 = self.plant.dynamics_and_energy(x1, &self.u1, &mut dy[..n1]);
         self.controller.dynamics(x2, y_hat, &mut dy[n1..n1 + n2]);
         let h2 = if self.metric == MetricSignal::H {
             self.controller.hamiltonian(x2)
         } else {
             0.0
         };
-        let s = metric_value(self.metric, &*self.plant, x1, h2);
+        let s = metric_from_parts(self.metric, x1, h1, h2);
         quadrature_rates(t, s, &mut dy[n1 + n2..]);
     }
 }

@@ -1,11 +1,12 @@
 //! The deterministic in-process reference simulator.
 //!
 //! Two semantics of the same loop:
-//! - `exact` / `adaptive`: the paper's continuous time. The coupled ODE is integrated
+//! - `exact` / `rk4`: the paper's continuous time. The coupled ODE is integrated
 //!   piecewise between breakpoints (every sampling instant ℓh and every arrival t_k + τ_k)
-//!   so the held input is constant on each piece; `exact` uses RK4 with step ≤ h/100
-//!   (what ERRATA shows reproduces the tolerance-1e-10 event sequences), `adaptive` uses
-//!   Dormand–Prince 5(4) with a tolerance (1e-10 by default): an independent check.
+//!   so the held input is constant on each piece; `exact` uses the embedded
+//!   Dormand–Prince 5(4) pair at tolerance 1e-10 (fast: a few steps per piece), `rk4`
+//!   uses classical RK4 with step ≤ h/100 (what ERRATA shows reproduces the
+//!   tolerance-1e-10 event sequences): two independent methods that must agree.
 //! - `grid`: the co-simulation semantics of the distributed emulator. Plant and controller
 //!   each take fixed RK4 steps of dt holding the other's output from the step start;
 //!   samples at multiples of h; an arrival takes effect at the first grid time ≥ it.
@@ -18,6 +19,7 @@ pub use closed_loop::{metric_value, ClosedLoop, ControllerStepper, PlantStepper}
 pub use trace::{column_names, PacketRecord, Trace};
 
 use crate::delay::DelayGenerator;
+use crate::ph::PortHamiltonian;
 use crate::link::{NetworkLink, Packet};
 use crate::metrics::Metrics;
 use crate::scenario::{PlantConfig, Scenario, ScenarioError};
@@ -28,11 +30,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {
-    /// Piecewise RK4, step ≤ h/100, breakpoints at samples and arrivals.
+    /// Piecewise Dormand–Prince 5(4), tolerance 1e-10, breakpoints at samples and arrivals.
     #[default]
     Exact,
-    /// Piecewise Dormand–Prince 5(4) with a tolerance.
-    Adaptive,
+    /// Piecewise RK4 with step ≤ h/100 on the same breakpoints.
+    Rk4,
     /// Fixed-step co-simulation on the dt grid (the distributed emulator's semantics).
     Grid,
 }
@@ -41,7 +43,7 @@ impl Integrator {
     pub fn name(self) -> &'static str {
         match self {
             Integrator::Exact => "exact",
-            Integrator::Adaptive => "adaptive",
+            Integrator::Rk4 => "rk4",
             Integrator::Grid => "grid",
         }
     }
@@ -52,9 +54,9 @@ impl std::str::FromStr for Integrator {
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "exact" => Ok(Self::Exact),
-            "adaptive" => Ok(Self::Adaptive),
+            "rk4" => Ok(Self::Rk4),
             "grid" => Ok(Self::Grid),
-            _ => Err(format!("unknown integrator `{s}` (exact, adaptive or grid)")),
+            _ => Err(format!("unknown integrator `{s}` (exact, rk4 or grid)")),
         }
     }
 }
@@ -64,9 +66,9 @@ pub struct SimOptions {
     pub integrator: Integrator,
     /// Record the time series.
     pub trace: bool,
-    /// RK4 steps per sampling period for `exact` (≥ 100).
+    /// RK4 steps per sampling period for `rk4` (the step is ≤ h / this).
     pub rk4_steps_per_period: u32,
-    /// Tolerance of `adaptive`.
+    /// Tolerance of `exact` (mixed absolute/relative, per step).
     pub tolerance: f64,
 }
 
@@ -261,7 +263,7 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
                 }
             };
             match opts.integrator {
-                Integrator::Adaptive => {
+                Integrator::Exact => {
                     dopri_piece(&mut f, t, t_next, &mut y, opts.tolerance, &mut work, &mut observe)?
                 }
                 _ => rk4_piece(&mut f, t, t_next, &mut y, max_step, &mut work, &mut observe),

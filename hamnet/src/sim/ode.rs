@@ -85,7 +85,7 @@ pub enum OdeError {
     StepUnderflow { t: f64 },
 }
 
-// Dormand–Prince 5(4) tableau.
+// Dormand–Prince 5(4) tableau (row 6 of A equals B5 and is not used separately).
 const C: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
 const A: [[f64; 6]; 7] = [
     [0.0; 6],
@@ -96,7 +96,7 @@ const A: [[f64; 6]; 7] = [
     [9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0, 0.0],
     [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0],
 ];
-/// 5th-order weights (= last row of A: FSAL).
+/// 5th-order weights (= last row of A: FSAL; B5[1] = B5[6] = 0).
 const B5: [f64; 7] = [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0, 0.0];
 /// 4th-order weights.
 const B4: [f64; 7] = [
@@ -110,7 +110,9 @@ const B4: [f64; 7] = [
 ];
 
 /// Integrates over [t0, t1] with the adaptive Dormand–Prince 5(4) pair, mixed
-/// absolute/relative tolerance `tol`, landing exactly on t1.
+/// absolute/relative tolerance `tol`, landing exactly on t1. The last stage of an
+/// accepted step is the first stage of the next (FSAL): the right-hand side is constant
+/// within a piece, so that holds until the piece ends.
 pub fn dopri_piece<F, O>(
     f: &mut F,
     t0: f64,
@@ -127,48 +129,75 @@ where
     let n = y.len();
     let mut t = t0;
     let mut dt = if w.next_step > 0.0 { w.next_step } else { (t1 - t0) * 0.1 };
+    let [k1, k2, k3, k4, k5, k6, k7] = &mut w.k;
+    let tmp = &mut w.tmp;
+    let y_new = &mut w.y_new;
+    f(t, y, k1);
     while t < t1 {
         let last = t + dt >= t1 - 1e-14 * t1.abs().max(1.0);
-        let step = if last { t1 - t } else { dt };
-        f(t, y, &mut w.k[0]);
-        for s in 1..7 {
-            for i in 0..n {
-                let mut acc = y[i];
-                for (j, a) in A[s].iter().enumerate().take(s) {
-                    acc += step * a * w.k[j][i];
-                }
-                w.tmp[i] = acc;
-            }
-            let (head, tail) = w.k.split_at_mut(s);
-            let _ = head;
-            f(t + C[s] * step, &w.tmp, &mut tail[0]);
+        let h = if last { t1 - t } else { dt };
+        for i in 0..n {
+            tmp[i] = y[i] + h * A[1][0] * k1[i];
         }
+        f(t + C[1] * h, tmp, k2);
+        for i in 0..n {
+            tmp[i] = y[i] + h * (A[2][0] * k1[i] + A[2][1] * k2[i]);
+        }
+        f(t + C[2] * h, tmp, k3);
+        for i in 0..n {
+            tmp[i] = y[i] + h * (A[3][0] * k1[i] + A[3][1] * k2[i] + A[3][2] * k3[i]);
+        }
+        f(t + C[3] * h, tmp, k4);
+        for i in 0..n {
+            tmp[i] = y[i]
+                + h * (A[4][0] * k1[i] + A[4][1] * k2[i] + A[4][2] * k3[i] + A[4][3] * k4[i]);
+        }
+        f(t + C[4] * h, tmp, k5);
+        for i in 0..n {
+            tmp[i] = y[i]
+                + h * (A[5][0] * k1[i]
+                    + A[5][1] * k2[i]
+                    + A[5][2] * k3[i]
+                    + A[5][3] * k4[i]
+                    + A[5][4] * k5[i]);
+        }
+        f(t + C[5] * h, tmp, k6);
+        for i in 0..n {
+            y_new[i] = y[i]
+                + h * (B5[0] * k1[i]
+                    + B5[2] * k3[i]
+                    + B5[3] * k4[i]
+                    + B5[4] * k5[i]
+                    + B5[5] * k6[i]);
+        }
+        f(t + h, y_new, k7);
         let mut err = 0.0;
         for i in 0..n {
-            let mut y5 = y[i];
-            let mut e = 0.0;
-            for s in 0..7 {
-                y5 += step * B5[s] * w.k[s][i];
-                e += step * (B5[s] - B4[s]) * w.k[s][i];
-            }
-            w.y_new[i] = y5;
-            let scale = tol * (1.0 + y[i].abs().max(y5.abs()));
+            let e = h
+                * ((B5[0] - B4[0]) * k1[i]
+                    + (B5[2] - B4[2]) * k3[i]
+                    + (B5[3] - B4[3]) * k4[i]
+                    + (B5[4] - B4[4]) * k5[i]
+                    + (B5[5] - B4[5]) * k6[i]
+                    - B4[6] * k7[i]);
+            let scale = tol * (1.0 + y[i].abs().max(y_new[i].abs()));
             err += (e / scale) * (e / scale);
         }
         let err = (err / n as f64).sqrt();
         if err <= 1.0 && err.is_finite() {
-            t = if last { t1 } else { t + step };
-            y.copy_from_slice(&w.y_new);
+            t = if last { t1 } else { t + h };
+            y.copy_from_slice(y_new);
+            std::mem::swap(k1, k7);
             w.steps += 1;
             observe(t, y);
             let grow = if err == 0.0 { 5.0 } else { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) };
-            if !last || step >= dt {
-                dt = step * grow;
+            if !last || h >= dt {
+                dt = h * grow;
             }
         } else {
             w.rejected += 1;
             let shrink = if err.is_finite() { (0.9 * err.powf(-0.2)).clamp(0.1, 0.5) } else { 0.1 };
-            dt = step * shrink;
+            dt = h * shrink;
             if dt < 1e-14 * t1.abs().max(1.0) {
                 return Err(OdeError::StepUnderflow { t });
             }

@@ -29,12 +29,12 @@ fn grid_runs_are_bit_identical_for_the_same_seed() {
 
 #[test]
 fn exact_agrees_with_an_independent_tolerance_1e_10_integration() {
-    // RK4 at h/100 vs Dormand–Prince at tolerance 1e-10 (different method, same
+    // Dormand–Prince at tolerance 1e-10 vs RK4 at h/100 (different method, same
     // breakpoints): the indices agree to about 1e-6 when the event sequences agree.
     for o in [&["trigger.sigma=0.1"][..], &["network.delay.max=0.3", "network.seed=5"][..]] {
         let s = paper(o);
         let a = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap();
-        let b = simulate(&s, SimOptions::with(Integrator::Adaptive)).unwrap();
+        let b = simulate(&s, SimOptions::with(Integrator::Rk4)).unwrap();
         assert_eq!(a.metrics.transmissions, b.metrics.transmissions);
         for (x, y) in [(a.metrics.ise, b.metrics.ise), (a.metrics.iae, b.metrics.iae), (a.metrics.itae, b.metrics.itae)] {
             assert!((x - y).abs() < 1e-6, "{x} vs {y}");

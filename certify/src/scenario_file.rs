@@ -1,0 +1,17 @@
+//! Reading a scenario from disk: the one place where scenario files and the delay
+//! trace files they name are read (the core library does no IO).
+
+use hamnet::{Scenario, ScenarioError};
+use std::path::Path;
+
+/// Reads and validates the scenario at `path` with `key=value` overrides. A trace
+/// delay's `file` is resolved relative to the scenario's directory.
+pub fn load_scenario(path: &Path, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        ScenarioError::new("<file>", format!("cannot read scenario `{}`: {e}", path.display()))
+    })?;
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    Scenario::from_toml_str_with_files(&text, overrides, &|file| {
+        std::fs::read_to_string(dir.join(file)).map_err(|e| e.to_string())
+    })
+}

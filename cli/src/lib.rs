@@ -1,0 +1,76 @@
+//! The `hamnet` command. `main.rs` only forwards its arguments here so that tests can
+//! drive every subcommand in-process.
+
+mod sim_cmd;
+mod table_view;
+
+pub use sim_cmd::{run_sim, SimArgs};
+
+use clap::{Parser, Subcommand};
+use std::ffi::OsString;
+use std::process::ExitCode;
+
+#[derive(Debug, Parser)]
+#[command(name = "hamnet", version, about = "Networked event-triggered control of port-Hamiltonian systems")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the in-process reference simulator, or reproduce the paper's Tables II/III.
+    Sim(SimArgs),
+}
+
+/// Why a command failed; the variant decides the exit status.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// Bad scenario, flag or file: exit 2.
+    #[error("{0}")]
+    BadInput(String),
+    /// The run itself failed: exit 1.
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl CliError {
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CliError::BadInput(_) => 2,
+            CliError::Failed(_) => 1,
+        }
+    }
+}
+
+impl From<hamnet::ScenarioError> for CliError {
+    fn from(e: hamnet::ScenarioError) -> Self {
+        CliError::BadInput(format!("scenario error: {e}"))
+    }
+}
+
+/// Parses `args` and runs the command; prints errors as one line on stderr.
+pub fn main_with<I, T>(args: I) -> ExitCode
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let result = match cli.command {
+        Command::Sim(a) => run_sim(&a, &mut std::io::stdout()),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hamnet: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}

@@ -1,0 +1,6 @@
+//! `hamnet`: see `hamnet --help` and README.md. Exit status: 0 success, 1 the run
+//! failed (e.g. the loop diverged), 2 bad input (scenario, flags).
+
+fn main() -> std::process::ExitCode {
+    hamnet_cli::main_with(std::env::args_os())
+}

@@ -1,0 +1,70 @@
+//! The pH systems a scenario can name, as one enum: the simulator's inner loop calls
+//! through a `match` that the compiler inlines, instead of a virtual call per stage.
+
+use super::{ConstantStructure, HessianBounds, LinearPh, Pendulum, PortHamiltonian};
+use nalgebra::DMatrix;
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Model {
+    Pendulum(Pendulum),
+    Linear(LinearPh),
+}
+
+macro_rules! each {
+    ($self:ident, $s:ident => $e:expr) => {
+        match $self {
+            Model::Pendulum($s) => $e,
+            Model::Linear($s) => $e,
+        }
+    };
+}
+
+impl PortHamiltonian for Model {
+    fn state_dim(&self) -> usize {
+        each!(self, s => s.state_dim())
+    }
+    fn port_dim(&self) -> usize {
+        each!(self, s => s.port_dim())
+    }
+    fn name(&self) -> &'static str {
+        each!(self, s => s.name())
+    }
+    #[inline]
+    fn hamiltonian(&self, x: &[f64]) -> f64 {
+        each!(self, s => s.hamiltonian(x))
+    }
+    #[inline]
+    fn gradient(&self, x: &[f64], out: &mut [f64]) {
+        each!(self, s => s.gradient(x, out))
+    }
+    fn hessian(&self, x: &[f64]) -> DMatrix<f64> {
+        each!(self, s => s.hessian(x))
+    }
+    fn structure(&self, x: &[f64]) -> DMatrix<f64> {
+        each!(self, s => s.structure(x))
+    }
+    fn dissipation(&self, x: &[f64]) -> DMatrix<f64> {
+        each!(self, s => s.dissipation(x))
+    }
+    fn input_matrix(&self, x: &[f64]) -> DMatrix<f64> {
+        each!(self, s => s.input_matrix(x))
+    }
+    fn constant_structure(&self) -> Option<ConstantStructure> {
+        each!(self, s => s.constant_structure())
+    }
+    fn hessian_bounds(&self) -> HessianBounds {
+        each!(self, s => s.hessian_bounds())
+    }
+    #[inline]
+    fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
+        each!(self, s => s.dynamics(x, u, dx))
+    }
+    #[inline]
+    fn dynamics_and_energy(&self, x: &[f64], u: &[f64], dx: &mut [f64]) -> f64 {
+        each!(self, s => s.dynamics_and_energy(x, u, dx))
+    }
+    #[inline]
+    fn output(&self, x: &[f64], y: &mut [f64]) {
+        each!(self, s => s.output(x, y))
+    }
+}
