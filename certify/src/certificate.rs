@@ -1,0 +1,156 @@
+//! What `certify check` prints and writes: the report, and the certificate file a launch
+//! compares with the scenario it is about to run (by hash and parameters).
+
+use crate::check::{check, CertifyError, CheckResult, Form, Problem, Verdict};
+use crate::lmi::{Decision, Params};
+use crate::verify::verify;
+use hamnet::interconnection::Interconnection;
+use hamnet::{Condition, Scenario};
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// The JSON report of one check (also the content of a certificate file).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub verdict: Verdict,
+    pub condition: Condition,
+    /// What a certificate proves for this loop and condition.
+    pub proves: String,
+    pub form: Form,
+    pub sigma: f64,
+    pub h: f64,
+    pub tau_min: f64,
+    pub tau_max: f64,
+    pub delta_max: f64,
+    /// Worst re-verified eigenvalue margin (present when the solver returned a point).
+    pub margin: Option<f64>,
+    pub solver_status: String,
+    pub solve_time_s: f64,
+    pub iterations: u32,
+    pub reason: String,
+    pub vertices: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lambda: Option<f64>,
+    #[serde(rename = "P", skip_serializing_if = "Option::is_none")]
+    pub p: Option<Vec<Vec<f64>>>,
+    #[serde(rename = "Q", skip_serializing_if = "Option::is_none")]
+    pub q: Option<Vec<Vec<f64>>>,
+    #[serde(rename = "Omega", skip_serializing_if = "Option::is_none")]
+    pub omega: Option<Vec<Vec<f64>>>,
+    pub scenario_hash: String,
+    pub hamnet_version: String,
+}
+
+fn rows(a: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..a.nrows())
+        .map(|i| (0..a.ncols()).map(|j| a[(i, j)]).collect())
+        .collect()
+}
+
+fn matrix(r: &[Vec<f64>]) -> Option<DMatrix<f64>> {
+    let n = r.len();
+    let m = r.first()?.len();
+    if r.iter().any(|row| row.len() != m) {
+        return None;
+    }
+    Some(DMatrix::from_fn(n, m, |i, j| r[i][j]))
+}
+
+/// The problem and parameters a scenario poses.
+pub fn problem_of(s: &Scenario, condition: Condition) -> Result<(Problem, Params), CertifyError> {
+    let plant = s.build_plant()?;
+    let controller = s.build_controller()?;
+    let ic = Interconnection::new(&plant, &controller)?;
+    let pb = Problem::new(ic, condition)?;
+    Ok((
+        pb,
+        Params {
+            sigma: s.trigger.sigma,
+            delta_max: s.delta_max(),
+        },
+    ))
+}
+
+/// Checks a scenario and builds the report.
+pub fn check_scenario(s: &Scenario, condition: Condition, form: Form) -> Result<Report, CertifyError> {
+    let (pb, par) = problem_of(s, condition)?;
+    let r = check(&pb, par, form)?;
+    Ok(report(s, &pb, &r))
+}
+
+pub fn report(s: &Scenario, pb: &Problem, r: &CheckResult) -> Report {
+    let (tau_min, tau_max) = s.delay_bounds();
+    let certified = r.verdict == Verdict::Certified;
+    let dec = r.decision.as_ref().filter(|_| certified);
+    Report {
+        verdict: r.verdict,
+        condition: pb.condition,
+        proves: pb.proves().into(),
+        form: r.form,
+        sigma: r.params.sigma,
+        h: s.trigger.h,
+        tau_min,
+        tau_max,
+        delta_max: r.params.delta_max,
+        margin: r.margin(),
+        solver_status: r.solver_status.clone(),
+        solve_time_s: r.solve_time_s,
+        iterations: r.iterations,
+        reason: r.reason.clone(),
+        vertices: pb.vertices.len(),
+        lambda: r.lambda,
+        p: dec.map(|d| rows(&d.p)),
+        q: dec.map(|d| rows(&d.q)),
+        omega: dec.map(|d| rows(&d.omega)),
+        scenario_hash: s.hash(),
+        hamnet_version: env!("CARGO_PKG_VERSION").into(),
+    }
+}
+
+/// Why a certificate does not cover a scenario.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CertificateMismatch {
+    #[error("the certificate's verdict is {0}, not certified")]
+    NotCertified(&'static str),
+    #[error("the certificate is for scenario {cert}, not {scenario} (the scenario changed)")]
+    Scenario { cert: String, scenario: String },
+    #[error("the certificate has no P, Q, Ω")]
+    Missing,
+    #[error("the certificate's P, Q, Ω do not pass re-verification for this scenario (margin {0:e})")]
+    Rejected(f64),
+    #[error("{0}")]
+    Certify(#[from] CertifyError),
+}
+
+/// Re-checks a stored certificate against the scenario about to run: same hash, and its
+/// P, Q, Ω re-verified from scratch (a tampered file is rejected).
+pub fn confirm(cert: &Report, s: &Scenario) -> Result<f64, CertificateMismatch> {
+    if cert.verdict != Verdict::Certified {
+        return Err(CertificateMismatch::NotCertified(cert.verdict.name()));
+    }
+    if cert.scenario_hash != s.hash() {
+        return Err(CertificateMismatch::Scenario {
+            cert: cert.scenario_hash.clone(),
+            scenario: s.hash(),
+        });
+    }
+    let (pb, par) = problem_of(s, cert.condition)?;
+    let d = match (&cert.p, &cert.q, &cert.omega) {
+        (Some(p), Some(q), Some(o)) => Decision {
+            p: matrix(p).ok_or(CertificateMismatch::Missing)?,
+            q: matrix(q).ok_or(CertificateMismatch::Missing)?,
+            omega: matrix(o).ok_or(CertificateMismatch::Missing)?,
+        },
+        _ => return Err(CertificateMismatch::Missing),
+    };
+    let n = pb.ic.n();
+    if d.p.shape() != (n, n) || d.q.shape() != (n, n) || d.omega.shape() != (pb.ic.m, pb.ic.m) {
+        return Err(CertificateMismatch::Missing);
+    }
+    let v = verify(&pb.ic, &pb.vertices, par, &d);
+    if v.confirmed {
+        Ok(v.margin)
+    } else {
+        Err(CertificateMismatch::Rejected(v.margin))
+    }
+}

@@ -1,0 +1,262 @@
+//! One certification question: is (σ, δ_M) certified for this loop under this condition?
+//! The answer is a verdict richer than a bool, with the evidence behind it.
+
+use crate::lmi::{Decision, Params};
+use crate::solve::{solve, Constrained, SolveOutcome};
+use crate::verify::{verify, Verification};
+use clarabel::solver::SolverStatus;
+use hamnet::interconnection::{Interconnection, InterconnectionError};
+use hamnet::ph::min_eigenvalue;
+use hamnet::Condition;
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// The outcome of a certification.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Verdict {
+    /// The solver found P, Q, Ω and the independent re-check confirmed them.
+    Certified,
+    /// The solver proved the LMI (with margin ε) infeasible, or a search found no
+    /// certified point.
+    Infeasible,
+    /// Neither: an inaccurate or failed solve, or a certificate the re-check rejected.
+    Undecided,
+}
+
+impl Verdict {
+    pub fn name(self) -> &'static str {
+        match self {
+            Verdict::Certified => "certified",
+            Verdict::Infeasible => "infeasible",
+            Verdict::Undecided => "undecided",
+        }
+    }
+}
+
+/// Which matrix inequality is imposed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Form {
+    /// Ξ ≺ 0 at every vertex (ν eliminated exactly): rigorous and least conservative.
+    #[default]
+    Xi,
+    /// The paper's Schur form with the −2λI + λ²δ²Q bound and a line search over λ.
+    Schur,
+}
+
+impl Form {
+    pub fn name(self) -> &'static str {
+        match self {
+            Form::Xi => "xi",
+            Form::Schur => "schur",
+        }
+    }
+}
+
+impl std::str::FromStr for Form {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "xi" => Ok(Form::Xi),
+            "schur" => Ok(Form::Schur),
+            _ => Err(format!("unknown form `{s}` (xi or schur)")),
+        }
+    }
+}
+
+/// λ values the Schur form is tried with (log-spaced, 1e-3 … 1e2).
+pub fn schur_lambdas() -> Vec<f64> {
+    (0..=20).map(|k| 10f64.powf(-3.0 + 5.0 * k as f64 / 20.0)).collect()
+}
+
+/// Why a loop cannot be put to the theorem at all (bad input, exit 2).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CertifyError {
+    #[error("scenario error: {0}")]
+    Scenario(#[from] hamnet::ScenarioError),
+    #[error("the theorem does not apply: {0}")]
+    Interconnection(#[from] InterconnectionError),
+    #[error("Assumption 2 fails: the Hessian of the total energy at ξ = 0 is not positive definite (smallest eigenvalue {0})")]
+    NotPositiveDefinite(f64),
+    #[error("{name} must be {requirement}, got {value}")]
+    Parameter {
+        name: &'static str,
+        requirement: &'static str,
+        value: f64,
+    },
+}
+
+/// The loop and the condition being certified.
+#[derive(Debug, Clone)]
+pub struct Problem {
+    pub ic: Interconnection,
+    pub condition: Condition,
+    pub vertices: Vec<DMatrix<f64>>,
+    /// The Hessian is constant, so the local condition is already global.
+    pub constant_hessian: bool,
+}
+
+impl Problem {
+    pub fn new(ic: Interconnection, condition: Condition) -> Result<Self, CertifyError> {
+        let lmin = min_eigenvalue(&ic.hessian_at_equilibrium);
+        if lmin <= 0.0 {
+            return Err(CertifyError::NotPositiveDefinite(lmin));
+        }
+        let constant_hessian = ic.hessian_vertices.len() == 1
+            && ic.hessian_vertices[0] == ic.hessian_at_equilibrium;
+        let vertices = match condition {
+            Condition::Local => vec![ic.hessian_at_equilibrium.clone()],
+            Condition::Global => ic.hessian_vertices.clone(),
+        };
+        Ok(Self {
+            ic,
+            condition,
+            vertices,
+            constant_hessian,
+        })
+    }
+
+    /// What a certificate of this problem proves.
+    pub fn proves(&self) -> &'static str {
+        if self.constant_hessian || self.condition == Condition::Global {
+            "global asymptotic stability"
+        } else {
+            "local asymptotic stability (Hessian at the equilibrium only)"
+        }
+    }
+}
+
+/// The result of one check, with its evidence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckResult {
+    pub verdict: Verdict,
+    pub params: Params,
+    pub form: Form,
+    pub solver_status: String,
+    pub solve_time_s: f64,
+    pub iterations: u32,
+    /// Present when the solver returned a point.
+    pub decision: Option<Decision>,
+    pub verification: Option<Verification>,
+    /// The Schur form's λ that certified.
+    pub lambda: Option<f64>,
+    pub reason: String,
+}
+
+impl CheckResult {
+    pub fn margin(&self) -> Option<f64> {
+        self.verification.as_ref().map(|v| v.margin)
+    }
+}
+
+fn validate(par: Params) -> Result<(), CertifyError> {
+    if !par.sigma.is_finite() || par.sigma < 0.0 {
+        return Err(CertifyError::Parameter {
+            name: "sigma",
+            requirement: "finite and ≥ 0",
+            value: par.sigma,
+        });
+    }
+    if !par.delta_max.is_finite() || par.delta_max <= 0.0 {
+        return Err(CertifyError::Parameter {
+            name: "delta_max = h + tau_max",
+            requirement: "finite and > 0",
+            value: par.delta_max,
+        });
+    }
+    Ok(())
+}
+
+fn judge(pb: &Problem, par: Params, form: Form, out: SolveOutcome, lambda: Option<f64>) -> CheckResult {
+    let status = format!("{:?}", out.status);
+    let verification = out
+        .decision
+        .as_ref()
+        .map(|d| verify(&pb.ic, &pb.vertices, par, d));
+    let (verdict, reason) = match out.status {
+        SolverStatus::Solved => match &verification {
+            Some(v) if v.confirmed => (
+                Verdict::Certified,
+                format!("re-verified: worst eigenvalue margin {:.3e}", v.margin),
+            ),
+            Some(v) => (
+                Verdict::Undecided,
+                format!(
+                    "the solver reported a solution but the independent re-check gives margin {:.3e} (not positive)",
+                    v.margin
+                ),
+            ),
+            None => (Verdict::Undecided, "the solver returned no point".into()),
+        },
+        SolverStatus::PrimalInfeasible => (
+            Verdict::Infeasible,
+            format!(
+                "Clarabel returned a primal infeasibility certificate: no P, Q, Ω with margin ε = {:e}",
+                crate::solve::MARGIN_EPS
+            ),
+        ),
+        other => (
+            Verdict::Undecided,
+            format!("the solver is unsure ({other:?}); neither certified nor infeasible"),
+        ),
+    };
+    CheckResult {
+        verdict,
+        params: par,
+        form,
+        solver_status: status,
+        solve_time_s: out.solve_time_s,
+        iterations: out.iterations,
+        decision: out.decision,
+        verification,
+        lambda,
+        reason,
+    }
+}
+
+/// Checks (σ, δ_M) for the problem in the given form.
+pub fn check(pb: &Problem, par: Params, form: Form) -> Result<CheckResult, CertifyError> {
+    validate(par)?;
+    match form {
+        Form::Xi => Ok(judge(pb, par, form, solve(&pb.ic, &pb.vertices, par, Constrained::Xi), None)),
+        Form::Schur => {
+            let mut total_time = 0.0;
+            let mut iterations = 0;
+            let mut all_infeasible = true;
+            let mut last = None;
+            for lambda in schur_lambdas() {
+                let out = solve(&pb.ic, &pb.vertices, par, Constrained::Schur { lambda });
+                total_time += out.solve_time_s;
+                iterations += out.iterations;
+                all_infeasible &= out.status == SolverStatus::PrimalInfeasible;
+                let r = judge(pb, par, form, out, Some(lambda));
+                if r.verdict == Verdict::Certified {
+                    return Ok(CheckResult {
+                        solve_time_s: total_time,
+                        iterations,
+                        ..r
+                    });
+                }
+                last = Some(r);
+            }
+            let mut r = last.expect("at least one λ");
+            r.solve_time_s = total_time;
+            r.iterations = iterations;
+            r.lambda = None;
+            r.decision = None;
+            r.verification = None;
+            if all_infeasible {
+                r.verdict = Verdict::Infeasible;
+                r.reason = format!(
+                    "infeasible for every one of the {} λ values in [1e-3, 1e2]",
+                    schur_lambdas().len()
+                );
+            } else {
+                r.verdict = Verdict::Undecided;
+                r.reason = "no λ certified and not every λ was proven infeasible".into();
+            }
+            Ok(r)
+        }
+    }
+}

@@ -1,0 +1,267 @@
+//! The `certify` command line. Exit status: 0 certified, 1 not certified (infeasible or
+//! undecided), 2 bad input (scenario, flags, a loop the theorem does not cover).
+
+use crate::certificate::{check_scenario, problem_of, Report};
+use crate::check::{CertifyError, Form, Verdict};
+use crate::scenario_file::load_scenario;
+use crate::search::{max_delay, max_sigma};
+use crate::table1::table1;
+use clap::{Args, Parser, Subcommand};
+use hamnet::{Condition, Scenario};
+use std::ffi::OsString;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Debug, Parser)]
+#[command(name = "certify", version, about = "LMI certification of (σ, h, τM) for hamnet loops")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ConditionArg {
+    Local,
+    Global,
+}
+
+impl From<ConditionArg> for Condition {
+    fn from(c: ConditionArg) -> Self {
+        match c {
+            ConditionArg::Local => Condition::Local,
+            ConditionArg::Global => Condition::Global,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct ScenarioArgs {
+    /// Scenario file (TOML).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Override a scenario key: --set trigger.sigma=0.5 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// local (Hessian at the equilibrium) or global (every Hessian vertex). Default: the
+    /// scenario's [certify] condition.
+    #[arg(long, value_enum)]
+    pub condition: Option<ConditionArg>,
+    /// xi (Ξ at the vertices, exact) or schur (the paper's Schur form with a λ search).
+    #[arg(long, default_value = "xi")]
+    pub form: Form,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Is the scenario's (σ, h, τM) certified?
+    Check {
+        #[command(flatten)]
+        common: ScenarioArgs,
+        /// Write the certificate (report with P, Q, Ω and the scenario hash) here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Largest certified σ for each δ_M.
+    MaxSigma {
+        #[command(flatten)]
+        common: ScenarioArgs,
+        /// Comma-separated δ_M values, e.g. 0.1,0.2,0.3.
+        #[arg(long, value_delimiter = ',', required = true)]
+        delta_max: Vec<f64>,
+        /// Bisection tolerance in σ.
+        #[arg(long, default_value_t = 1e-3)]
+        tol: f64,
+    },
+    /// Largest certified τM for the scenario's h and the given σ.
+    MaxDelay {
+        #[command(flatten)]
+        common: ScenarioArgs,
+        #[arg(long)]
+        sigma: f64,
+        /// Bisection tolerance in τM.
+        #[arg(long, default_value_t = 1e-3)]
+        tol: f64,
+    },
+    /// The paper's Table I with hamnet's local and global σ_max.
+    Table1 {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "xi")]
+        form: Form,
+        #[arg(long, default_value_t = 1e-3)]
+        tol: f64,
+    },
+}
+
+/// Why the command failed, with its exit status.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    #[error("{0}")]
+    BadInput(String),
+    #[error("{0}")]
+    Io(String),
+}
+
+impl From<CertifyError> for CliError {
+    fn from(e: CertifyError) -> Self {
+        CliError::BadInput(e.to_string())
+    }
+}
+
+impl From<hamnet::ScenarioError> for CliError {
+    fn from(e: hamnet::ScenarioError) -> Self {
+        CliError::BadInput(format!("scenario error: {e}"))
+    }
+}
+
+fn load(c: &ScenarioArgs) -> Result<(Scenario, Condition), CliError> {
+    let s = load_scenario(&c.scenario, &c.set)?;
+    let condition = c.condition.map(Condition::from).unwrap_or(s.certify.condition);
+    Ok((s, condition))
+}
+
+fn json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string_pretty(v).expect("reports serialise")
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map_or("none".into(), |x| format!("{x:.4}"))
+}
+
+pub fn report_text(r: &Report) -> String {
+    let mut s = format!(
+        "{}: sigma = {}, h = {}, tauM = {} (delta_max = {}), condition {} ({}), form {}\n",
+        r.verdict.name(),
+        r.sigma,
+        r.h,
+        r.tau_max,
+        r.delta_max,
+        r.condition.name(),
+        r.proves,
+        r.form.name()
+    );
+    s.push_str(&format!(
+        "  {} | solver {} in {} iterations, {:.2} ms | {} vertices\n",
+        r.reason,
+        r.solver_status,
+        r.iterations,
+        r.solve_time_s * 1e3,
+        r.vertices
+    ));
+    s
+}
+
+/// Runs one command; returns the exit status it should have.
+pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
+    let io = |e: std::io::Error| CliError::Io(e.to_string());
+    match cmd {
+        Command::Check { common, out: cert } => {
+            let (s, condition) = load(common)?;
+            let r = check_scenario(&s, condition, common.form)?;
+            if let Some(path) = cert {
+                std::fs::write(path, json(&r)).map_err(|e| {
+                    CliError::Io(format!("cannot write certificate `{}`: {e}", path.display()))
+                })?;
+            }
+            if common.json {
+                writeln!(out, "{}", json(&r)).map_err(io)?;
+            } else {
+                write!(out, "{}", report_text(&r)).map_err(io)?;
+            }
+            Ok(if r.verdict == Verdict::Certified { 0 } else { 1 })
+        }
+        Command::MaxSigma {
+            common,
+            delta_max,
+            tol,
+        } => {
+            let (s, condition) = load(common)?;
+            let (pb, _) = problem_of(&s, condition)?;
+            let r = max_sigma(&pb, delta_max, common.form, *tol)?;
+            if common.json {
+                let v = serde_json::json!({
+                    "condition": condition,
+                    "proves": pb.proves(),
+                    "form": common.form,
+                    "tol": tol,
+                    "delta_max": r.iter().map(|x| x.delta_max).collect::<Vec<_>>(),
+                    "sigma_max": r.iter().map(|x| x.sigma_max).collect::<Vec<_>>(),
+                    "details": r,
+                });
+                writeln!(out, "{}", json(&v)).map_err(io)?;
+            } else {
+                writeln!(out, "sigma_max ({} condition, {}, form {}, tol {tol})", condition.name(), pb.proves(), common.form.name()).map_err(io)?;
+                for x in &r {
+                    writeln!(out, "  delta_max = {:<6} sigma_max = {:<8} ({} solves, {} undecided)", x.delta_max, fmt_opt(x.sigma_max), x.solves, x.undecided).map_err(io)?;
+                }
+            }
+            Ok(0)
+        }
+        Command::MaxDelay { common, sigma, tol } => {
+            let (s, condition) = load(common)?;
+            let (pb, _) = problem_of(&s, condition)?;
+            let r = max_delay(&pb, *sigma, s.trigger.h, common.form, *tol)?;
+            if common.json {
+                let mut v = serde_json::to_value(&r).expect("json");
+                v["condition"] = serde_json::to_value(condition).expect("json");
+                v["form"] = serde_json::to_value(common.form).expect("json");
+                writeln!(out, "{}", json(&v)).map_err(io)?;
+            } else {
+                writeln!(
+                    out,
+                    "tau_max = {} (delta_max = {}) for sigma = {sigma}, h = {}, {} condition ({} solves)",
+                    fmt_opt(r.tau_max),
+                    fmt_opt(r.delta_max),
+                    s.trigger.h,
+                    condition.name(),
+                    r.solves
+                )
+                .map_err(io)?;
+            }
+            Ok(if r.tau_max.is_some() { 0 } else { 1 })
+        }
+        Command::Table1 { json: as_json, form, tol } => {
+            let t = table1(*form, *tol)?;
+            if *as_json {
+                writeln!(out, "{}", json(&t)).map_err(io)?;
+            } else {
+                writeln!(out, "Table I: largest certified sigma per delta_max = h + tauM (pendulum zeta = 0.1, K = 3, zeta_c = 1; form {}, tol {tol})", form.name()).map_err(io)?;
+                let line = |label: &str, v: Vec<String>| format!("{label:<26}{}", v.iter().map(|x| format!("{x:>8}")).collect::<String>());
+                writeln!(out, "{}", line("delta_max", t.delta_max.iter().map(|d| format!("{d}")).collect())).map_err(io)?;
+                writeln!(out, "{}", line("paper (printed)", t.paper.iter().map(|d| format!("{d}")).collect())).map_err(io)?;
+                let show = |v: &[Option<f64>]| v.iter().map(|x| x.map_or("-".into(), |s| format!("{s:.3}"))).collect();
+                writeln!(out, "{}", line("hamnet local (Thm 1)", show(&t.sigma_max_local))).map_err(io)?;
+                writeln!(out, "{}", line("hamnet global (Thm 2)", show(&t.sigma_max_global))).map_err(io)?;
+                writeln!(out, "({} solves; '-' = not certified even at sigma = 0)", t.solves).map_err(io)?;
+            }
+            Ok(0)
+        }
+    }
+}
+
+/// Parses `args`, runs, prints errors as one line; the exit status follows the table above.
+pub fn main_with<I, T>(args: I) -> ExitCode
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match run(&cli.command, &mut std::io::stdout()) {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            eprintln!("certify: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,221 @@
+//! The LMI as a Clarabel SDP. Decision vector x = (P, Q, Ω in a symmetric basis, t):
+//! maximise the margin t subject to t ≥ ε, t ≤ 1 (a cap that keeps the problem bounded,
+//! since scaling P, Q, Ω up scales every margin), P, Q, Ω ⪰ tI and −F_v(P, Q, Ω) ⪰ tI for
+//! every Hessian vertex v, where F is the ν-reduced Ξ (or the Schur-form Θ).
+
+use crate::lmi::{full_xi, reduced_xi, schur_theta, Decision, Params};
+use crate::packing::{pack, packed_len};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use hamnet::interconnection::Interconnection;
+use nalgebra::DMatrix;
+
+/// The margin every strict inequality is imposed with: Ξ ⪯ −εI, P, Q, Ω ⪰ εI.
+pub const MARGIN_EPS: f64 = 1e-6;
+
+/// Which matrix the solver constrains.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Constrained {
+    /// The ν-reduced Ξ, exact.
+    Xi,
+    /// The full Ξ with the ν block: the same feasible set with larger cones (kept to
+    /// show that the reduction changes nothing).
+    FullXi,
+    /// The Schur form with the −2λI + λ²δ²Q bound, sufficient only.
+    Schur { lambda: f64 },
+}
+
+/// What one solve returned.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolveOutcome {
+    pub status: SolverStatus,
+    /// The decision matrices when the solver returned a (possibly inaccurate) point.
+    pub decision: Option<Decision>,
+    /// The solver's margin t.
+    pub margin: f64,
+    pub solve_time_s: f64,
+    pub iterations: u32,
+}
+
+/// Layout of the decision vector.
+struct Layout {
+    n: usize,
+    m: usize,
+}
+
+impl Layout {
+    fn sym_len(&self) -> usize {
+        2 * packed_len(self.n) + packed_len(self.m)
+    }
+    fn len(&self) -> usize {
+        self.sym_len() + 1
+    }
+    fn t(&self) -> usize {
+        self.sym_len()
+    }
+    /// The decision matrices of x (the margin t ignored).
+    fn decision(&self, x: &[f64]) -> Decision {
+        let (n, m) = (self.n, self.m);
+        let sym = |v: &[f64], k: usize| {
+            let mut a = DMatrix::zeros(k, k);
+            let mut idx = 0;
+            for j in 0..k {
+                for i in 0..=j {
+                    a[(i, j)] = v[idx];
+                    a[(j, i)] = v[idx];
+                    idx += 1;
+                }
+            }
+            a
+        };
+        let (pl, ml) = (packed_len(n), packed_len(m));
+        Decision {
+            p: sym(&x[..pl], n),
+            q: sym(&x[pl..2 * pl], n),
+            omega: sym(&x[2 * pl..2 * pl + ml], m),
+        }
+    }
+    fn unit(&self, k: usize) -> Vec<f64> {
+        let mut x = vec![0.0; self.len()];
+        x[k] = 1.0;
+        x
+    }
+}
+
+/// Dense-column accumulator for the constraint matrix.
+struct Rows {
+    cols: Vec<Vec<(usize, f64)>>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+}
+
+impl Rows {
+    /// Adds the cone constraint  pack(C + Σ x_k L_k) ∈ K, i.e. s = b − Ax with
+    /// b = pack(C), A[:, k] = −pack(L_k).
+    fn add(&mut self, constant: Vec<f64>, linear: &[Vec<f64>], cone: SupportedConeT<f64>) {
+        let row0 = self.b.len();
+        for (k, lk) in linear.iter().enumerate() {
+            for (r, v) in lk.iter().enumerate() {
+                if *v != 0.0 {
+                    self.cols[k].push((row0 + r, -v));
+                }
+            }
+        }
+        self.b.extend(constant);
+        self.cones.push(cone);
+    }
+
+    fn matrix(&self) -> CscMatrix<f64> {
+        let mut colptr = vec![0];
+        let mut rowval = Vec::new();
+        let mut nzval = Vec::new();
+        for col in &self.cols {
+            for &(r, v) in col {
+                rowval.push(r);
+                nzval.push(v);
+            }
+            colptr.push(rowval.len());
+        }
+        CscMatrix::new(self.b.len(), self.cols.len(), colptr, rowval, nzval)
+    }
+}
+
+/// The affine map x ↦ pack(f(x)) as (pack(f(0)), [pack(f(e_k)) − pack(f(0))]).
+fn affine<F: Fn(&[f64]) -> DMatrix<f64>>(layout: &Layout, f: F) -> (Vec<f64>, Vec<Vec<f64>>) {
+    let zero = vec![0.0; layout.len()];
+    let c = pack(&f(&zero));
+    let lin = (0..layout.len())
+        .map(|k| {
+            let v = pack(&f(&layout.unit(k)));
+            v.iter().zip(&c).map(|(a, b)| a - b).collect()
+        })
+        .collect();
+    (c, lin)
+}
+
+/// Solves the LMI at every vertex in `vertices`.
+pub fn solve(
+    ic: &Interconnection,
+    vertices: &[DMatrix<f64>],
+    par: Params,
+    what: Constrained,
+) -> SolveOutcome {
+    let layout = Layout { n: ic.n(), m: ic.m };
+    let nv = layout.len();
+    let t = layout.t();
+    let mut rows = Rows {
+        cols: vec![Vec::new(); nv],
+        b: Vec::new(),
+        cones: Vec::new(),
+    };
+    // t − ε ≥ 0 and 1 − t ≥ 0.
+    let mut lt = vec![vec![0.0]; nv];
+    lt[t] = vec![1.0];
+    rows.add(vec![-MARGIN_EPS], &lt, SupportedConeT::NonnegativeConeT(1));
+    lt[t] = vec![-1.0];
+    rows.add(vec![1.0], &lt, SupportedConeT::NonnegativeConeT(1));
+    // P − tI, Q − tI, Ω − tI ⪰ 0.
+    for (which, k) in [(0usize, layout.n), (1, layout.n), (2, layout.m)] {
+        let (c, lin) = affine(&layout, |x| {
+            let d = layout.decision(x);
+            let a = [d.p, d.q, d.omega][which].clone();
+            a - DMatrix::identity(k, k) * x[t]
+        });
+        rows.add(c, &lin, SupportedConeT::PSDTriangleConeT(k));
+    }
+    // −F_v − tI ⪰ 0 at every vertex.
+    for hess in vertices {
+        let (c, lin) = affine(&layout, |x| {
+            let d = layout.decision(x);
+            let f = match what {
+                Constrained::Xi => reduced_xi(ic, hess, par, &d),
+                Constrained::FullXi => full_xi(ic, hess, par, &d),
+                Constrained::Schur { lambda } => schur_theta(ic, hess, par, lambda, &d),
+            };
+            let k = f.nrows();
+            -f - DMatrix::identity(k, k) * x[t]
+        });
+        let k = match what {
+            Constrained::Xi => 2 * layout.n + layout.m,
+            Constrained::FullXi => 3 * layout.n + layout.m,
+            Constrained::Schur { .. } => 3 * layout.n + layout.m,
+        };
+        rows.add(c, &lin, SupportedConeT::PSDTriangleConeT(k));
+    }
+    let a = rows.matrix();
+    let p = CscMatrix::zeros((nv, nv));
+    let mut q = vec![0.0; nv];
+    q[t] = -1.0;
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(200)
+        .chordal_decomposition_enable(false)
+        .presolve_enable(false)
+        .build()
+        .expect("static settings are valid");
+    let started = std::time::Instant::now();
+    let mut solver = match DefaultSolver::new(&p, &q, &a, &rows.b, &rows.cones, settings) {
+        Ok(s) => s,
+        Err(_) => {
+            return SolveOutcome {
+                status: SolverStatus::NumericalError,
+                decision: None,
+                margin: f64::NAN,
+                solve_time_s: started.elapsed().as_secs_f64(),
+                iterations: 0,
+            }
+        }
+    };
+    solver.solve();
+    let sol = &solver.solution;
+    let has_point = matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
+    SolveOutcome {
+        status: sol.status,
+        decision: has_point.then(|| layout.decision(&sol.x)),
+        margin: if has_point { sol.x[t] } else { f64::NAN },
+        solve_time_s: started.elapsed().as_secs_f64(),
+        iterations: sol.iterations,
+    }
+}

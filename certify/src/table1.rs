@@ -1,0 +1,60 @@
+//! The paper's Table I: σ_max for δ_M = 0.1 … 0.7, hamnet's local and global values next
+//! to the printed row (which ERRATA explains hamnet does not reproduce).
+
+use crate::check::{CertifyError, Form, Problem};
+use crate::search::max_sigma_with_bounds;
+use hamnet::interconnection::Interconnection;
+use hamnet::ph::{LinearPh, Pendulum};
+use hamnet::Condition;
+use serde::Serialize;
+
+pub const TABLE1_DELTA: [f64; 7] = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7];
+pub const TABLE1_PAPER: [f64; 7] = [2.19, 1.41, 0.88, 0.54, 0.30, 0.13, 0.008];
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Table1 {
+    pub delta_max: Vec<f64>,
+    pub paper: Vec<f64>,
+    /// None where not even σ = 0 is certified.
+    pub sigma_max_local: Vec<Option<f64>>,
+    pub sigma_max_global: Vec<Option<f64>>,
+    pub tol: f64,
+    pub form: Form,
+    pub solves: u32,
+}
+
+/// The paper's loop: pendulum ζ = 0.1, controller K = 3, ζc = 1.
+pub fn paper_interconnection() -> Interconnection {
+    Interconnection::new(
+        &Pendulum::new(0.1).expect("ζ = 0.1 is valid"),
+        &LinearPh::spring_damper(3.0, 1.0).expect("K = 3, ζc = 1 are valid"),
+    )
+    .expect("the paper's loop has constant structure")
+}
+
+pub fn table1(form: Form, tol: f64) -> Result<Table1, CertifyError> {
+    let ic = paper_interconnection();
+    let mut solves = 0;
+    // The global condition contains the local vertex, so the local column's failing σ
+    // bounds the global column from above.
+    let mut col = |cond: Condition, bounds: &[Option<f64>]| -> Result<Vec<(Option<f64>, f64)>, CertifyError> {
+        let pb = Problem::new(ic.clone(), cond)?;
+        let r = max_sigma_with_bounds(&pb, &TABLE1_DELTA, bounds, form, tol)?;
+        solves += r.iter().map(|s| s.solves).sum::<u32>();
+        Ok(r.into_iter().map(|s| (s.sigma_max, s.sigma_upper)).collect())
+    };
+    let local = col(Condition::Local, &[None; 7])?;
+    let bounds: Vec<Option<f64>> = local.iter().map(|(_, up)| Some(*up)).collect();
+    let global = col(Condition::Global, &bounds)?;
+    let local: Vec<Option<f64>> = local.into_iter().map(|(s, _)| s).collect();
+    let global: Vec<Option<f64>> = global.into_iter().map(|(s, _)| s).collect();
+    Ok(Table1 {
+        delta_max: TABLE1_DELTA.to_vec(),
+        paper: TABLE1_PAPER.to_vec(),
+        sigma_max_local: local,
+        sigma_max_global: global,
+        tol,
+        form,
+        solves,
+    })
+}
