@@ -72,7 +72,11 @@ pub fn problem_of(s: &Scenario, condition: Condition) -> Result<(Problem, Params
 }
 
 /// Checks a scenario and builds the report.
-pub fn check_scenario(s: &Scenario, condition: Condition, form: Form) -> Result<Report, CertifyError> {
+pub fn check_scenario(
+    s: &Scenario,
+    condition: Condition,
+    form: Form,
+) -> Result<Report, CertifyError> {
     let (pb, par) = problem_of(s, condition)?;
     let r = check(&pb, par, form)?;
     Ok(report(s, &pb, &r))
@@ -116,7 +120,9 @@ pub enum CertificateMismatch {
     Scenario { cert: String, scenario: String },
     #[error("the certificate has no P, Q, Ω")]
     Missing,
-    #[error("the certificate's P, Q, Ω do not pass re-verification for this scenario (margin {0:e})")]
+    #[error(
+        "the certificate's P, Q, Ω do not pass re-verification for this scenario (margin {0:e})"
+    )]
     Rejected(f64),
     #[error("{0}")]
     Certify(#[from] CertifyError),
@@ -152,5 +158,71 @@ pub fn confirm(cert: &Report, s: &Scenario) -> Result<f64, CertificateMismatch> 
         Ok(v.margin)
     } else {
         Err(CertificateMismatch::Rejected(v.margin))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper() -> Scenario {
+        Scenario::from_toml_str(hamnet::PAPER_SCENARIO, &[]).unwrap()
+    }
+
+    #[test]
+    fn a_fresh_certificate_is_confirmed_for_its_scenario() {
+        let s = paper();
+        let r = check_scenario(&s, Condition::Global, Form::Xi).unwrap();
+        assert_eq!(r.verdict, Verdict::Certified);
+        let margin = confirm(&r, &s).unwrap();
+        assert!(margin > 0.0);
+    }
+
+    #[test]
+    fn a_tampered_certificate_is_rejected_by_the_re_check() {
+        let s = paper();
+        let mut r = check_scenario(&s, Condition::Global, Form::Xi).unwrap();
+        // Flip the sign of the controller's P entry: P is no longer positive definite.
+        r.p.as_mut().unwrap()[2][2] *= -1.0;
+        assert!(matches!(
+            confirm(&r, &s),
+            Err(CertificateMismatch::Rejected(_))
+        ));
+        let mut r = check_scenario(&s, Condition::Global, Form::Xi).unwrap();
+        // Scale Q down: Ξ loses its negative definiteness.
+        for row in r.q.as_mut().unwrap() {
+            for v in row {
+                *v *= 1e-3;
+            }
+        }
+        assert!(matches!(
+            confirm(&r, &s),
+            Err(CertificateMismatch::Rejected(_))
+        ));
+        let mut r = check_scenario(&s, Condition::Global, Form::Xi).unwrap();
+        r.omega = None;
+        assert_eq!(confirm(&r, &s), Err(CertificateMismatch::Missing));
+    }
+
+    #[test]
+    fn a_certificate_does_not_cover_a_changed_scenario() {
+        let s = paper();
+        let r = check_scenario(&s, Condition::Global, Form::Xi).unwrap();
+        let other = Scenario::from_toml_str(hamnet::PAPER_SCENARIO, &["trigger.sigma=0.05".into()])
+            .unwrap();
+        assert!(matches!(
+            confirm(&r, &other),
+            Err(CertificateMismatch::Scenario { .. })
+        ));
+        let bad = check_scenario(&s, Condition::Global, Form::Xi)
+            .map(|mut r| {
+                r.verdict = Verdict::Undecided;
+                r
+            })
+            .unwrap();
+        assert_eq!(
+            confirm(&bad, &s),
+            Err(CertificateMismatch::NotCertified("undecided"))
+        );
     }
 }

@@ -67,7 +67,9 @@ impl std::str::FromStr for Form {
 
 /// λ values the Schur form is tried with (log-spaced, 1e-3 … 1e2).
 pub fn schur_lambdas() -> Vec<f64> {
-    (0..=20).map(|k| 10f64.powf(-3.0 + 5.0 * k as f64 / 20.0)).collect()
+    (0..=20)
+        .map(|k| 10f64.powf(-3.0 + 5.0 * k as f64 / 20.0))
+        .collect()
 }
 
 /// Why a loop cannot be put to the theorem at all (bad input, exit 2).
@@ -103,8 +105,8 @@ impl Problem {
         if lmin <= 0.0 {
             return Err(CertifyError::NotPositiveDefinite(lmin));
         }
-        let constant_hessian = ic.hessian_vertices.len() == 1
-            && ic.hessian_vertices[0] == ic.hessian_at_equilibrium;
+        let constant_hessian =
+            ic.hessian_vertices.len() == 1 && ic.hessian_vertices[0] == ic.hessian_at_equilibrium;
         let vertices = match condition {
             Condition::Local => vec![ic.hessian_at_equilibrium.clone()],
             Condition::Global => ic.hessian_vertices.clone(),
@@ -168,7 +170,13 @@ fn validate(par: Params) -> Result<(), CertifyError> {
     Ok(())
 }
 
-fn judge(pb: &Problem, par: Params, form: Form, out: SolveOutcome, lambda: Option<f64>) -> CheckResult {
+fn judge(
+    pb: &Problem,
+    par: Params,
+    form: Form,
+    out: SolveOutcome,
+    lambda: Option<f64>,
+) -> CheckResult {
     let status = format!("{:?}", out.status);
     let verification = out
         .decision
@@ -219,7 +227,13 @@ fn judge(pb: &Problem, par: Params, form: Form, out: SolveOutcome, lambda: Optio
 pub fn check(pb: &Problem, par: Params, form: Form) -> Result<CheckResult, CertifyError> {
     validate(par)?;
     match form {
-        Form::Xi => Ok(judge(pb, par, form, solve(&pb.ic, &pb.vertices, par, Constrained::Xi), None)),
+        Form::Xi => Ok(judge(
+            pb,
+            par,
+            form,
+            solve(&pb.ic, &pb.vertices, par, Constrained::Xi),
+            None,
+        )),
         Form::Schur => {
             let mut total_time = 0.0;
             let mut iterations = 0;
@@ -257,6 +271,138 @@ pub fn check(pb: &Problem, par: Params, form: Form) -> Result<CheckResult, Certi
                 r.reason = "no λ certified and not every λ was proven infeasible".into();
             }
             Ok(r)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hamnet::ph::{ConstantStructure, HessianBounds, LinearPh, Pendulum, PortHamiltonian};
+
+    /// A pendulum whose input matrix depends on the state (G = [0; 1 + q²]).
+    #[derive(Debug)]
+    struct StateDependentInput;
+
+    impl PortHamiltonian for StateDependentInput {
+        fn state_dim(&self) -> usize {
+            2
+        }
+        fn port_dim(&self) -> usize {
+            1
+        }
+        fn name(&self) -> &'static str {
+            "state-dependent"
+        }
+        fn hamiltonian(&self, x: &[f64]) -> f64 {
+            0.5 * (x[0] * x[0] + x[1] * x[1])
+        }
+        fn gradient(&self, x: &[f64], out: &mut [f64]) {
+            out.copy_from_slice(x)
+        }
+        fn hessian(&self, _x: &[f64]) -> DMatrix<f64> {
+            DMatrix::identity(2, 2)
+        }
+        fn structure(&self, _x: &[f64]) -> DMatrix<f64> {
+            DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -1.0, 0.0])
+        }
+        fn dissipation(&self, _x: &[f64]) -> DMatrix<f64> {
+            DMatrix::zeros(2, 2)
+        }
+        fn input_matrix(&self, x: &[f64]) -> DMatrix<f64> {
+            DMatrix::from_row_slice(2, 1, &[0.0, 1.0 + x[0] * x[0]])
+        }
+        fn constant_structure(&self) -> Option<ConstantStructure> {
+            None
+        }
+        fn hessian_bounds(&self) -> HessianBounds {
+            HessianBounds::constant(DMatrix::identity(2, 2))
+        }
+    }
+
+    #[test]
+    fn a_state_dependent_input_matrix_is_refused_naming_assumption_3() {
+        let e = Interconnection::new(
+            &StateDependentInput,
+            &LinearPh::spring_damper(3.0, 1.0).unwrap(),
+        )
+        .unwrap_err();
+        let msg = CertifyError::from(e).to_string();
+        assert!(
+            msg.contains("Assumption 3") && msg.contains("plant"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn an_indefinite_hessian_at_the_equilibrium_is_refused_naming_assumption_2() {
+        let mut ic = Interconnection::new(
+            &Pendulum::new(0.1).unwrap(),
+            &LinearPh::spring_damper(3.0, 1.0).unwrap(),
+        )
+        .unwrap();
+        ic.hessian_at_equilibrium[(0, 0)] = -1.0;
+        let msg = Problem::new(ic, Condition::Local).unwrap_err().to_string();
+        assert!(msg.contains("Assumption 2"), "{msg}");
+    }
+
+    #[test]
+    fn negative_sigma_and_non_positive_delta_are_bad_input() {
+        let pb = Problem::new(crate::table1::paper_interconnection(), Condition::Global).unwrap();
+        assert!(check(
+            &pb,
+            Params {
+                sigma: -1.0,
+                delta_max: 0.2
+            },
+            Form::Xi
+        )
+        .is_err());
+        assert!(check(
+            &pb,
+            Params {
+                sigma: 0.1,
+                delta_max: 0.0
+            },
+            Form::Xi
+        )
+        .is_err());
+        assert!(check(
+            &pb,
+            Params {
+                sigma: f64::NAN,
+                delta_max: 0.2
+            },
+            Form::Xi
+        )
+        .is_err());
+    }
+
+    #[test]
+    fn the_solver_statuses_map_to_verdicts_without_optimism() {
+        let pb = Problem::new(crate::table1::paper_interconnection(), Condition::Global).unwrap();
+        let par = Params {
+            sigma: 0.1,
+            delta_max: 0.3,
+        };
+        for status in [
+            SolverStatus::AlmostSolved,
+            SolverStatus::AlmostPrimalInfeasible,
+            SolverStatus::MaxIterations,
+            SolverStatus::NumericalError,
+            SolverStatus::InsufficientProgress,
+            SolverStatus::DualInfeasible,
+            SolverStatus::MaxTime,
+        ] {
+            // Even with a perfectly good point attached, an unsure status is undecided.
+            let good =
+                crate::solve::solve(&pb.ic, &pb.vertices, par, crate::solve::Constrained::Xi);
+            let out = SolveOutcome { status, ..good };
+            assert_eq!(
+                judge(&pb, par, Form::Xi, out, None).verdict,
+                Verdict::Undecided,
+                "{status:?}"
+            );
         }
     }
 }

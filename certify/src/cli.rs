@@ -14,7 +14,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
-#[command(name = "certify", version, about = "LMI certification of (σ, h, τM) for hamnet loops")]
+#[command(
+    name = "certify",
+    version,
+    about = "LMI certification of (σ, h, τM) for hamnet loops"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -70,7 +74,12 @@ pub enum Command {
         #[command(flatten)]
         common: ScenarioArgs,
         /// Comma-separated δ_M values, e.g. 0.1,0.2,0.3.
-        #[arg(long, value_delimiter = ',', required = true)]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            required = true,
+            allow_negative_numbers = true
+        )]
         delta_max: Vec<f64>,
         /// Bisection tolerance in σ.
         #[arg(long, default_value_t = 1e-3)]
@@ -80,7 +89,7 @@ pub enum Command {
     MaxDelay {
         #[command(flatten)]
         common: ScenarioArgs,
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         sigma: f64,
         /// Bisection tolerance in τM.
         #[arg(long, default_value_t = 1e-3)]
@@ -120,7 +129,10 @@ impl From<hamnet::ScenarioError> for CliError {
 
 fn load(c: &ScenarioArgs) -> Result<(Scenario, Condition), CliError> {
     let s = load_scenario(&c.scenario, &c.set)?;
-    let condition = c.condition.map(Condition::from).unwrap_or(s.certify.condition);
+    let condition = c
+        .condition
+        .map(Condition::from)
+        .unwrap_or(s.certify.condition);
     Ok((s, condition))
 }
 
@@ -164,7 +176,10 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
             let r = check_scenario(&s, condition, common.form)?;
             if let Some(path) = cert {
                 std::fs::write(path, json(&r)).map_err(|e| {
-                    CliError::Io(format!("cannot write certificate `{}`: {e}", path.display()))
+                    CliError::Io(format!(
+                        "cannot write certificate `{}`: {e}",
+                        path.display()
+                    ))
                 })?;
             }
             if common.json {
@@ -172,7 +187,11 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
             } else {
                 write!(out, "{}", report_text(&r)).map_err(io)?;
             }
-            Ok(if r.verdict == Verdict::Certified { 0 } else { 1 })
+            Ok(if r.verdict == Verdict::Certified {
+                0
+            } else {
+                1
+            })
         }
         Command::MaxSigma {
             common,
@@ -194,9 +213,24 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
                 });
                 writeln!(out, "{}", json(&v)).map_err(io)?;
             } else {
-                writeln!(out, "sigma_max ({} condition, {}, form {}, tol {tol})", condition.name(), pb.proves(), common.form.name()).map_err(io)?;
+                writeln!(
+                    out,
+                    "sigma_max ({} condition, {}, form {}, tol {tol})",
+                    condition.name(),
+                    pb.proves(),
+                    common.form.name()
+                )
+                .map_err(io)?;
                 for x in &r {
-                    writeln!(out, "  delta_max = {:<6} sigma_max = {:<8} ({} solves, {} undecided)", x.delta_max, fmt_opt(x.sigma_max), x.solves, x.undecided).map_err(io)?;
+                    writeln!(
+                        out,
+                        "  delta_max = {:<6} sigma_max = {:<8} ({} solves, {} undecided)",
+                        x.delta_max,
+                        fmt_opt(x.sigma_max),
+                        x.solves,
+                        x.undecided
+                    )
+                    .map_err(io)?;
                 }
             }
             Ok(0)
@@ -224,19 +258,63 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
             }
             Ok(if r.tau_max.is_some() { 0 } else { 1 })
         }
-        Command::Table1 { json: as_json, form, tol } => {
+        Command::Table1 {
+            json: as_json,
+            form,
+            tol,
+        } => {
             let t = table1(*form, *tol)?;
             if *as_json {
                 writeln!(out, "{}", json(&t)).map_err(io)?;
             } else {
                 writeln!(out, "Table I: largest certified sigma per delta_max = h + tauM (pendulum zeta = 0.1, K = 3, zeta_c = 1; form {}, tol {tol})", form.name()).map_err(io)?;
-                let line = |label: &str, v: Vec<String>| format!("{label:<26}{}", v.iter().map(|x| format!("{x:>8}")).collect::<String>());
-                writeln!(out, "{}", line("delta_max", t.delta_max.iter().map(|d| format!("{d}")).collect())).map_err(io)?;
-                writeln!(out, "{}", line("paper (printed)", t.paper.iter().map(|d| format!("{d}")).collect())).map_err(io)?;
-                let show = |v: &[Option<f64>]| v.iter().map(|x| x.map_or("-".into(), |s| format!("{s:.3}"))).collect();
-                writeln!(out, "{}", line("hamnet local (Thm 1)", show(&t.sigma_max_local))).map_err(io)?;
-                writeln!(out, "{}", line("hamnet global (Thm 2)", show(&t.sigma_max_global))).map_err(io)?;
-                writeln!(out, "({} solves; '-' = not certified even at sigma = 0)", t.solves).map_err(io)?;
+                let line = |label: &str, v: Vec<String>| {
+                    format!(
+                        "{label:<26}{}",
+                        v.iter().map(|x| format!("{x:>8}")).collect::<String>()
+                    )
+                };
+                writeln!(
+                    out,
+                    "{}",
+                    line(
+                        "delta_max",
+                        t.delta_max.iter().map(|d| format!("{d}")).collect()
+                    )
+                )
+                .map_err(io)?;
+                writeln!(
+                    out,
+                    "{}",
+                    line(
+                        "paper (printed)",
+                        t.paper.iter().map(|d| format!("{d}")).collect()
+                    )
+                )
+                .map_err(io)?;
+                let show = |v: &[Option<f64>]| {
+                    v.iter()
+                        .map(|x| x.map_or("-".into(), |s| format!("{s:.3}")))
+                        .collect()
+                };
+                writeln!(
+                    out,
+                    "{}",
+                    line("hamnet local (Thm 1)", show(&t.sigma_max_local))
+                )
+                .map_err(io)?;
+                writeln!(
+                    out,
+                    "{}",
+                    line("hamnet global (Thm 2)", show(&t.sigma_max_global))
+                )
+                .map_err(io)?;
+                writeln!(
+                    out,
+                    "({} solves; '-' = not certified even at sigma = 0)",
+                    t.solves
+                )
+                .map_err(io)?;
             }
             Ok(0)
         }

@@ -211,7 +211,10 @@ mod tests {
             q: spd(&[0.1, 0.4, -0.3, 0.2], 3, 0.1),
             omega: DMatrix::from_element(1, 1, 0.7),
         };
-        let par = Params { sigma: 0.3, delta_max: 0.4 };
+        let par = Params {
+            sigma: 0.3,
+            delta_max: 0.4,
+        };
         let h = |c: f64| DMatrix::from_diagonal(&nalgebra::dvector![c, 1.0, 3.0]);
         for (a, b) in [(-1.0, 1.0), (-1.0, 0.2), (0.3, 1.0)] {
             let mid = full_xi(&ic, &h(0.5 * (a + b)), par, &d);

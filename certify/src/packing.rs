@@ -16,7 +16,11 @@ pub fn pack(a: &DMatrix<f64>) -> Vec<f64> {
     for j in 0..n {
         for i in 0..=j {
             let v = a[(i, j)];
-            out.push(if i == j { v } else { v * std::f64::consts::SQRT_2 });
+            out.push(if i == j {
+                v
+            } else {
+                v * std::f64::consts::SQRT_2
+            });
         }
     }
     out
@@ -24,12 +28,20 @@ pub fn pack(a: &DMatrix<f64>) -> Vec<f64> {
 
 /// Inverse of [`pack`].
 pub fn unpack(v: &[f64], n: usize) -> DMatrix<f64> {
-    assert_eq!(v.len(), packed_len(n), "packed length does not match n = {n}");
+    assert_eq!(
+        v.len(),
+        packed_len(n),
+        "packed length does not match n = {n}"
+    );
     let mut a = DMatrix::zeros(n, n);
     let mut k = 0;
     for j in 0..n {
         for i in 0..=j {
-            let x = if i == j { v[k] } else { v[k] / std::f64::consts::SQRT_2 };
+            let x = if i == j {
+                v[k]
+            } else {
+                v[k] / std::f64::consts::SQRT_2
+            };
             a[(i, j)] = x;
             a[(j, i)] = x;
             k += 1;
@@ -86,8 +98,14 @@ mod tests {
         let a_mat = CscMatrix::new(2 * len, len, colptr, rowval, nzval);
         let mut b = s.clone();
         b.extend(std::iter::repeat_n(0.0, len));
-        let cones = [SupportedConeT::ZeroConeT(len), SupportedConeT::PSDTriangleConeT(n)];
-        let settings = DefaultSettingsBuilder::default().verbose(false).build().unwrap();
+        let cones = [
+            SupportedConeT::ZeroConeT(len),
+            SupportedConeT::PSDTriangleConeT(n),
+        ];
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .build()
+            .unwrap();
         let p = CscMatrix::zeros((len, len));
         let q = vec![0.0; len];
         let mut solver = DefaultSolver::new(&p, &q, &a_mat, &b, &cones, settings).unwrap();
@@ -153,7 +171,11 @@ mod tests {
             if lmin.abs() < 0.05 {
                 continue;
             }
-            let want = if lmin > 0.0 { SolverStatus::Solved } else { SolverStatus::PrimalInfeasible };
+            let want = if lmin > 0.0 {
+                SolverStatus::Solved
+            } else {
+                SolverStatus::PrimalInfeasible
+            };
             assert_eq!(clarabel_says_psd(&a), want, "λmin = {lmin}, A = {a}");
             checked += 1;
         }

@@ -8,7 +8,10 @@ use std::path::Path;
 /// delay's `file` is resolved relative to the scenario's directory.
 pub fn load_scenario(path: &Path, overrides: &[String]) -> Result<Scenario, ScenarioError> {
     let text = std::fs::read_to_string(path).map_err(|e| {
-        ScenarioError::new("<file>", format!("cannot read scenario `{}`: {e}", path.display()))
+        ScenarioError::new(
+            "<file>",
+            format!("cannot read scenario `{}`: {e}", path.display()),
+        )
     })?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
     Scenario::from_toml_str_with_files(&text, overrides, &|file| {

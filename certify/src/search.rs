@@ -211,7 +211,10 @@ pub fn max_sigma_with_bounds(
             margin: best.margin(),
         });
     }
-    Ok(out.into_iter().map(|o| o.expect("every δ visited")).collect())
+    Ok(out
+        .into_iter()
+        .map(|o| o.expect("every δ visited"))
+        .collect())
 }
 
 /// The largest certified τM for σ and h (δ_M = h + τM), bisection to `tol` in τM.
@@ -309,7 +312,16 @@ mod tests {
     }
 
     fn verdict(pb: &Problem, sigma: f64, delta: f64, form: Form) -> Verdict {
-        check(pb, Params { sigma, delta_max: delta }, form).unwrap().verdict
+        check(
+            pb,
+            Params {
+                sigma,
+                delta_max: delta,
+            },
+            form,
+        )
+        .unwrap()
+        .verdict
     }
 
     #[test]
@@ -331,7 +343,10 @@ mod tests {
             .map(|k| verdict(&pb, 0.1, k as f64 * 0.05, Form::Xi) == Verdict::Certified)
             .collect();
         let first_fail = v.iter().position(|c| !c).unwrap();
-        assert!(first_fail > 0 && v[first_fail..].iter().all(|c| !c), "{v:?}");
+        assert!(
+            first_fail > 0 && v[first_fail..].iter().all(|c| !c),
+            "{v:?}"
+        );
     }
 
     #[test]
@@ -341,18 +356,31 @@ mod tests {
         let pb = paper(Condition::Global);
         for delta in [0.1, 0.3] {
             let full_ok = |sigma: f64| {
-                let par = Params { sigma, delta_max: delta };
+                let par = Params {
+                    sigma,
+                    delta_max: delta,
+                };
                 let out = solve(&ic, &pb.vertices, par, Constrained::FullXi);
                 out.status == SolverStatus::Solved
-                    && crate::verify::verify(&ic, &pb.vertices, par, out.decision.as_ref().unwrap()).confirmed
+                    && crate::verify::verify(&ic, &pb.vertices, par, out.decision.as_ref().unwrap())
+                        .confirmed
             };
             let (mut lo, mut hi) = (0.0, 2.0);
             while hi - lo > 1e-3 {
                 let mid = 0.5 * (lo + hi);
-                if full_ok(mid) { lo = mid } else { hi = mid }
+                if full_ok(mid) {
+                    lo = mid
+                } else {
+                    hi = mid
+                }
             }
-            let reduced = max_sigma(&pb, &[delta], Form::Xi, 1e-3).unwrap()[0].sigma_max.unwrap();
-            assert!((reduced - lo).abs() <= 2e-3, "δ = {delta}: reduced {reduced}, full {lo}");
+            let reduced = max_sigma(&pb, &[delta], Form::Xi, 1e-3).unwrap()[0]
+                .sigma_max
+                .unwrap();
+            assert!(
+                (reduced - lo).abs() <= 2e-3,
+                "δ = {delta}: reduced {reduced}, full {lo}"
+            );
         }
     }
 
@@ -362,12 +390,20 @@ mod tests {
         for delta in [0.1, 0.2, 0.4] {
             for sigma in [0.0, 0.1, 0.2, 0.35, 0.5] {
                 if verdict(&pb, sigma, delta, Form::Schur) == Verdict::Certified {
-                    assert_eq!(verdict(&pb, sigma, delta, Form::Xi), Verdict::Certified, "σ = {sigma}, δ = {delta}");
+                    assert_eq!(
+                        verdict(&pb, sigma, delta, Form::Xi),
+                        Verdict::Certified,
+                        "σ = {sigma}, δ = {delta}"
+                    );
                 }
             }
         }
-        let xi = max_sigma(&pb, &[0.1], Form::Xi, 1e-2).unwrap()[0].sigma_max.unwrap();
-        let schur = max_sigma(&pb, &[0.1], Form::Schur, 1e-2).unwrap()[0].sigma_max.unwrap_or(0.0);
+        let xi = max_sigma(&pb, &[0.1], Form::Xi, 1e-2).unwrap()[0]
+            .sigma_max
+            .unwrap();
+        let schur = max_sigma(&pb, &[0.1], Form::Schur, 1e-2).unwrap()[0]
+            .sigma_max
+            .unwrap_or(0.0);
         assert!(schur <= xi + 1e-2, "schur {schur} > xi {xi}");
     }
 
@@ -387,7 +423,10 @@ mod tests {
     fn results_come_back_in_the_order_given() {
         let pb = paper(Condition::Local);
         let r = max_sigma(&pb, &[0.4, 0.1, 0.2], Form::Xi, 1e-2).unwrap();
-        assert_eq!(r.iter().map(|x| x.delta_max).collect::<Vec<_>>(), vec![0.4, 0.1, 0.2]);
+        assert_eq!(
+            r.iter().map(|x| x.delta_max).collect::<Vec<_>>(),
+            vec![0.4, 0.1, 0.2]
+        );
         assert!(r[1].sigma_max > r[2].sigma_max && r[2].sigma_max > r[0].sigma_max);
     }
 
@@ -422,7 +461,11 @@ mod tests {
             let pb = Problem::new(ic, Condition::Global).unwrap();
             assert!(pb.constant_hessian);
             assert_eq!(pb.proves(), "global asymptotic stability");
-            assert_eq!(verdict(&pb, 0.0, 1e-3, Form::Xi), Verdict::Certified, "seed {seed}");
+            assert_eq!(
+                verdict(&pb, 0.0, 1e-3, Form::Xi),
+                Verdict::Certified,
+                "seed {seed}"
+            );
         }
     }
 

@@ -12,6 +12,22 @@ use clarabel::solver::{
 use hamnet::interconnection::Interconnection;
 use nalgebra::DMatrix;
 
+extern "C" {
+    /// OpenBLAS's thread-count setter (exported by libopenblas, which `openblas-src`
+    /// links). The matrices here are at most 10×10, where BLAS threads only add
+    /// wake-up latency and system time.
+    fn openblas_set_num_threads(num_threads: std::os::raw::c_int);
+}
+
+fn single_threaded_blas() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // SAFETY: a plain setter of OpenBLAS's global configuration, called once
+        // before any BLAS work of this process's solver.
+        unsafe { openblas_set_num_threads(1) }
+    });
+}
+
 /// The margin every strict inequality is imposed with: Ξ ⪯ −εI, P, Q, Ω ⪰ εI.
 pub const MARGIN_EPS: f64 = 1e-6;
 
@@ -142,6 +158,7 @@ pub fn solve(
     par: Params,
     what: Constrained,
 ) -> SolveOutcome {
+    single_threaded_blas();
     let layout = Layout { n: ic.n(), m: ic.m };
     let nv = layout.len();
     let t = layout.t();
@@ -210,7 +227,10 @@ pub fn solve(
     };
     solver.solve();
     let sol = &solver.solution;
-    let has_point = matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
+    let has_point = matches!(
+        sol.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    );
     SolveOutcome {
         status: sol.status,
         decision: has_point.then(|| layout.decision(&sol.x)),

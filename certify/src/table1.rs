@@ -37,11 +37,15 @@ pub fn table1(form: Form, tol: f64) -> Result<Table1, CertifyError> {
     let mut solves = 0;
     // The global condition contains the local vertex, so the local column's failing σ
     // bounds the global column from above.
-    let mut col = |cond: Condition, bounds: &[Option<f64>]| -> Result<Vec<(Option<f64>, f64)>, CertifyError> {
+    let mut col = |cond: Condition,
+                   bounds: &[Option<f64>]|
+     -> Result<Vec<(Option<f64>, f64)>, CertifyError> {
         let pb = Problem::new(ic.clone(), cond)?;
         let r = max_sigma_with_bounds(&pb, &TABLE1_DELTA, bounds, form, tol)?;
         solves += r.iter().map(|s| s.solves).sum::<u32>();
-        Ok(r.into_iter().map(|s| (s.sigma_max, s.sigma_upper)).collect())
+        Ok(r.into_iter()
+            .map(|s| (s.sigma_max, s.sigma_upper))
+            .collect())
     };
     let local = col(Condition::Local, &[None; 7])?;
     let bounds: Vec<Option<f64>> = local.iter().map(|(_, up)| Some(*up)).collect();

@@ -11,7 +11,11 @@ use std::ffi::OsString;
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
-#[command(name = "hamnet", version, about = "Networked event-triggered control of port-Hamiltonian systems")]
+#[command(
+    name = "hamnet",
+    version,
+    about = "Networked event-triggered control of port-Hamiltonian systems"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,

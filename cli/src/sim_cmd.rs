@@ -36,8 +36,9 @@ pub struct SimArgs {
 
 fn scenario_text(args: &SimArgs) -> Result<String, CliError> {
     match &args.scenario {
-        Some(p) => std::fs::read_to_string(p)
-            .map_err(|e| CliError::BadInput(format!("cannot read scenario `{}`: {e}", p.display()))),
+        Some(p) => std::fs::read_to_string(p).map_err(|e| {
+            CliError::BadInput(format!("cannot read scenario `{}`: {e}", p.display()))
+        }),
         None => Ok(hamnet::PAPER_SCENARIO.to_string()),
     }
 }
@@ -53,7 +54,12 @@ pub fn run_sim(args: &SimArgs, out: &mut dyn Write) -> Result<(), CliError> {
             let base = scenario_text(args)?;
             let cols = tables::table2(&base, opts).map_err(table_error)?;
             if args.json {
-                writeln!(out, "{}", serde_json::to_string_pretty(&cols).expect("json")).map_err(io)?;
+                writeln!(
+                    out,
+                    "{}",
+                    serde_json::to_string_pretty(&cols).expect("json")
+                )
+                .map_err(io)?;
             } else {
                 write!(out, "{}", table_view::table2_text(&cols, args.integrator)).map_err(io)?;
             }
@@ -63,7 +69,12 @@ pub fn run_sim(args: &SimArgs, out: &mut dyn Write) -> Result<(), CliError> {
             let base = scenario_text(args)?;
             let cols = tables::table3(&base, opts, args.seeds).map_err(table_error)?;
             if args.json {
-                writeln!(out, "{}", serde_json::to_string_pretty(&cols).expect("json")).map_err(io)?;
+                writeln!(
+                    out,
+                    "{}",
+                    serde_json::to_string_pretty(&cols).expect("json")
+                )
+                .map_err(io)?;
             } else {
                 write!(out, "{}", table_view::table3_text(&cols, args.integrator)).map_err(io)?;
             }
@@ -116,7 +127,9 @@ fn write_run_dir(
     }
     let mut packets = String::from("seq,sample_index,t_sample,delay,t_arrival,t_applied,y\n");
     for p in &r.packets {
-        let applied = p.t_applied.map_or("dropped".to_string(), |t| format!("{t:e}"));
+        let applied = p
+            .t_applied
+            .map_or("dropped".to_string(), |t| format!("{t:e}"));
         let y: Vec<String> = p.y.iter().map(|v| format!("{v:e}")).collect();
         packets.push_str(&format!(
             "{},{},{:e},{:e},{:e},{},{}\n",
@@ -131,4 +144,3 @@ fn write_run_dir(
     }
     std::fs::write(dir.join("packets.csv"), packets)
 }
-

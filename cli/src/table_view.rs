@@ -12,9 +12,17 @@ pub fn metrics_text(m: &Metrics) -> String {
     let _ = writeln!(s, "ISE               {:.6}", m.ise);
     let _ = writeln!(s, "IAE               {:.6}", m.iae);
     let _ = writeln!(s, "ITAE              {:.6}", m.itae);
-    let _ = writeln!(s, "transmissions     {} of {} samples", m.transmissions, m.samples);
+    let _ = writeln!(
+        s,
+        "transmissions     {} of {} samples",
+        m.transmissions, m.samples
+    );
     let _ = writeln!(s, "inter-event time  {:.4} s (T/N)", m.inter_event_time);
-    let _ = writeln!(s, "delivered         {}  dropped (stale) {}", m.delivered, m.dropped);
+    let _ = writeln!(
+        s,
+        "delivered         {}  dropped (stale) {}",
+        m.delivered, m.dropped
+    );
     let _ = writeln!(s, "final state       {:?}", m.final_state);
     let _ = writeln!(s, "final H1          {:.3e}", m.final_h1);
     s
@@ -44,15 +52,45 @@ pub fn table2_text(cols: &[Table2Column], integ: Integrator) -> String {
         integ.name()
     );
     row(&mut s, "sigma", cols.iter().map(|c| format!("{}", c.sigma)));
-    row(&mut s, "transmissions N", cols.iter().map(|c| c.transmissions.to_string()));
+    row(
+        &mut s,
+        "transmissions N",
+        cols.iter().map(|c| c.transmissions.to_string()),
+    );
     for (name, ours, paper) in [
-        ("inter-event T/N", cols.iter().map(|c| c.inter_event_time).collect::<Vec<_>>(), cols.iter().map(|c| c.paper_inter_event_time).collect::<Vec<_>>()),
-        ("ISE", cols.iter().map(|c| c.ise).collect(), cols.iter().map(|c| c.paper_ise).collect()),
-        ("IAE", cols.iter().map(|c| c.iae).collect(), cols.iter().map(|c| c.paper_iae).collect()),
-        ("ITAE", cols.iter().map(|c| c.itae).collect(), cols.iter().map(|c| c.paper_itae).collect()),
+        (
+            "inter-event T/N",
+            cols.iter().map(|c| c.inter_event_time).collect::<Vec<_>>(),
+            cols.iter()
+                .map(|c| c.paper_inter_event_time)
+                .collect::<Vec<_>>(),
+        ),
+        (
+            "ISE",
+            cols.iter().map(|c| c.ise).collect(),
+            cols.iter().map(|c| c.paper_ise).collect(),
+        ),
+        (
+            "IAE",
+            cols.iter().map(|c| c.iae).collect(),
+            cols.iter().map(|c| c.paper_iae).collect(),
+        ),
+        (
+            "ITAE",
+            cols.iter().map(|c| c.itae).collect(),
+            cols.iter().map(|c| c.paper_itae).collect(),
+        ),
     ] {
-        row(&mut s, &format!("{name}  hamnet"), ours.iter().zip(&paper).map(|(o, p)| mark(*o, *p)));
-        row(&mut s, &format!("{name}  paper"), paper.iter().map(|p| format!("{p:.2}")));
+        row(
+            &mut s,
+            &format!("{name}  hamnet"),
+            ours.iter().zip(&paper).map(|(o, p)| mark(*o, *p)),
+        );
+        row(
+            &mut s,
+            &format!("{name}  paper"),
+            paper.iter().map(|p| format!("{p:.2}")),
+        );
     }
     let _ = writeln!(
         s,
@@ -70,10 +108,19 @@ pub fn table3_text(cols: &[Table3Column], integ: Integrator) -> String {
         "Table III: h = 0.2, sigma = 0.2, tau uniform on (0, tauM], {seeds} seeds: mean [min, max] ({} integrator)",
         integ.name()
     );
-    let _ = writeln!(s, "{:<22}{}", "tauM", cols.iter().map(|c| format!("{:>22}", c.tau_max)).collect::<String>());
+    let _ = writeln!(
+        s,
+        "{:<22}{}",
+        "tauM",
+        cols.iter()
+            .map(|c| format!("{:>22}", c.tau_max))
+            .collect::<String>()
+    );
     type Get = fn(&Table3Column) -> (hamnet::tables::Spread, f64);
     let lines: [(&str, Get); 4] = [
-        ("inter-event T/N", |c| (c.inter_event_time, c.paper_inter_event_time)),
+        ("inter-event T/N", |c| {
+            (c.inter_event_time, c.paper_inter_event_time)
+        }),
         ("ISE", |c| (c.ise, c.paper_ise)),
         ("IAE", |c| (c.iae, c.paper_iae)),
         ("ITAE", |c| (c.itae, c.paper_itae)),
@@ -82,25 +129,47 @@ pub fn table3_text(cols: &[Table3Column], integ: Integrator) -> String {
         let _ = write!(s, "{:<22}", format!("{name}  hamnet"));
         for c in cols {
             let (sp, _) = get(c);
-            let _ = write!(s, "{:>22}", format!("{:.2} [{:.2}, {:.2}]", sp.mean, sp.min, sp.max));
+            let _ = write!(
+                s,
+                "{:>22}",
+                format!("{:.2} [{:.2}, {:.2}]", sp.mean, sp.min, sp.max)
+            );
         }
         s.push('\n');
         let _ = write!(s, "{:<22}", format!("{name}  paper"));
         for c in cols {
             let (sp, p) = get(c);
-            let inside = if sp.contains(p) { "in range" } else { "outside" };
+            let inside = if sp.contains(p) {
+                "in range"
+            } else {
+                "outside"
+            };
             let _ = write!(s, "{:>22}", format!("{p:.2} ({inside})"));
         }
         s.push('\n');
     }
     let _ = write!(s, "{:<22}", "transmissions N");
     for c in cols {
-        let _ = write!(s, "{:>22}", format!("{:.1} [{}, {}]", c.transmissions.mean, c.transmissions.min, c.transmissions.max));
+        let _ = write!(
+            s,
+            "{:>22}",
+            format!(
+                "{:.1} [{}, {}]",
+                c.transmissions.mean, c.transmissions.min, c.transmissions.max
+            )
+        );
     }
     s.push('\n');
     let _ = write!(s, "{:<22}", "dropped (stale)");
     for c in cols {
-        let _ = write!(s, "{:>22}", format!("{:.2} [{}, {}]", c.dropped.mean, c.dropped.min, c.dropped.max));
+        let _ = write!(
+            s,
+            "{:>22}",
+            format!(
+                "{:.2} [{}, {}]",
+                c.dropped.mean, c.dropped.min, c.dropped.max
+            )
+        );
     }
     s.push('\n');
     s

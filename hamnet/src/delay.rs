@@ -93,10 +93,7 @@ pub fn parse_delay_list(text: &str) -> Result<Vec<f64>, DelayListError> {
             text: line.to_string(),
         })?;
         if !value.is_finite() || value < 0.0 {
-            return Err(DelayListError::OutOfRange {
-                line: i + 1,
-                value,
-            });
+            return Err(DelayListError::OutOfRange { line: i + 1, value });
         }
         out.push(value);
     }
@@ -134,7 +131,14 @@ mod tests {
 
     #[test]
     fn uniform_delays_stay_in_the_half_open_interval_and_fill_it() {
-        let d = draw(DelayModel::Uniform { min: 0.05, max: 0.1 }, 3, 10_000);
+        let d = draw(
+            DelayModel::Uniform {
+                min: 0.05,
+                max: 0.1,
+            },
+            3,
+            10_000,
+        );
         assert!(d.iter().all(|&t| t > 0.05 && t <= 0.1));
         let mean = d.iter().sum::<f64>() / d.len() as f64;
         assert!((mean - 0.075).abs() < 0.001, "mean {mean}");

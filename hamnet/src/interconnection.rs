@@ -153,13 +153,23 @@ mod tests {
             ic.a,
             dmatrix![0.0, 1.0, 0.0; -1.0, -0.1, -1.0; 0.0, 0.0, -1.0]
         );
-        assert_eq!(ic.a_d, dmatrix![0.0, 0.0, 0.0; 0.0, 0.0, 0.0; 0.0, 1.0, 0.0]);
+        assert_eq!(
+            ic.a_d,
+            dmatrix![0.0, 0.0, 0.0; 0.0, 0.0, 0.0; 0.0, 1.0, 0.0]
+        );
         assert_eq!(ic.a_e, dmatrix![0.0; 0.0; 1.0]);
         assert_eq!(ic.g_cal, dmatrix![0.0, 1.0, 0.0]);
-        assert_eq!(ic.hessian_at_equilibrium, DMatrix::from_diagonal(&nalgebra::dvector![1.0, 1.0, 3.0]));
+        assert_eq!(
+            ic.hessian_at_equilibrium,
+            DMatrix::from_diagonal(&nalgebra::dvector![1.0, 1.0, 3.0])
+        );
         assert_eq!(ic.hessian_vertices.len(), 2);
-        assert!(ic.hessian_vertices.contains(&DMatrix::from_diagonal(&nalgebra::dvector![-1.0, 1.0, 3.0])));
-        assert!(ic.hessian_vertices.contains(&DMatrix::from_diagonal(&nalgebra::dvector![1.0, 1.0, 3.0])));
+        assert!(ic
+            .hessian_vertices
+            .contains(&DMatrix::from_diagonal(&nalgebra::dvector![-1.0, 1.0, 3.0])));
+        assert!(ic
+            .hessian_vertices
+            .contains(&DMatrix::from_diagonal(&nalgebra::dvector![1.0, 1.0, 3.0])));
     }
 
     #[test]
@@ -180,6 +190,12 @@ mod tests {
         )
         .unwrap();
         let e = Interconnection::new(&plant, &LinearPh::spring_damper(3.0, 1.0).unwrap());
-        assert!(matches!(e, Err(InterconnectionError::PortMismatch { plant: 2, controller: 1 })));
+        assert!(matches!(
+            e,
+            Err(InterconnectionError::PortMismatch {
+                plant: 2,
+                controller: 1
+            })
+        ));
     }
 }

@@ -201,10 +201,14 @@ pub fn two_decimals(x: f64) -> f64 {
 pub fn table2_matching_cells(cols: &[Table2Column]) -> usize {
     cols.iter()
         .map(|c| {
-            [(c.ise, c.paper_ise), (c.iae, c.paper_iae), (c.itae, c.paper_itae)]
-                .iter()
-                .filter(|(a, b)| (two_decimals(*a) - b).abs() < 1e-9)
-                .count()
+            [
+                (c.ise, c.paper_ise),
+                (c.iae, c.paper_iae),
+                (c.itae, c.paper_itae),
+            ]
+            .iter()
+            .filter(|(a, b)| (two_decimals(*a) - b).abs() < 1e-9)
+            .count()
         })
         .sum()
 }

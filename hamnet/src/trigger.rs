@@ -86,7 +86,10 @@ mod tests {
         // 1.0 first; 0.9: 0.01 < 0.2025 no; 0.7: 0.09 < 0.1225 no; 0.66: 0.1156 ≥ 0.1089 yes;
         // 0.4: 0.0676 ≥ 0.04 yes; 0.39: 0.0001 < 0.038 no; −0.1: 0.25 ≥ 0.0025 yes;
         // 0.0: 0.01 ≥ 0 yes (equality of the rule counts as a send).
-        assert_eq!(sent, vec![true, false, false, true, true, false, true, true]);
+        assert_eq!(
+            sent,
+            vec![true, false, false, true, true, false, true, true]
+        );
         assert_eq!(t.last_sent(), Some(&[0.0][..]));
     }
 

@@ -94,7 +94,11 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
 
 /// ẋ = (J(x) − R(x))∇H(x) + G(x)u evaluated from the matrix accessors: the reference
 /// that every fast `dynamics` implementation is tested against.
-pub fn matrix_form_dynamics<S: PortHamiltonian + ?Sized>(sys: &S, x: &[f64], u: &[f64]) -> Vec<f64> {
+pub fn matrix_form_dynamics<S: PortHamiltonian + ?Sized>(
+    sys: &S,
+    x: &[f64],
+    u: &[f64],
+) -> Vec<f64> {
     let n = sys.state_dim();
     let mut grad = vec![0.0; n];
     sys.gradient(x, &mut grad);
@@ -103,7 +107,10 @@ pub fn matrix_form_dynamics<S: PortHamiltonian + ?Sized>(sys: &S, x: &[f64], u: 
     (0..n)
         .map(|i| {
             (0..n).map(|k| b[(i, k)] * grad[k]).sum::<f64>()
-                + u.iter().enumerate().map(|(k, uk)| g[(i, k)] * uk).sum::<f64>()
+                + u.iter()
+                    .enumerate()
+                    .map(|(k, uk)| g[(i, k)] * uk)
+                    .sum::<f64>()
         })
         .collect()
 }
@@ -154,7 +161,10 @@ pub(crate) fn asymmetry(a: &DMatrix<f64>, skew: bool) -> f64 {
 /// Smallest eigenvalue of a symmetric matrix (symmetrised first).
 pub fn min_eigenvalue(a: &DMatrix<f64>) -> f64 {
     let s = (a + a.transpose()) * 0.5;
-    s.symmetric_eigenvalues().iter().copied().fold(f64::INFINITY, f64::min)
+    s.symmetric_eigenvalues()
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Largest eigenvalue of a symmetric matrix (symmetrised first).

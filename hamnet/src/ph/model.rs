@@ -4,6 +4,8 @@
 use super::{ConstantStructure, HessianBounds, LinearPh, Pendulum, PortHamiltonian};
 use nalgebra::DMatrix;
 
+// A model exists once per run, never in bulk: the size difference does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Model {
     Pendulum(Pendulum),

@@ -178,7 +178,10 @@ pub(crate) fn matrix(key: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>, Scena
     let nrows = rows.len();
     let ncols = rows.first().map_or(0, Vec::len);
     if nrows == 0 || ncols == 0 {
-        return Err(ScenarioError::new(key, "must be a non-empty matrix (a list of rows)"));
+        return Err(ScenarioError::new(
+            key,
+            "must be a non-empty matrix (a list of rows)",
+        ));
     }
     if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != ncols) {
         return Err(ScenarioError::new(
@@ -217,9 +220,9 @@ impl Scenario {
         overrides: &[String],
         read_file: &dyn Fn(&str) -> Result<String, String>,
     ) -> Result<Self, ScenarioError> {
-        let mut table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| ScenarioError::new("<file>", e.to_string().trim().replace('\n', " ")))?;
+        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            ScenarioError::new("<file>", e.to_string().trim().replace('\n', " "))
+        })?;
         for o in overrides {
             let (key, value) = parse_override(o)?;
             apply_override(&mut table, &key, value)?;
@@ -233,7 +236,10 @@ impl Scenario {
             if is_trace && !d.contains_key("values") {
                 if let Some(path) = d.get("file").and_then(|f| f.as_str()).map(str::to_string) {
                     let text = read_file(&path).map_err(|e| {
-                        ScenarioError::new("network.delay.file", format!("cannot read `{path}`: {e}"))
+                        ScenarioError::new(
+                            "network.delay.file",
+                            format!("cannot read `{path}`: {e}"),
+                        )
                     })?;
                     let values = crate::delay::parse_delay_list(&text).map_err(|e| {
                         ScenarioError::new("network.delay.file", format!("`{path}`: {e}"))
@@ -267,7 +273,8 @@ impl Scenario {
     pub fn build_plant(&self) -> Result<Model, ScenarioError> {
         Ok(match &self.plant {
             PlantConfig::Pendulum { zeta } => Model::Pendulum(
-                Pendulum::new(*zeta).map_err(|e| ScenarioError::new("plant.zeta", e.to_string()))?,
+                Pendulum::new(*zeta)
+                    .map_err(|e| ScenarioError::new("plant.zeta", e.to_string()))?,
             ),
             PlantConfig::Linear(c) => Model::Linear(linear("plant", c)?),
         })
@@ -275,24 +282,26 @@ impl Scenario {
 
     pub fn build_controller(&self) -> Result<Model, ScenarioError> {
         Ok(match &self.controller {
-            ControllerConfig::SpringDamper { k, zeta_c } => Model::Linear(
-                LinearPh::spring_damper(*k, *zeta_c).map_err(|e| {
+            ControllerConfig::SpringDamper { k, zeta_c } => {
+                Model::Linear(LinearPh::spring_damper(*k, *zeta_c).map_err(|e| {
                     let key = if e.to_string().starts_with("k ") {
                         "controller.k"
                     } else {
                         "controller.zeta_c"
                     };
                     ScenarioError::new(key, e.to_string())
-                })?,
-            ),
+                })?)
+            }
             ControllerConfig::Linear(c) => Model::Linear(linear("controller", c)?),
         })
     }
 
     pub fn omega(&self) -> DMatrix<f64> {
-        DMatrix::from_fn(self.trigger.omega.len(), self.trigger.omega.len(), |i, j| {
-            self.trigger.omega[i][j]
-        })
+        DMatrix::from_fn(
+            self.trigger.omega.len(),
+            self.trigger.omega.len(),
+            |i, j| self.trigger.omega[i][j],
+        )
     }
 
     /// The delay model; a `trace` must have had its `values` filled in (from `file` by

@@ -12,7 +12,10 @@ pub fn parse_override(text: &str) -> Result<(String, toml::Value), ScenarioError
     };
     let key = key.trim();
     if key.is_empty() || key.split('.').any(str::is_empty) {
-        return Err(ScenarioError::new(text, "the key must be a dotted path like trigger.sigma"));
+        return Err(ScenarioError::new(
+            text,
+            "the key must be a dotted path like trigger.sigma",
+        ));
     }
     let raw = raw.trim();
     let value = match format!("v = {raw}").parse::<toml::Table>() {
@@ -57,7 +60,10 @@ mod tests {
 
     #[test]
     fn values_are_toml_and_bare_words_are_strings() {
-        assert_eq!(parse_override("a.b=0.5").unwrap().1, toml::Value::Float(0.5));
+        assert_eq!(
+            parse_override("a.b=0.5").unwrap().1,
+            toml::Value::Float(0.5)
+        );
         assert_eq!(parse_override("a=3").unwrap().1, toml::Value::Integer(3));
         assert_eq!(
             parse_override("network.delay.kind=constant").unwrap().1,

@@ -23,11 +23,20 @@ fn the_paper_scenario_parses() {
 
 #[test]
 fn overrides_switch_kinds_and_values() {
-    let s = with(&["trigger.sigma=0.5", "network.delay.kind=constant", "experiment.x0=[0.5,0.0,0.0]"]).unwrap();
+    let s = with(&[
+        "trigger.sigma=0.5",
+        "network.delay.kind=constant",
+        "experiment.x0=[0.5,0.0,0.0]",
+    ])
+    .unwrap();
     assert_eq!(s.trigger.sigma, 0.5);
     assert_eq!(s.delay_model(), crate::delay::DelayModel::Constant(0.1));
     assert_eq!(s.experiment.x0[0], 0.5);
-    let s = with(&["network.delay.kind=trace", "network.delay.values=[0.01,0.02]"]).unwrap();
+    let s = with(&[
+        "network.delay.kind=trace",
+        "network.delay.values=[0.01,0.02]",
+    ])
+    .unwrap();
     assert_eq!(s.delay_bounds(), (0.01, 0.02));
 }
 
@@ -37,12 +46,27 @@ fn every_validation_error_names_its_key() {
     assert_eq!(key_of(&["trigger.h=-0.1"]), "trigger.h");
     assert_eq!(key_of(&["trigger.sigma=-1"]), "trigger.sigma");
     assert_eq!(key_of(&["trigger.omega=[[0.0]]"]), "trigger.omega");
-    assert_eq!(key_of(&["trigger.omega=[[1.0,0.0],[0.0,1.0]]"]), "trigger.omega");
-    assert_eq!(key_of(&["network.delay.max=0.05", "network.delay.min=0.1"]), "network.delay.max");
+    assert_eq!(
+        key_of(&["trigger.omega=[[1.0,0.0],[0.0,1.0]]"]),
+        "trigger.omega"
+    );
+    assert_eq!(
+        key_of(&["network.delay.max=0.05", "network.delay.min=0.1"]),
+        "network.delay.max"
+    );
     assert_eq!(key_of(&["network.delay.min=-1"]), "network.delay.min");
-    assert_eq!(key_of(&["network.delay.kind=trace"]), "network.delay.values");
-    assert_eq!(key_of(&["network.delay.kind=trace", "network.delay.values=[0.5]"]), "network.delay.max");
-    assert_eq!(key_of(&["network.delay.kind=trace", "network.delay.values=[]"]), "network.delay.values");
+    assert_eq!(
+        key_of(&["network.delay.kind=trace"]),
+        "network.delay.values"
+    );
+    assert_eq!(
+        key_of(&["network.delay.kind=trace", "network.delay.values=[0.5]"]),
+        "network.delay.max"
+    );
+    assert_eq!(
+        key_of(&["network.delay.kind=trace", "network.delay.values=[]"]),
+        "network.delay.values"
+    );
     assert_eq!(key_of(&["experiment.x0=[1.0,0.0]"]), "experiment.x0");
     assert_eq!(key_of(&["experiment.dt=0.0007"]), "experiment.dt");
     assert_eq!(key_of(&["experiment.dt=0"]), "experiment.dt");
@@ -59,7 +83,10 @@ fn unknown_keys_and_wrong_types_name_their_path() {
     assert_eq!(key_of(&["trigger.sigma=high"]), "trigger.sigma");
     assert_eq!(key_of(&["plant.kind=rocket"]), "plant.kind");
     assert_eq!(key_of(&["experiment.metric=energy"]), "experiment.metric");
-    assert!(with(&["trigger.sigmaa=0.1"]).unwrap_err().problem.contains("sigmaa"));
+    assert!(with(&["trigger.sigmaa=0.1"])
+        .unwrap_err()
+        .problem
+        .contains("sigmaa"));
     let e = Scenario::from_toml_str("[plant\n", &[]).unwrap_err();
     assert_eq!(e.key, "<file>");
 }
@@ -94,13 +121,19 @@ fn linear_plants_are_validated_as_ph_systems() {
 #[test]
 fn the_hash_follows_the_resolved_content() {
     assert_eq!(with(&[]).unwrap().hash(), with(&[]).unwrap().hash());
-    assert_ne!(with(&[]).unwrap().hash(), with(&["trigger.sigma=0.2"]).unwrap().hash());
+    assert_ne!(
+        with(&[]).unwrap().hash(),
+        with(&["trigger.sigma=0.2"]).unwrap().hash()
+    );
     assert_eq!(with(&[]).unwrap().hash().len(), 64);
 }
 
 #[test]
 fn a_trace_file_is_read_through_the_callers_reader() {
-    let o: Vec<String> = ["network.delay.kind=trace", "network.delay.file=d.txt"].iter().map(|s| s.to_string()).collect();
+    let o: Vec<String> = ["network.delay.kind=trace", "network.delay.file=d.txt"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     let s = Scenario::from_toml_str_with_files(PAPER, &o, &|p| {
         assert_eq!(p, "d.txt");
         Ok("0.01\n0.05 # slow\n".into())

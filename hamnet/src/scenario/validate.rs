@@ -29,7 +29,10 @@ impl Scenario {
         let t = &self.trigger;
         finite("trigger.h", t.h)?;
         if t.h <= 0.0 {
-            return Err(ScenarioError::new("trigger.h", format!("must be > 0, got {}", t.h)));
+            return Err(ScenarioError::new(
+                "trigger.h",
+                format!("must be > 0, got {}", t.h),
+            ));
         }
         finite("trigger.sigma", t.sigma)?;
         if t.sigma < 0.0 {
@@ -76,7 +79,10 @@ impl Scenario {
         if d.max < d.min {
             return Err(ScenarioError::new(
                 "network.delay.max",
-                format!("τM = {} must be ≥ τm = network.delay.min = {}", d.max, d.min),
+                format!(
+                    "τM = {} must be ≥ τm = network.delay.min = {}",
+                    d.max, d.min
+                ),
             ));
         }
         if d.kind == DelayKind::Trace {
@@ -89,7 +95,10 @@ impl Scenario {
                 return Err(ScenarioError::new("network.delay.values", problem));
             };
             if values.is_empty() {
-                return Err(ScenarioError::new("network.delay.values", "must not be empty"));
+                return Err(ScenarioError::new(
+                    "network.delay.values",
+                    "must not be empty",
+                ));
             }
             if let Some((i, v)) = values
                 .iter()
@@ -129,7 +138,10 @@ impl Scenario {
             ));
         }
         if let Some(v) = e.x0.iter().find(|v| !v.is_finite()) {
-            return Err(ScenarioError::new("experiment.x0", format!("has a non-finite entry {v}")));
+            return Err(ScenarioError::new(
+                "experiment.x0",
+                format!("has a non-finite entry {v}"),
+            ));
         }
         finite("experiment.duration", e.duration)?;
         if e.duration <= 0.0 {
@@ -140,13 +152,19 @@ impl Scenario {
         }
         finite("experiment.dt", e.dt)?;
         if e.dt <= 0.0 {
-            return Err(ScenarioError::new("experiment.dt", format!("must be > 0, got {}", e.dt)));
+            return Err(ScenarioError::new(
+                "experiment.dt",
+                format!("must be > 0, got {}", e.dt),
+            ));
         }
         let ratio = t.h / e.dt;
         if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 * ratio.max(1.0) {
             return Err(ScenarioError::new(
                 "experiment.dt",
-                format!("dt = {} must divide trigger.h = {} (h/dt = {ratio})", e.dt, t.h),
+                format!(
+                    "dt = {} must divide trigger.h = {} (h/dt = {ratio})",
+                    e.dt, t.h
+                ),
             ));
         }
         let needed = match e.metric {
@@ -157,7 +175,10 @@ impl Scenario {
         if n1 < needed {
             return Err(ScenarioError::new(
                 "experiment.metric",
-                format!("`{}` needs a plant with at least {needed} states", e.metric.name()),
+                format!(
+                    "`{}` needs a plant with at least {needed} states",
+                    e.metric.name()
+                ),
             ));
         }
         Ok(())

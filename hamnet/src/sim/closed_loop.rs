@@ -9,12 +9,7 @@ use crate::scenario::{Scenario, ScenarioError};
 
 /// Value of the metric signal from the plant state and the controller energy H2.
 #[inline]
-pub fn metric_value(
-    metric: MetricSignal,
-    plant: &dyn PortHamiltonian,
-    x1: &[f64],
-    h2: f64,
-) -> f64 {
+pub fn metric_value(metric: MetricSignal, plant: &dyn PortHamiltonian, x1: &[f64], h2: f64) -> f64 {
     match metric {
         MetricSignal::H1 => plant.hamiltonian(x1),
         MetricSignal::Q => x1[0],

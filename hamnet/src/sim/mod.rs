@@ -19,9 +19,9 @@ pub use closed_loop::{metric_value, ClosedLoop, ControllerStepper, PlantStepper}
 pub use trace::{column_names, PacketRecord, Trace};
 
 use crate::delay::DelayGenerator;
-use crate::ph::PortHamiltonian;
 use crate::link::{NetworkLink, Packet};
 use crate::metrics::Metrics;
+use crate::ph::PortHamiltonian;
 use crate::scenario::{PlantConfig, Scenario, ScenarioError};
 use crate::trigger::Trigger;
 use ode::{dopri_piece, rk4_piece, OdeWork};
@@ -136,7 +136,11 @@ pub fn sample_schedule(s: &Scenario) -> (u64, impl Fn(u64) -> f64) {
     let last = (t_end / h + 1e-9).floor() as u64;
     (last, move |l: u64| {
         let t = l as f64 * h;
-        if (t - t_end).abs() <= 1e-9 * t_end { t_end } else { t }
+        if (t - t_end).abs() <= 1e-9 * t_end {
+            t_end
+        } else {
+            t
+        }
     })
 }
 
@@ -204,6 +208,9 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
     let mut row = Vec::new();
     let mut y2 = vec![0.0; m];
 
+    // Trace rows on the dt grid, the last one at T.
+    let out_ticks = (t_end / s.experiment.dt).round() as u64;
+    let mut next_out = 0u64;
     let mut t = 0.0;
     let mut next_sample = 0u64;
     loop {
@@ -234,16 +241,24 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
                 packets[p.seq as usize].t_applied = Some(t);
             }
         }
-        if let Some(tr) = trace.as_mut() {
-            cl.controller.output(&y[n1..nx], &mut y2);
-            let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
-            record(&mut row, t, &y[..n1], &y[n1..nx], &u1, &y_hat, cl.plant.hamiltonian(&y[..n1]));
-            tr.rows.push(row.clone());
-        }
         if y.iter().any(|v| !v.is_finite()) {
             return Err(SimError::NonFinite { t });
         }
         if t >= t_end {
+            if let Some(tr) = trace.as_mut() {
+                cl.controller.output(&y[n1..nx], &mut y2);
+                let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
+                record(
+                    &mut row,
+                    t,
+                    &y[..n1],
+                    &y[n1..nx],
+                    &u1,
+                    &y_hat,
+                    cl.plant.hamiltonian(&y[..n1]),
+                );
+                tr.rows.push(row.clone());
+            }
             break;
         }
         let mut t_next = t_end;
@@ -254,27 +269,75 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
             t_next = t_next.min(p.t_arrival);
         }
         if t_next > t {
-            let mut f = |tt: f64, yy: &[f64], dy: &mut [f64]| cl.rhs(tt, yy, &y_hat, dy);
             let record_steps = trace.is_some();
             let mut steps: Vec<(f64, Vec<f64>)> = Vec::new();
-            let mut observe = |tt: f64, yy: &[f64]| {
-                if record_steps && tt < t_next {
-                    steps.push((tt, yy[..nx].to_vec()));
+            if record_steps {
+                steps.push((t, y.clone()));
+            }
+            {
+                let mut f = |tt: f64, yy: &[f64], dy: &mut [f64]| cl.rhs(tt, yy, &y_hat, dy);
+                let mut observe = |tt: f64, yy: &[f64]| {
+                    if record_steps {
+                        steps.push((tt, yy.to_vec()));
+                    }
+                };
+                match opts.integrator {
+                    Integrator::Exact => dopri_piece(
+                        &mut f,
+                        t,
+                        t_next,
+                        &mut y,
+                        opts.tolerance,
+                        &mut work,
+                        &mut observe,
+                    )?,
+                    _ => rk4_piece(&mut f, t, t_next, &mut y, max_step, &mut work, &mut observe),
                 }
-            };
-            match opts.integrator {
-                Integrator::Exact => {
-                    dopri_piece(&mut f, t, t_next, &mut y, opts.tolerance, &mut work, &mut observe)?
-                }
-                _ => rk4_piece(&mut f, t, t_next, &mut y, max_step, &mut work, &mut observe),
             }
             if let Some(tr) = trace.as_mut() {
-                // Inner steps of the piece; the piece end is recorded at the loop top.
-                for (tt, xi) in steps {
+                // Rows on the dt grid inside [t, t_next), by cubic Hermite interpolation
+                // between accepted steps (4th-order accurate, for plots; the metrics
+                // come from the quadrature states, not from these rows).
+                let mut fa = vec![0.0; y.len()];
+                let mut fb = vec![0.0; y.len()];
+                let mut xi = vec![0.0; nx];
+                let mut seg = 0;
+                while next_out <= out_ticks {
+                    let to = next_out as f64 * s.experiment.dt;
+                    if to >= t_next {
+                        break;
+                    }
+                    while seg + 2 < steps.len() && steps[seg + 1].0 <= to {
+                        seg += 1;
+                    }
+                    let (ta, ya) = (&steps[seg].0, &steps[seg].1);
+                    let (tb, yb) = (&steps[seg + 1].0, &steps[seg + 1].1);
+                    cl.rhs(*ta, ya, &y_hat, &mut fa);
+                    cl.rhs(*tb, yb, &y_hat, &mut fb);
+                    let hh = tb - ta;
+                    let u = (to - ta) / hh;
+                    let (h00, h10, h01, h11) = (
+                        2.0 * u * u * u - 3.0 * u * u + 1.0,
+                        u * u * u - 2.0 * u * u + u,
+                        -2.0 * u * u * u + 3.0 * u * u,
+                        u * u * u - u * u,
+                    );
+                    for i in 0..nx {
+                        xi[i] = h00 * ya[i] + h10 * hh * fa[i] + h01 * yb[i] + h11 * hh * fb[i];
+                    }
                     cl.controller.output(&xi[n1..], &mut y2);
                     let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
-                    record(&mut row, tt, &xi[..n1], &xi[n1..], &u1, &y_hat, cl.plant.hamiltonian(&xi[..n1]));
+                    record(
+                        &mut row,
+                        to,
+                        &xi[..n1],
+                        &xi[n1..],
+                        &u1,
+                        &y_hat,
+                        cl.plant.hamiltonian(&xi[..n1]),
+                    );
                     tr.rows.push(row.clone());
+                    next_out += 1;
                 }
             }
         }
@@ -359,7 +422,15 @@ fn run_grid(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
             *u = -v;
         }
         if let Some(tr) = trace.as_mut() {
-            record(&mut row, t, ps.x1(), cs.x2(), &u1, &y_hat, ps.system().hamiltonian(ps.x1()));
+            record(
+                &mut row,
+                t,
+                ps.x1(),
+                cs.x2(),
+                &u1,
+                &y_hat,
+                ps.system().hamiltonian(ps.x1()),
+            );
             tr.rows.push(row.clone());
         }
         if ps.x1().iter().chain(cs.x2()).any(|v| !v.is_finite()) {
@@ -375,7 +446,14 @@ fn run_grid(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
     let mut final_state = ps.x1().to_vec();
     final_state.extend_from_slice(cs.x2());
     let final_h1 = ps.system().hamiltonian(ps.x1());
-    let metrics = metrics_from(s, Integrator::Grid, ps.indices(), &link, final_state, final_h1);
+    let metrics = metrics_from(
+        s,
+        Integrator::Grid,
+        ps.indices(),
+        &link,
+        final_state,
+        final_h1,
+    );
     Ok(SimResult {
         metrics,
         packets,

@@ -73,7 +73,11 @@ pub fn rk4_piece<F, O>(
     for s in 0..n {
         let t = t0 + s as f64 * dt;
         rk4_step(f, t, y, dt, w);
-        let te = if s + 1 == n { t1 } else { t0 + (s + 1) as f64 * dt };
+        let te = if s + 1 == n {
+            t1
+        } else {
+            t0 + (s + 1) as f64 * dt
+        };
         observe(te, y);
     }
 }
@@ -92,12 +96,41 @@ const A: [[f64; 6]; 7] = [
     [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
     [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0],
-    [19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0, 0.0, 0.0],
-    [9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0, 0.0],
-    [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0],
+    [
+        19372.0 / 6561.0,
+        -25360.0 / 2187.0,
+        64448.0 / 6561.0,
+        -212.0 / 729.0,
+        0.0,
+        0.0,
+    ],
+    [
+        9017.0 / 3168.0,
+        -355.0 / 33.0,
+        46732.0 / 5247.0,
+        49.0 / 176.0,
+        -5103.0 / 18656.0,
+        0.0,
+    ],
+    [
+        35.0 / 384.0,
+        0.0,
+        500.0 / 1113.0,
+        125.0 / 192.0,
+        -2187.0 / 6784.0,
+        11.0 / 84.0,
+    ],
 ];
 /// 5th-order weights (= last row of A: FSAL; B5[1] = B5[6] = 0).
-const B5: [f64; 7] = [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0, 0.0];
+const B5: [f64; 7] = [
+    35.0 / 384.0,
+    0.0,
+    500.0 / 1113.0,
+    125.0 / 192.0,
+    -2187.0 / 6784.0,
+    11.0 / 84.0,
+    0.0,
+];
 /// 4th-order weights.
 const B4: [f64; 7] = [
     5179.0 / 57600.0,
@@ -128,7 +161,11 @@ where
 {
     let n = y.len();
     let mut t = t0;
-    let mut dt = if w.next_step > 0.0 { w.next_step } else { (t1 - t0) * 0.1 };
+    let mut dt = if w.next_step > 0.0 {
+        w.next_step
+    } else {
+        (t1 - t0) * 0.1
+    };
     let [k1, k2, k3, k4, k5, k6, k7] = &mut w.k;
     let tmp = &mut w.tmp;
     let y_new = &mut w.y_new;
@@ -149,8 +186,8 @@ where
         }
         f(t + C[3] * h, tmp, k4);
         for i in 0..n {
-            tmp[i] = y[i]
-                + h * (A[4][0] * k1[i] + A[4][1] * k2[i] + A[4][2] * k3[i] + A[4][3] * k4[i]);
+            tmp[i] =
+                y[i] + h * (A[4][0] * k1[i] + A[4][1] * k2[i] + A[4][2] * k3[i] + A[4][3] * k4[i]);
         }
         f(t + C[4] * h, tmp, k5);
         for i in 0..n {
@@ -190,13 +227,21 @@ where
             std::mem::swap(k1, k7);
             w.steps += 1;
             observe(t, y);
-            let grow = if err == 0.0 { 5.0 } else { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) };
+            let grow = if err == 0.0 {
+                5.0
+            } else {
+                (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
+            };
             if !last || h >= dt {
                 dt = h * grow;
             }
         } else {
             w.rejected += 1;
-            let shrink = if err.is_finite() { (0.9 * err.powf(-0.2)).clamp(0.1, 0.5) } else { 0.1 };
+            let shrink = if err.is_finite() {
+                (0.9 * err.powf(-0.2)).clamp(0.1, 0.5)
+            } else {
+                0.1
+            };
             dt = h * shrink;
             if dt < 1e-14 * t1.abs().max(1.0) {
                 return Err(OdeError::StepUnderflow { t });
@@ -238,7 +283,10 @@ mod tests {
         let mut y = [1.0, 0.0, 0.0, 0.0];
         let mut w = OdeWork::new(4);
         let mut last_t = 0.0;
-        dopri_piece(&mut decay, 0.0, 3.0, &mut y, 1e-10, &mut w, |t, _| last_t = t).unwrap();
+        dopri_piece(&mut decay, 0.0, 3.0, &mut y, 1e-10, &mut w, |t, _| {
+            last_t = t
+        })
+        .unwrap();
         assert_eq!(last_t, 3.0);
         for (a, b) in y.iter().zip(exact(3.0)) {
             assert!((a - b).abs() < 1e-9, "{a} vs {b}");

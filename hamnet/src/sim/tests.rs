@@ -11,7 +11,11 @@ fn the_paper_loop_converges_by_sixty_seconds() {
     let s = paper(&["experiment.duration=60"]);
     for integ in [Integrator::Exact, Integrator::Grid] {
         let r = simulate(&s, SimOptions::with(integ)).unwrap();
-        assert!(r.metrics.final_h1 < 1e-6, "{integ:?}: H1(60) = {}", r.metrics.final_h1);
+        assert!(
+            r.metrics.final_h1 < 1e-6,
+            "{integ:?}: H1(60) = {}",
+            r.metrics.final_h1
+        );
     }
 }
 
@@ -31,12 +35,19 @@ fn grid_runs_are_bit_identical_for_the_same_seed() {
 fn exact_agrees_with_an_independent_tolerance_1e_10_integration() {
     // Dormand–Prince at tolerance 1e-10 vs RK4 at h/100 (different method, same
     // breakpoints): the indices agree to about 1e-6 when the event sequences agree.
-    for o in [&["trigger.sigma=0.1"][..], &["network.delay.max=0.3", "network.seed=5"][..]] {
+    for o in [
+        &["trigger.sigma=0.1"][..],
+        &["network.delay.max=0.3", "network.seed=5"][..],
+    ] {
         let s = paper(o);
         let a = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap();
         let b = simulate(&s, SimOptions::with(Integrator::Rk4)).unwrap();
         assert_eq!(a.metrics.transmissions, b.metrics.transmissions);
-        for (x, y) in [(a.metrics.ise, b.metrics.ise), (a.metrics.iae, b.metrics.iae), (a.metrics.itae, b.metrics.itae)] {
+        for (x, y) in [
+            (a.metrics.ise, b.metrics.ise),
+            (a.metrics.iae, b.metrics.iae),
+            (a.metrics.itae, b.metrics.itae),
+        ] {
             assert!((x - y).abs() < 1e-6, "{x} vs {y}");
         }
     }
@@ -48,14 +59,25 @@ fn grid_agrees_with_exact_within_a_stated_tolerance_at_one_millisecond() {
     // the next grid time and each subsystem holds the other's output over a step.
     // At dt = 1 ms that is a relative difference of well under 1 % in the indices.
     let s = paper(&["network.delay.max=0.0"]);
-    let a = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap().metrics;
-    let b = simulate(&s, SimOptions::with(Integrator::Grid)).unwrap().metrics;
+    let a = simulate(&s, SimOptions::with(Integrator::Exact))
+        .unwrap()
+        .metrics;
+    let b = simulate(&s, SimOptions::with(Integrator::Grid))
+        .unwrap()
+        .metrics;
     // Late trigger decisions (y1 ~ 1e-6) are decided by rounding-level differences, so
     // compare the event sequences only while the loop is far from rest.
-    let ra = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap().packets;
-    let rb = simulate(&s, SimOptions::with(Integrator::Grid)).unwrap().packets;
+    let ra = simulate(&s, SimOptions::with(Integrator::Exact))
+        .unwrap()
+        .packets;
+    let rb = simulate(&s, SimOptions::with(Integrator::Grid))
+        .unwrap()
+        .packets;
     let early = |p: &Vec<PacketRecord>| -> Vec<u64> {
-        p.iter().filter(|p| p.t_sample < 8.0).map(|p| p.sample_index).collect()
+        p.iter()
+            .filter(|p| p.t_sample < 8.0)
+            .map(|p| p.sample_index)
+            .collect()
     };
     assert_eq!(early(&ra), early(&rb));
     for (x, y) in [(a.ise, b.ise), (a.iae, b.iae), (a.itae, b.itae)] {
@@ -74,7 +96,9 @@ fn zero_sigma_transmits_every_sample() {
 
 #[test]
 fn stale_packets_are_dropped_only_with_long_delays() {
-    let short = simulate(&paper(&["network.delay.max=0.15"]), SimOptions::default()).unwrap().metrics;
+    let short = simulate(&paper(&["network.delay.max=0.15"]), SimOptions::default())
+        .unwrap()
+        .metrics;
     assert_eq!(short.dropped, 0);
     let long = paper(&["network.delay.max=0.6", "trigger.sigma=0.0"]);
     let m = simulate(&long, SimOptions::default()).unwrap().metrics;
@@ -100,8 +124,10 @@ fn grid_arrivals_take_effect_at_the_next_grid_time() {
 
 #[test]
 fn a_trace_has_the_documented_columns() {
-    let mut o = SimOptions::default();
-    o.trace = true;
+    let o = SimOptions {
+        trace: true,
+        ..SimOptions::default()
+    };
     let r = simulate(&paper(&[]), o).unwrap();
     let tr = r.trace.unwrap();
     assert_eq!(tr.columns, ["t", "q", "p", "x2", "u1", "u2", "H1"]);
@@ -116,9 +142,38 @@ fn a_trace_has_the_documented_columns() {
 fn a_diverging_loop_is_reported_not_returned() {
     // Positive feedback through a negative damping is rejected by validation, so make the
     // loop diverge with a huge gain and a huge delay instead.
-    let s = paper(&["controller.k=1e6", "network.delay.kind=constant", "network.delay.max=0.2", "experiment.duration=200"]);
+    let s = paper(&[
+        "controller.k=1e6",
+        "network.delay.kind=constant",
+        "network.delay.max=0.2",
+        "experiment.duration=200",
+    ]);
     match simulate(&s, SimOptions::with(Integrator::Grid)) {
         Err(SimError::NonFinite { .. }) => {}
         other => panic!("expected a non-finite error, got {other:?}"),
     }
+}
+
+#[test]
+fn an_exact_trace_is_on_the_dt_grid_and_matches_the_grid_run() {
+    let mut o = SimOptions::with(Integrator::Exact);
+    o.trace = true;
+    let s = paper(&["network.delay.max=0.0"]);
+    let a = simulate(&s, o).unwrap();
+    o.integrator = Integrator::Grid;
+    let b = simulate(&s, o).unwrap();
+    let (ta, tb) = (a.trace.unwrap(), b.trace.unwrap());
+    assert_eq!(ta.rows.len(), 20_001);
+    assert_eq!(ta.rows.len(), tb.rows.len());
+    let (qa, qb) = (ta.column("q").unwrap(), tb.column("q").unwrap());
+    let worst = qa
+        .iter()
+        .zip(&qb)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 5e-3, "q differs by {worst}");
+    // Tracing does not change the result.
+    o.integrator = Integrator::Exact;
+    o.trace = false;
+    assert_eq!(simulate(&s, o).unwrap().metrics, a.metrics);
 }
