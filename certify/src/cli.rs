@@ -3,7 +3,7 @@
 
 use crate::certificate::{check_scenario, problem_of, Report};
 use crate::check::{CertifyError, Form, Verdict};
-use crate::scenario_file::load_scenario;
+use hamnet_io::load_scenario;
 use crate::search::{max_delay, max_sigma};
 use crate::table1::table1;
 use clap::{Args, Parser, Subcommand};

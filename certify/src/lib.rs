@@ -11,7 +11,6 @@ pub mod check;
 pub mod cli;
 pub mod lmi;
 pub mod packing;
-pub mod scenario_file;
 pub mod search;
 pub mod solve;
 pub mod table1;

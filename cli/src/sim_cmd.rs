@@ -2,7 +2,7 @@
 
 use crate::table_view;
 use crate::CliError;
-use certify::scenario_file::load_scenario;
+use hamnet_io::load_scenario;
 use hamnet::sim::{simulate, Integrator, SimOptions};
 use hamnet::{tables, Scenario};
 use std::io::Write;

@@ -1,0 +1,77 @@
+//! Command-line arguments shared by `plant`, `controller` and `network`.
+
+use crate::error::RunError;
+use crate::role::Mode;
+use crate::session::RunSpec;
+use hamnet::Scenario;
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct ProcessArgs {
+    /// Scenario file (TOML); all three processes must run the same one.
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Override a scenario key: --set trigger.sigma=0.5 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Run id: the three processes of a run find each other by it.
+    #[arg(long, default_value = "demo")]
+    pub run: String,
+    /// lockstep (virtual time, deterministic) or realtime (wall clock).
+    #[arg(long, value_enum, default_value = "realtime")]
+    pub mode: Mode,
+    /// Realtime speed factor: 2 runs twice as fast as the wall clock.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Directory for this process's trace and summary (default runs/<run>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Seconds to wait at the start barrier for the other two processes.
+    #[arg(long, default_value_t = 120.0)]
+    pub barrier_timeout: f64,
+}
+
+impl ProcessArgs {
+    pub fn out_dir(&self) -> PathBuf {
+        self.out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(&self.run))
+    }
+
+    /// Loads the scenario and derives the run spec. The stall timeout is three sampling
+    /// periods of wall time (at least 0.5 s in realtime, 2 s in lock-step, where a
+    /// period takes microseconds and only a hang is that slow).
+    pub fn load(&self) -> Result<(Scenario, RunSpec), RunError> {
+        if !(self.speed.is_finite() && self.speed > 0.0) {
+            return Err(RunError::BadInput(format!("--speed must be > 0, got {}", self.speed)));
+        }
+        if !(self.barrier_timeout.is_finite() && self.barrier_timeout > 0.0) {
+            return Err(RunError::BadInput("--barrier-timeout must be > 0".into()));
+        }
+        crate::names::validate_run_id(&self.run).map_err(|e| RunError::BadInput(e.to_string()))?;
+        let s = hamnet_io::load_scenario(&self.scenario, &self.set)
+            .map_err(|e| RunError::BadInput(format!("scenario error: {e}")))?;
+        let m = s.build_plant().map(|p| hamnet::ph::PortHamiltonian::port_dim(&p)).unwrap_or(1);
+        if m > crate::payloads::MAX_PORT {
+            return Err(RunError::BadInput(format!(
+                "the distributed emulator carries at most {} port dimensions, the plant has {m}",
+                crate::payloads::MAX_PORT
+            )));
+        }
+        let h = s.trigger.h;
+        let stall = match self.mode {
+            Mode::Realtime => (3.0 * h / self.speed).max(0.5),
+            Mode::Lockstep => (3.0 * h).max(2.0),
+        };
+        let spec = RunSpec {
+            run_id: self.run.clone(),
+            mode: self.mode,
+            speed: self.speed,
+            scenario_hash: s.hash(),
+            stall_timeout: Duration::from_secs_f64(stall),
+            barrier_timeout: Duration::from_secs_f64(self.barrier_timeout),
+        };
+        Ok((s, spec))
+    }
+}

@@ -1,0 +1,83 @@
+//! Clocks. Control logic never reads a clock itself: it is handed ticks (lock-step) or
+//! the deadlines of a [`RealClock`] (realtime); only the process loops call these.
+
+/// CLOCK_MONOTONIC in nanoseconds: the same clock in every process of the machine, so a
+/// timestamp written by one process can be compared with another's.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own; CLOCK_MONOTONIC always exists
+    // on Linux.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    assert_eq!(rc, 0, "CLOCK_MONOTONIC is available");
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// The wall clock of a realtime run: virtual time t ↦ origin + t / speed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RealClock {
+    pub origin_ns: u64,
+    pub speed: f64,
+}
+
+/// How long before a deadline sleeping stops and spinning starts.
+const SPIN_NS: u64 = 150_000;
+
+impl RealClock {
+    /// Wall time (ns) of virtual time `t` seconds.
+    pub fn deadline_ns(&self, t: f64) -> u64 {
+        self.origin_ns + (t / self.speed * 1e9).round() as u64
+    }
+
+    /// Sleeps until `deadline_ns` (sleep, then a short spin) and returns the wake time.
+    pub fn sleep_until(&self, deadline_ns: u64) -> u64 {
+        loop {
+            let now = monotonic_ns();
+            if now >= deadline_ns {
+                return now;
+            }
+            let left = deadline_ns - now;
+            if left > SPIN_NS {
+                std::thread::sleep(std::time::Duration::from_nanos(left - SPIN_NS));
+            } else {
+                std::hint::spin_loop();
+            }
+        }
+    }
+}
+
+/// Asks the kernel for the smallest timer slack (1 ns) so that sleeps end on time.
+pub fn minimise_timer_slack() {
+    // SAFETY: prctl(PR_SET_TIMERSLACK) only changes this thread's timer slack.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_monotonic_clock_moves_forward() {
+        let a = monotonic_ns();
+        let b = monotonic_ns();
+        assert!(b >= a);
+    }
+
+    #[test]
+    fn deadlines_scale_with_speed() {
+        let c = RealClock { origin_ns: 1_000, speed: 2.0 };
+        assert_eq!(c.deadline_ns(1.0), 1_000 + 500_000_000);
+    }
+
+    #[test]
+    fn sleeping_until_a_deadline_never_wakes_early() {
+        minimise_timer_slack();
+        let c = RealClock { origin_ns: monotonic_ns(), speed: 1.0 };
+        let d = c.deadline_ns(0.002);
+        assert!(c.sleep_until(d) >= d);
+    }
+}

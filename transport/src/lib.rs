@@ -1,0 +1,20 @@
+//! transport: what plant, network and controller share — `#[repr(C)]` payloads, service
+//! names under a per-run prefix, node set-up and stale-resource cleanup, the start barrier
+//! with its scenario-hash check, wake-ups, stop messages, peer supervision, clocks and the
+//! trace files. None of it knows the model, the trigger or the delay: those are the core
+//! library's, called by the role crates.
+
+pub mod args;
+pub mod clock;
+pub mod error;
+pub mod names;
+pub mod payloads;
+pub mod role;
+pub mod session;
+pub mod stats;
+pub mod summary;
+
+pub use args::ProcessArgs;
+pub use error::RunError;
+pub use role::{Mode, Role};
+pub use session::{clean_stale_resources, RunSpec, Session};

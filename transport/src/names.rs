@@ -1,0 +1,94 @@
+//! Service names under a per-run prefix (`hamnet/<run-id>/…`) and the iceoryx2 config of a
+//! run (its own file prefix, so one run's shared memory can be found and cleaned).
+
+use crate::role::Role;
+use iceoryx2::prelude::*;
+
+/// Why a run id is unusable.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("run id `{0}` must be 1–40 characters of [A-Za-z0-9_-]")]
+pub struct BadRunId(pub String);
+
+/// Checks a run id: it becomes part of service names and of file names in /dev/shm.
+pub fn validate_run_id(id: &str) -> Result<(), BadRunId> {
+    let ok = !id.is_empty()
+        && id.len() <= 40
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if ok {
+        Ok(())
+    } else {
+        Err(BadRunId(id.to_string()))
+    }
+}
+
+/// The file prefix of a run's iceoryx2 resources (in /dev/shm and iceoryx2's directory).
+pub fn file_prefix(run_id: &str) -> String {
+    format!("iox2_hamnet_{run_id}_")
+}
+
+/// The iceoryx2 configuration of a run.
+pub fn run_config(run_id: &str) -> Config {
+    let mut config = Config::default();
+    config.global.prefix =
+        FileName::new(file_prefix(run_id).as_bytes()).expect("a validated run id makes a file name");
+    config
+}
+
+/// Names of the services of a run.
+#[derive(Debug, Clone)]
+pub struct Names {
+    run_id: String,
+}
+
+impl Names {
+    pub fn new(run_id: &str) -> Self {
+        Self {
+            run_id: run_id.to_string(),
+        }
+    }
+    fn name(&self, leaf: &str) -> String {
+        format!("hamnet/{}/{leaf}", self.run_id)
+    }
+    pub fn hello(&self) -> String {
+        self.name("hello")
+    }
+    pub fn control(&self) -> String {
+        self.name("control")
+    }
+    pub fn samples(&self) -> String {
+        self.name("samples")
+    }
+    pub fn net(&self) -> String {
+        self.name("net")
+    }
+    pub fn outputs(&self) -> String {
+        self.name("outputs")
+    }
+    pub fn wake(&self, role: Role) -> String {
+        self.name(&format!("wake/{}", role.name()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_ids_are_restricted_to_file_name_characters() {
+        assert!(validate_run_id("demo").is_ok());
+        assert!(validate_run_id("t-1_x").is_ok());
+        assert!(validate_run_id("").is_err());
+        assert!(validate_run_id("a/b").is_err());
+        assert!(validate_run_id(&"x".repeat(41)).is_err());
+    }
+
+    #[test]
+    fn services_live_under_the_run_prefix() {
+        let n = Names::new("r1");
+        assert_eq!(n.samples(), "hamnet/r1/samples");
+        assert_eq!(n.wake(Role::Plant), "hamnet/r1/wake/plant");
+        assert!(run_config("r1").global.prefix.as_str().starts_with("iox2_hamnet_r1_"));
+    }
+}

@@ -1,0 +1,160 @@
+//! The `#[repr(C)]` messages the processes exchange over iceoryx2 shared memory. Fixed
+//! sizes (no heap, no pointers) so they can be loaned and sent without copies.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Largest port dimension m a payload carries.
+pub const MAX_PORT: usize = 4;
+/// Controller outputs per batch message.
+pub const BATCH: usize = 64;
+
+/// A process announces itself at the start barrier.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct Hello {
+    /// [`crate::Role`] as u32.
+    pub role: u32,
+    pub pid: u32,
+    /// SHA-256 of the canonical scenario.
+    pub scenario_hash: [u8; 32],
+    /// [`crate::Mode`] as u32.
+    pub mode: u32,
+    /// Speed factor × 1e6 (realtime), so peers agree on it exactly.
+    pub speed_micro: u64,
+    /// CLOCK_MONOTONIC when the process was ready, ns.
+    pub ready_ns: u64,
+}
+
+/// plant → network: y1 sampled at tick `tick` (= sample_index · h/dt).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct SampleMsg {
+    pub sample_index: u64,
+    pub tick: u64,
+    pub t: f64,
+    /// CLOCK_MONOTONIC at publication, ns (for IPC latency).
+    pub sent_ns: u64,
+    pub m: u32,
+    pub y1: [f64; MAX_PORT],
+}
+
+/// What a network message carries.
+pub mod net_kind {
+    /// A packet to apply at `apply_tick`.
+    pub const DELIVERY: u32 = 0;
+    /// A promise: every delivery with apply tick < `horizon_tick` has been sent.
+    pub const HORIZON: u32 = 1;
+}
+
+/// network → controller.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct NetMsg {
+    pub kind: u32,
+    pub m: u32,
+    pub seq: u64,
+    pub sample_index: u64,
+    /// Lock-step: the grid tick at which the controller applies it.
+    pub apply_tick: u64,
+    pub horizon_tick: u64,
+    pub t_sample: f64,
+    /// Requested delay τ.
+    pub delay: f64,
+    pub t_arrival: f64,
+    /// CLOCK_MONOTONIC at publication, ns.
+    pub sent_ns: u64,
+    /// CLOCK_MONOTONIC when the sample behind it was published by the plant, ns.
+    pub sample_sent_ns: u64,
+    pub y: [f64; MAX_PORT],
+}
+
+/// controller → plant: y2 and H2 for `count` consecutive ticks from `first_tick`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct OutputBatch {
+    pub first_tick: u64,
+    pub count: u32,
+    pub m: u32,
+    pub sent_ns: u64,
+    pub y2: [[f64; MAX_PORT]; BATCH],
+    pub h2: [f64; BATCH],
+}
+
+impl OutputBatch {
+    pub fn empty(first_tick: u64, m: usize) -> Self {
+        Self {
+            first_tick,
+            count: 0,
+            m: m as u32,
+            sent_ns: 0,
+            y2: [[0.0; MAX_PORT]; BATCH],
+            h2: [0.0; BATCH],
+        }
+    }
+}
+
+/// What a control message says.
+pub mod control_kind {
+    /// Stop now: a user interrupt (Ctrl-C / SIGTERM) in the sender.
+    pub const INTERRUPTED: u32 = 1;
+    /// Stop now: the sender failed (reason attached).
+    pub const FAILED: u32 = 2;
+}
+
+/// Any process → all: stop the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct Control {
+    pub kind: u32,
+    pub role: u32,
+    pub reason_len: u32,
+    pub reason: [u8; 200],
+}
+
+impl Control {
+    pub fn new(kind: u32, role: u32, reason: &str) -> Self {
+        let mut buf = [0u8; 200];
+        let bytes = reason.as_bytes();
+        let mut n = bytes.len().min(buf.len());
+        while !reason.is_char_boundary(n) {
+            n -= 1;
+        }
+        buf[..n].copy_from_slice(&bytes[..n]);
+        Self {
+            kind,
+            role,
+            reason_len: n as u32,
+            reason: buf,
+        }
+    }
+
+    pub fn reason(&self) -> String {
+        String::from_utf8_lossy(&self.reason[..self.reason_len as usize]).into_owned()
+    }
+}
+
+/// Copies a port vector into a fixed payload array.
+pub fn pack_port(v: &[f64]) -> [f64; MAX_PORT] {
+    let mut out = [0.0; MAX_PORT];
+    out[..v.len()].copy_from_slice(v);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_control_reason_survives_the_round_trip_and_is_cut_at_a_char_boundary() {
+        assert_eq!(Control::new(2, 1, "plant died").reason(), "plant died");
+        let long = "é".repeat(150);
+        let c = Control::new(2, 1, &long);
+        assert!(c.reason().chars().all(|ch| ch == 'é'));
+        assert_eq!(c.reason().len(), 200);
+    }
+
+    #[test]
+    fn ports_pack_into_the_fixed_array() {
+        assert_eq!(pack_port(&[1.0, 2.0]), [1.0, 2.0, 0.0, 0.0]);
+    }
+}

@@ -1,0 +1,387 @@
+//! A process's membership in a run: its iceoryx2 node, the start barrier, wake-ups,
+//! stop messages and the supervision of its peers (dead pid, no progress, signals).
+
+use crate::clock::monotonic_ns;
+use crate::error::{ipc, RunError};
+use crate::names::{run_config, Names};
+use crate::payloads::{control_kind, Control, Hello};
+use crate::role::{Mode, Role};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use std::collections::BTreeMap;
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+/// What every process of a run must agree on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSpec {
+    pub run_id: String,
+    pub mode: Mode,
+    pub speed: f64,
+    /// SHA-256 of the canonical scenario, hex.
+    pub scenario_hash: String,
+    /// No progress for this long from the peer being waited on means it hung.
+    pub stall_timeout: Duration,
+    pub barrier_timeout: Duration,
+}
+
+type Ipc = ipc::Service;
+
+/// How often a wait wakes up to check signals, stop messages and peer liveness.
+const SLICE: Duration = Duration::from_millis(5);
+
+pub struct Session {
+    pub role: Role,
+    pub spec: RunSpec,
+    pub names: Names,
+    node: Node<Ipc>,
+    hello_pub: Publisher<Ipc, Hello, ()>,
+    hello_sub: Subscriber<Ipc, Hello, ()>,
+    control_pub: Publisher<Ipc, Control, ()>,
+    control_sub: Subscriber<Ipc, Control, ()>,
+    listener: Listener<Ipc>,
+    notifiers: BTreeMap<Role, Notifier<Ipc>>,
+    peers: BTreeMap<Role, Hello>,
+    last_liveness_check: Instant,
+    /// Realtime origin agreed at the barrier (CLOCK_MONOTONIC ns).
+    pub origin_ns: u64,
+}
+
+impl Debug for Session {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Session")
+            .field("role", &self.role)
+            .field("spec", &self.spec)
+            .finish_non_exhaustive()
+    }
+}
+
+fn hash_bytes(hex: &str) -> [u8; 32] {
+    let mut out = [0u8; 32];
+    for (i, b) in out.iter_mut().enumerate() {
+        *b = u8::from_str_radix(hex.get(2 * i..2 * i + 2).unwrap_or("00"), 16).unwrap_or(0);
+    }
+    out
+}
+
+fn hash_hex(b: &[u8; 32]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+fn pid_alive(pid: u32) -> bool {
+    // SAFETY: kill with signal 0 only checks whether the process exists.
+    let rc = unsafe { libc::kill(pid as libc::pid_t, 0) };
+    rc == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
+}
+
+/// Removes the iceoryx2 resources of dead nodes of this run (a previous run that was
+/// killed). Returns how many nodes were cleaned.
+pub fn clean_stale_resources(run_id: &str) -> usize {
+    let config = run_config(run_id);
+    let mut cleaned = 0;
+    let _ = Node::<Ipc>::list(&config, |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                cleaned += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+impl Session {
+    /// Creates the node and the run's common services; cleans stale resources first.
+    pub fn open(role: Role, spec: RunSpec) -> Result<Self, RunError> {
+        crate::names::validate_run_id(&spec.run_id).map_err(|e| RunError::BadInput(e.to_string()))?;
+        clean_stale_resources(&spec.run_id);
+        let names = Names::new(&spec.run_id);
+        let config = run_config(&spec.run_id);
+        let node_name = NodeName::new(&format!("hamnet-{}-{}", spec.run_id, role.name()))
+            .map_err(ipc("node name"))?;
+        let node = NodeBuilder::new()
+            .config(&config)
+            .name(&node_name)
+            .create::<Ipc>()
+            .map_err(ipc("cannot create the iceoryx2 node"))?;
+        let service = |name: &str| ServiceName::new(name).map_err(ipc("service name"));
+        let hello = node
+            .service_builder(&service(&names.hello())?)
+            .publish_subscribe::<Hello>()
+            .history_size(1)
+            .subscriber_max_buffer_size(8)
+            .max_publishers(4)
+            .max_subscribers(4)
+            .max_nodes(8)
+            .open_or_create()
+            .map_err(ipc("hello service"))?;
+        let hello_pub = hello
+            .publisher_builder()
+            .create()
+            .map_err(ipc("hello publisher"))?;
+        let hello_sub = hello
+            .subscriber_builder()
+            .create()
+            .map_err(ipc("hello subscriber"))?;
+        let control = node
+            .service_builder(&service(&names.control())?)
+            .publish_subscribe::<Control>()
+            .subscriber_max_buffer_size(8)
+            .max_publishers(4)
+            .max_subscribers(4)
+            .max_nodes(8)
+            .open_or_create()
+            .map_err(ipc("control service"))?;
+        let control_pub = control
+            .publisher_builder()
+            .create()
+            .map_err(ipc("control publisher"))?;
+        let control_sub = control
+            .subscriber_builder()
+            .create()
+            .map_err(ipc("control subscriber"))?;
+        let mut listener = None;
+        let mut notifiers = BTreeMap::new();
+        for r in Role::ALL {
+            let ev = node
+                .service_builder(&service(&names.wake(r))?)
+                .event()
+                .max_notifiers(4)
+                .max_listeners(2)
+                .max_nodes(8)
+                .open_or_create()
+                .map_err(ipc("wake-up event"))?;
+            if r == role {
+                listener = Some(ev.listener_builder().create().map_err(ipc("listener"))?);
+            }
+            notifiers.insert(r, ev.notifier_builder().create().map_err(ipc("notifier"))?);
+        }
+        Ok(Self {
+            role,
+            spec,
+            names,
+            node,
+            hello_pub,
+            hello_sub,
+            control_pub,
+            control_sub,
+            listener: listener.expect("own role is in Role::ALL"),
+            notifiers,
+            peers: BTreeMap::new(),
+            last_liveness_check: Instant::now(),
+            origin_ns: 0,
+        })
+    }
+
+    pub fn node(&self) -> &Node<Ipc> {
+        &self.node
+    }
+
+    /// Opens (or creates) a publish-subscribe service of this run with fixed QoS.
+    pub fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        name: &str,
+        buffer: usize,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>, RunError>
+    {
+        self.node
+            .service_builder(&ServiceName::new(name).map_err(ipc("service name"))?)
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(buffer)
+            .max_publishers(2)
+            .max_subscribers(2)
+            .max_nodes(8)
+            .open_or_create()
+            .map_err(ipc("data service"))
+    }
+
+    /// Wakes `role` up (it has data to read).
+    pub fn notify(&self, role: Role) -> Result<(), RunError> {
+        self.notifiers[&role]
+            .notify()
+            .map(|_| ())
+            .map_err(ipc("notify"))
+    }
+
+    /// Announces this process and waits until plant, network and controller are all
+    /// there with the same scenario hash, mode and speed. Agrees on a clock origin.
+    pub fn barrier(&mut self) -> Result<(), RunError> {
+        let me = Hello {
+            role: self.role as u32,
+            pid: std::process::id(),
+            scenario_hash: hash_bytes(&self.spec.scenario_hash),
+            mode: self.spec.mode as u32,
+            speed_micro: (self.spec.speed * 1e6).round() as u64,
+            ready_ns: monotonic_ns(),
+        };
+        self.hello_pub
+            .send_copy(me)
+            .map_err(ipc("cannot announce at the barrier"))?;
+        self.peers.insert(self.role, me);
+        let started = Instant::now();
+        loop {
+            let _ = self.hello_pub.update_connections();
+            while let Some(h) = self.hello_sub.receive().map_err(ipc("hello"))? {
+                self.admit(*h)?;
+            }
+            if self.peers.len() == Role::ALL.len() {
+                break;
+            }
+            if started.elapsed() > self.spec.barrier_timeout {
+                let missing: Vec<&str> = Role::ALL
+                    .iter()
+                    .filter(|r| !self.peers.contains_key(r))
+                    .map(|r| r.name())
+                    .collect();
+                return Err(RunError::BarrierTimeout {
+                    missing: missing.join(" and "),
+                    timeout_s: self.spec.barrier_timeout.as_secs_f64(),
+                });
+            }
+            self.check_signals()?;
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        // A late joiner's subscriber exists (it announced after creating it): make sure it
+        // gets our announcement before we leave.
+        let _ = self.hello_pub.update_connections();
+        let latest = self.peers.values().map(|h| h.ready_ns).max().unwrap_or(0);
+        self.origin_ns = latest + 200_000_000;
+        Ok(())
+    }
+
+    fn admit(&mut self, h: Hello) -> Result<(), RunError> {
+        let role = Role::from_u32(h.role)
+            .ok_or_else(|| RunError::Ipc(format!("unknown role {} at the barrier", h.role)))?;
+        if let Some(prev) = self.peers.get(&role) {
+            if prev.pid != h.pid {
+                return Err(RunError::DuplicateRole {
+                    role,
+                    first: prev.pid,
+                    second: h.pid,
+                });
+            }
+            return Ok(());
+        }
+        let ours = hash_bytes(&self.spec.scenario_hash);
+        if h.scenario_hash != ours {
+            return Err(RunError::Mismatch {
+                role,
+                pid: h.pid,
+                what: "scenario (hash)",
+                theirs: hash_hex(&h.scenario_hash)[..16].to_string(),
+                ours: self.spec.scenario_hash[..16].to_string(),
+            });
+        }
+        if h.mode != self.spec.mode as u32 {
+            return Err(RunError::Mismatch {
+                role,
+                pid: h.pid,
+                what: "mode",
+                theirs: Mode::from_u32(h.mode).map_or("?".into(), |m| m.name().into()),
+                ours: self.spec.mode.name().into(),
+            });
+        }
+        let speed = (self.spec.speed * 1e6).round() as u64;
+        if h.speed_micro != speed {
+            return Err(RunError::Mismatch {
+                role,
+                pid: h.pid,
+                what: "speed",
+                theirs: format!("{}", h.speed_micro as f64 / 1e6),
+                ours: format!("{}", self.spec.speed),
+            });
+        }
+        self.peers.insert(role, h);
+        Ok(())
+    }
+
+    fn check_signals(&self) -> Result<(), RunError> {
+        if self.node.wait(Duration::ZERO).is_err() {
+            let _ = self.broadcast_stop(control_kind::INTERRUPTED, "interrupted");
+            return Err(RunError::Interrupted);
+        }
+        Ok(())
+    }
+
+    /// Tells every peer to stop (after a failure or an interrupt here).
+    pub fn broadcast_stop(&self, kind: u32, reason: &str) -> Result<(), RunError> {
+        self.control_pub
+            .send_copy(Control::new(kind, self.role as u32, reason))
+            .map_err(ipc("control"))?;
+        for r in Role::ALL {
+            if r != self.role {
+                let _ = self.notify(r);
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks signals, stop messages and whether the peers are alive.
+    pub fn check(&mut self) -> Result<(), RunError> {
+        self.check_signals()?;
+        if let Some(c) = self.control_sub.receive().map_err(ipc("control"))? {
+            let role = Role::from_u32(c.role).unwrap_or(Role::Plant);
+            if role != self.role {
+                return Err(if c.kind == control_kind::INTERRUPTED {
+                    RunError::PeerInterrupted { role }
+                } else {
+                    RunError::PeerFailed {
+                        role,
+                        reason: c.reason(),
+                    }
+                });
+            }
+        }
+        if self.last_liveness_check.elapsed() >= SLICE {
+            self.last_liveness_check = Instant::now();
+            for (role, h) in &self.peers {
+                if *role != self.role && !pid_alive(h.pid) {
+                    return Err(RunError::PeerDied {
+                        role: *role,
+                        pid: h.pid,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Blocks until woken (or a short slice passes), then runs [`Session::check`].
+    /// `waiting_for` and `since` turn a silent peer into [`RunError::PeerHung`].
+    pub fn wait(&mut self, waiting_for: Role, since: Instant) -> Result<(), RunError> {
+        self.wait_at_most(waiting_for, since, SLICE)
+    }
+
+    /// Like [`Session::wait`] but never past `max` (realtime deadlines).
+    pub fn wait_at_most(&mut self, waiting_for: Role, since: Instant, max: Duration) -> Result<(), RunError> {
+        let timeout = max.min(SLICE);
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map_err(ipc("wait"))?;
+        self.check()?;
+        let waited = since.elapsed();
+        if waited > self.spec.stall_timeout {
+            return Err(RunError::PeerHung {
+                role: waiting_for,
+                waited_s: waited.as_secs_f64(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Reports a failure of this process to the peers and returns it.
+    pub fn fail(&self, e: RunError) -> RunError {
+        let kind = match e {
+            RunError::Interrupted => control_kind::INTERRUPTED,
+            // Already a consequence of a peer's stop message: the others got it too.
+            RunError::PeerInterrupted { .. } | RunError::PeerFailed { .. } => return e,
+            _ => control_kind::FAILED,
+        };
+        let _ = self.broadcast_stop(kind, &e.to_string());
+        e
+    }
+}
