@@ -1,10 +1,17 @@
 //! The `hamnet` command. `main.rs` only forwards its arguments here so that tests can
-//! drive every subcommand in-process.
+//! drive every subcommand in-process. Exit status: 0 success, 1 the run failed, 2 bad
+//! input, 3 `launch` refused an uncertified configuration.
 
+pub mod launch;
 mod sim_cmd;
 mod table_view;
 
 pub use sim_cmd::{run_sim, SimArgs};
+
+/// The metrics block shared by `sim` and `launch` text output.
+pub(crate) fn table_view_metrics(m: &hamnet::metrics::Metrics) -> String {
+    table_view::metrics_text(m)
+}
 
 use clap::{Parser, Subcommand};
 use std::ffi::OsString;
@@ -25,6 +32,8 @@ pub struct Cli {
 pub enum Command {
     /// Run the in-process reference simulator, or reproduce the paper's Tables II/III.
     Sim(SimArgs),
+    /// Certify, then run plant, network and controller as three processes over iceoryx2.
+    Launch(launch::LaunchArgs),
 }
 
 /// Why a command failed; the variant decides the exit status.
@@ -36,6 +45,9 @@ pub enum CliError {
     /// The run itself failed: exit 1.
     #[error("{0}")]
     Failed(String),
+    /// `launch` refused an uncertified configuration: exit 3.
+    #[error("{0}")]
+    Refused(String),
 }
 
 impl CliError {
@@ -43,6 +55,7 @@ impl CliError {
         match self {
             CliError::BadInput(_) => 2,
             CliError::Failed(_) => 1,
+            CliError::Refused(_) => 3,
         }
     }
 }
@@ -69,6 +82,7 @@ where
     };
     let result = match cli.command {
         Command::Sim(a) => run_sim(&a, &mut std::io::stdout()),
+        Command::Launch(a) => launch::run_launch(&a, &mut std::io::stdout()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

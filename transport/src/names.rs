@@ -92,3 +92,33 @@ mod tests {
         assert!(run_config("r1").global.prefix.as_str().starts_with("iox2_hamnet_r1_"));
     }
 }
+
+/// Removes the files a finished (or dead) run left in /dev/shm: iceoryx2 keeps a small
+/// management segment per config prefix after the last node is gone. Only call this when
+/// no process of the run is alive.
+pub fn remove_run_files(run_id: &str) -> usize {
+    crate::session::clean_stale_resources(run_id);
+    let prefix = file_prefix(run_id);
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    entries
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
+}
+
+/// Files of a run still in /dev/shm (tests assert this is empty after a run).
+pub fn leftover_files(run_id: &str) -> Vec<String> {
+    let prefix = file_prefix(run_id);
+    std::fs::read_dir("/dev/shm")
+        .map(|entries| {
+            entries
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}

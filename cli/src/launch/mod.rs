@@ -1,0 +1,233 @@
+//! `hamnet launch`: certify, then start plant, network and controller as three OS
+//! processes with a fresh run id, supervise them, collect their traces and compare the
+//! run with the in-process reference simulation.
+//!
+//! Exit status: 0 the run completed; 1 it failed (a process died, hung or refused its
+//! peers); 2 bad input; 3 refused because the configuration is not certified.
+
+mod collect;
+mod supervise;
+
+use crate::CliError;
+use certify::certificate::{check_scenario, Report};
+use certify::{Form, Verdict};
+use collect::{collect, Comparison};
+use hamnet::sim::{simulate, Integrator, SimOptions};
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use transport::{Mode, Role};
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct LaunchArgs {
+    /// Scenario file (TOML).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Override a scenario key: --set trigger.sigma=0.5 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// lockstep (virtual time, bit-identical to `sim --integrator grid`) or realtime.
+    #[arg(long, value_enum, default_value = "lockstep")]
+    pub mode: Mode,
+    /// Realtime speed factor.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Run directory (default runs/<run-id>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Run id (default: generated, unique per launch).
+    #[arg(long)]
+    pub run: Option<String>,
+    /// Launch even if certify does not certify the configuration (recorded in run.json).
+    #[arg(long)]
+    pub uncertified: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Directory of the plant/network/controller binaries (default: next to `hamnet`,
+    /// or $HAMNET_BIN_DIR).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+}
+
+/// The gate's record in run.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct Gate {
+    pub verdict: Verdict,
+    pub condition: hamnet::Condition,
+    pub proves: String,
+    pub margin: Option<f64>,
+    pub reason: String,
+    pub uncertified_launch: bool,
+}
+
+/// run.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct Manifest {
+    pub run_id: String,
+    pub mode: Mode,
+    pub speed: f64,
+    pub scenario_hash: String,
+    pub seed: u64,
+    pub certificate: Gate,
+    pub metrics: hamnet::metrics::Metrics,
+    pub reference: hamnet::metrics::Metrics,
+    pub comparison: Comparison,
+    pub processes: Vec<transport::summary::ProcessSummary>,
+    pub wall_time_s: f64,
+    pub simulated_per_wall: f64,
+    pub versions: serde_json::Value,
+    pub scenario: String,
+}
+
+fn new_run_id() -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
+    format!("r{}-{:06}", std::process::id(), nanos / 1000)
+}
+
+fn bin_dir(args: &LaunchArgs) -> Result<PathBuf, CliError> {
+    let dir = match (&args.bin_dir, std::env::var_os("HAMNET_BIN_DIR")) {
+        (Some(d), _) => d.clone(),
+        (None, Some(d)) => PathBuf::from(d),
+        (None, None) => std::env::current_exe()
+            .map_err(|e| CliError::Failed(format!("cannot locate the hamnet binary: {e}")))?
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default(),
+    };
+    for r in Role::ALL {
+        if !dir.join(r.name()).is_file() {
+            return Err(CliError::BadInput(format!(
+                "no `{}` binary in {} (build the workspace: cargo build --release)",
+                r.name(),
+                dir.display()
+            )));
+        }
+    }
+    Ok(dir)
+}
+
+pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let scenario = hamnet_io::load_scenario(&args.scenario, &args.set)?;
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        return Err(CliError::BadInput(format!("--speed must be > 0, got {}", args.speed)));
+    }
+    let run_id = args.run.clone().unwrap_or_else(new_run_id);
+    transport::names::validate_run_id(&run_id).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let bins = bin_dir(args)?;
+
+    // The gate.
+    let report = check_scenario(&scenario, scenario.certify.condition, Form::Xi)
+        .map_err(|e| CliError::BadInput(e.to_string()))?;
+    let gate = gate_of(&report, args.uncertified);
+    if report.verdict != Verdict::Certified {
+        if !args.uncertified {
+            return Err(CliError::Refused(format!(
+                "refusing to launch: the configuration is {} under the {} condition (sigma = {}, h = {}, tauM = {}): {}. Pass --uncertified to launch anyway.",
+                report.verdict.name(),
+                report.condition.name(),
+                report.sigma,
+                report.h,
+                report.tau_max,
+                report.reason
+            )));
+        }
+        eprintln!(
+            "hamnet: WARNING: launching an UNCERTIFIED configuration ({}: {}); stability is NOT guaranteed. This is recorded in run.json.",
+            report.verdict.name(),
+            report.reason
+        );
+    }
+
+    let dir = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&run_id));
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| CliError::Failed(format!("cannot create `{}`: {e}", dir.display())))?;
+    let scenario_file = dir.join("scenario.toml");
+    std::fs::write(&scenario_file, scenario.to_canonical_toml())
+        .map_err(|e| CliError::Failed(format!("cannot write `{}`: {e}", scenario_file.display())))?;
+
+    let started = std::time::Instant::now();
+    let plan = supervise::Plan {
+        bin_dir: bins,
+        scenario_file,
+        run_id: run_id.clone(),
+        mode: args.mode,
+        speed: args.speed,
+        dir: dir.clone(),
+        timeout: match args.mode {
+            Mode::Lockstep => std::time::Duration::from_secs_f64(60.0 + scenario.experiment.duration / 10.0),
+            Mode::Realtime => std::time::Duration::from_secs_f64(30.0 + scenario.experiment.duration / args.speed),
+        },
+    };
+    let outcome = supervise::run(&plan);
+    transport::names::remove_run_files(&run_id);
+    outcome?;
+    let wall = started.elapsed().as_secs_f64();
+
+    let reference = simulate(
+        &scenario,
+        SimOptions {
+            trace: true,
+            ..SimOptions::with(Integrator::Grid)
+        },
+    )
+    .map_err(|e| CliError::Failed(format!("reference simulation: {e}")))?;
+    let collected = collect(&dir, &scenario, &reference, args.mode)?;
+    std::fs::write(dir.join("trace.csv"), collected.trace.to_csv())
+        .map_err(|e| CliError::Failed(e.to_string()))?;
+    let manifest = Manifest {
+        run_id,
+        mode: args.mode,
+        speed: args.speed,
+        scenario_hash: scenario.hash(),
+        seed: scenario.network.seed,
+        certificate: gate,
+        metrics: collected.metrics.clone(),
+        reference: reference.metrics.clone(),
+        comparison: collected.comparison.clone(),
+        processes: collected.summaries.clone(),
+        wall_time_s: wall,
+        simulated_per_wall: scenario.experiment.duration / wall,
+        versions: serde_json::json!({
+            "hamnet": env!("CARGO_PKG_VERSION"),
+            "iceoryx2": "0.10",
+        }),
+        scenario: scenario.to_canonical_toml(),
+    };
+    std::fs::write(
+        dir.join("run.json"),
+        serde_json::to_string_pretty(&manifest).expect("manifest serialises"),
+    )
+    .map_err(|e| CliError::Failed(e.to_string()))?;
+    let io = |e: std::io::Error| CliError::Failed(e.to_string());
+    if args.json {
+        let mut v = serde_json::to_value(&collected.metrics).expect("json");
+        v["run_id"] = manifest.run_id.clone().into();
+        v["mode"] = args.mode.name().into();
+        v["run_dir"] = dir.display().to_string().into();
+        v["certificate"] = serde_json::to_value(&manifest.certificate).expect("json");
+        v["comparison"] = serde_json::to_value(&manifest.comparison).expect("json");
+        v["reference"] = serde_json::to_value(&manifest.reference).expect("json");
+        v["timing"] = serde_json::to_value(&collected.timing).expect("json");
+        v["wall_time_s"] = wall.into();
+        v["simulated_per_wall"] = manifest.simulated_per_wall.into();
+        writeln!(out, "{}", serde_json::to_string_pretty(&v).expect("json")).map_err(io)?;
+    } else {
+        write!(out, "{}", collect::text(&manifest, &collected)).map_err(io)?;
+    }
+    Ok(())
+}
+
+fn gate_of(r: &Report, uncertified: bool) -> Gate {
+    Gate {
+        verdict: r.verdict,
+        condition: r.condition,
+        proves: r.proves.clone(),
+        margin: r.margin,
+        reason: r.reason.clone(),
+        uncertified_launch: uncertified && r.verdict != Verdict::Certified,
+    }
+}

@@ -1,0 +1,186 @@
+//! Starting and supervising the three processes (tokio process supervision): if one
+//! exits early or abnormally the others are stopped and the failure is named; Ctrl-C is
+//! forwarded; a run that overruns its time budget is killed.
+
+use crate::CliError;
+use std::path::PathBuf;
+use std::process::Stdio;
+use std::time::Duration;
+use tokio::process::{Child, Command};
+use transport::{Mode, Role};
+
+pub struct Plan {
+    pub bin_dir: PathBuf,
+    pub scenario_file: PathBuf,
+    pub run_id: String,
+    pub mode: Mode,
+    pub speed: f64,
+    pub dir: PathBuf,
+    pub timeout: Duration,
+}
+
+fn describe(role: Role, status: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("the {role} exited with status {c}"),
+        (None, Some(sig)) => {
+            let name = match sig {
+                libc::SIGKILL => " (SIGKILL)",
+                libc::SIGTERM => " (SIGTERM)",
+                libc::SIGINT => " (SIGINT)",
+                libc::SIGSEGV => " (SIGSEGV)",
+                libc::SIGABRT => " (SIGABRT)",
+                _ => "",
+            };
+            format!("the {role} was killed by signal {sig}{name}")
+        }
+        _ => format!("the {role} ended abnormally"),
+    }
+}
+
+fn last_line(path: &std::path::Path) -> String {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|s| s.lines().rev().find(|l| !l.trim().is_empty()).map(str::to_string))
+        .unwrap_or_default()
+}
+
+fn spawn(plan: &Plan, role: Role) -> Result<Child, CliError> {
+    let log = std::fs::File::create(plan.dir.join(format!("{}.log", role.name())))
+        .map_err(|e| CliError::Failed(format!("cannot create the {role} log: {e}")))?;
+    let log2 = log
+        .try_clone()
+        .map_err(|e| CliError::Failed(e.to_string()))?;
+    Command::new(plan.bin_dir.join(role.name()))
+        .arg("--scenario")
+        .arg(&plan.scenario_file)
+        .args(["--run", &plan.run_id, "--mode", plan.mode.name()])
+        .args(["--speed", &plan.speed.to_string()])
+        .arg("--out")
+        .arg(&plan.dir)
+        .args(["--barrier-timeout", "30"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::from(log))
+        .stderr(Stdio::from(log2))
+        .kill_on_drop(true)
+        .spawn()
+        .map_err(|e| CliError::Failed(format!("cannot start the {role}: {e}")))
+}
+
+fn signal(pid: Option<u32>, sig: libc::c_int) {
+    if let Some(pid) = pid {
+        // SAFETY: sending a signal to our own child process.
+        unsafe {
+            libc::kill(pid as libc::pid_t, sig);
+        }
+    }
+}
+
+/// Runs the plan to completion; Ok only when all three processes exited with status 0.
+pub fn run(plan: &Plan) -> Result<(), CliError> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| CliError::Failed(format!("tokio runtime: {e}")))?;
+    rt.block_on(supervise(plan))
+}
+
+async fn supervise(plan: &Plan) -> Result<(), CliError> {
+    let mut children: Vec<(Role, Child)> = Vec::new();
+    for role in Role::ALL {
+        match spawn(plan, role) {
+            Ok(c) => children.push((role, c)),
+            Err(e) => {
+                for (_, c) in &mut children {
+                    let _ = c.start_kill();
+                }
+                return Err(e);
+            }
+        }
+    }
+    let pids: serde_json::Value = children
+        .iter()
+        .map(|(r, c)| (r.name().to_string(), serde_json::json!(c.id())))
+        .collect::<serde_json::Map<_, _>>()
+        .into();
+    let _ = std::fs::write(plan.dir.join("pids.json"), pids.to_string());
+
+    let pid_of: Vec<(Role, Option<u32>)> = children.iter().map(|(r, c)| (*r, c.id())).collect();
+    let deadline = tokio::time::Instant::now() + plan.timeout;
+    let mut done: Vec<Role> = Vec::new();
+    let mut failure: Option<String> = None;
+    let mut interrupted = false;
+    while done.len() < children.len() && failure.is_none() {
+        let waits = children
+            .iter_mut()
+            .filter(|(r, _)| !done.contains(r))
+            .map(|(r, c)| {
+                let r = *r;
+                Box::pin(async move { (r, c.wait().await) })
+            });
+        tokio::select! {
+            ((role, status), _, _) = futures_select_all(waits.collect()) => {
+                match status {
+                    Ok(st) if st.success() => done.push(role),
+                    Ok(st) => {
+                        let why = last_line(&plan.dir.join(format!("{}.log", role.name())));
+                        failure = Some(if why.is_empty() { describe(role, st) } else { format!("{}: {why}", describe(role, st)) });
+                        done.push(role);
+                    }
+                    Err(e) => {
+                        failure = Some(format!("cannot wait for the {role}: {e}"));
+                        done.push(role);
+                    }
+                }
+            }
+            _ = tokio::time::sleep_until(deadline) => {
+                failure = Some(format!("the run did not finish within {:.0} s; stopped", plan.timeout.as_secs_f64()));
+            }
+            _ = tokio::signal::ctrl_c() => {
+                interrupted = true;
+                failure = Some("interrupted (Ctrl-C): all processes stopped".into());
+                for (r, pid) in &pid_of {
+                    if !done.contains(r) {
+                        signal(*pid, libc::SIGINT);
+                    }
+                }
+            }
+        }
+    }
+    if failure.is_none() {
+        return Ok(());
+    }
+    // Stop the others: ask first (they flush their traces), then insist.
+    for (r, pid) in &pid_of {
+        if !done.contains(r) && !interrupted {
+            signal(*pid, libc::SIGTERM);
+        }
+    }
+    let grace = tokio::time::Instant::now() + Duration::from_millis(1000);
+    for (r, c) in &mut children {
+        if done.contains(r) {
+            continue;
+        }
+        if tokio::time::timeout_at(grace, c.wait()).await.is_err() {
+            let _ = c.start_kill();
+            let _ = c.wait().await;
+        }
+    }
+    Err(CliError::Failed(failure.expect("set above")))
+}
+
+/// Waits for the first of several futures (a small `select_all`, to avoid a dependency).
+async fn futures_select_all<F, T>(mut futs: Vec<std::pin::Pin<Box<F>>>) -> (T, usize, ())
+where
+    F: std::future::Future<Output = T>,
+{
+    std::future::poll_fn(move |cx| {
+        for (i, f) in futs.iter_mut().enumerate() {
+            if let std::task::Poll::Ready(v) = f.as_mut().poll(cx) {
+                return std::task::Poll::Ready((v, i, ()));
+            }
+        }
+        std::task::Poll::Pending
+    })
+    .await
+}

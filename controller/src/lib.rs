@@ -1,0 +1,215 @@
+//! The controller process: integrates Σ2 with step dt, u2 = the last delivered ŷ1 (zero-
+//! order hold), publishes y2 (and its energy H2, for the plant's metric) every step.
+//!
+//! Lock-step: the network promises a horizon ("every delivery before tick X is known"),
+//! so the controller runs ahead to X and sends its outputs in batches: one message round
+//! per sampling period, not per tick. Realtime: a periodic loop that applies whatever
+//! the network has delivered by each deadline.
+
+use hamnet::ph::PortHamiltonian;
+use hamnet::sim::ControllerStepper;
+use std::time::Instant;
+use transport::clock::{minimise_timer_slack, monotonic_ns, RealClock};
+use transport::error::ipc;
+use transport::payloads::{net_kind, pack_port, NetMsg, OutputBatch, BATCH};
+use transport::stats::{CycleStats, Percentiles};
+use transport::summary::{ControllerFigures, CsvWriter, ProcessSummary};
+use transport::{Mode, ProcessArgs, Role, RunError, Session};
+
+/// Runs the controller of a run to its end; writes `controller.csv` and `controller.json`.
+pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
+    let (scenario, spec) = args.load()?;
+    let out = args.out_dir();
+    let mut summary = ProcessSummary::new(Role::Controller, &spec);
+    let started = Instant::now();
+    let mut session = Session::open(Role::Controller, spec)?;
+    let result = run_in(&mut session, &scenario, &out, &mut summary);
+    summary.wall_time_s = started.elapsed().as_secs_f64();
+    match result {
+        Ok(()) => summary.completed = true,
+        Err(e) => {
+            let e = session.fail(e);
+            summary.error = Some(e.to_string());
+            summary.write(&out)?;
+            return Err(e);
+        }
+    }
+    summary.write(&out)?;
+    Ok(summary)
+}
+
+fn run_in(
+    session: &mut Session,
+    s: &hamnet::Scenario,
+    out: &std::path::Path,
+    summary: &mut ProcessSummary,
+) -> Result<(), RunError> {
+    let controller = s.build_controller().map_err(|e| RunError::BadInput(e.to_string()))?;
+    let n1 = s.build_plant().map(|p| p.state_dim()).map_err(|e| RunError::BadInput(e.to_string()))?;
+    let (n2, m) = (controller.state_dim(), controller.port_dim());
+    let mut stepper = ControllerStepper::new(controller, &s.experiment.x0[n1..]);
+
+    let outputs = session.pubsub::<OutputBatch>(&session.names.outputs(), 256)?;
+    let publisher = outputs
+        .publisher_builder()
+        .max_loaned_samples(4)
+        .create()
+        .map_err(ipc("output publisher"))?;
+    let net = session.pubsub::<NetMsg>(&session.names.net(), 1024)?;
+    let subscriber = net
+        .subscriber_builder()
+        .create()
+        .map_err(ipc("network subscriber"))?;
+
+    let mut header = vec!["tick".to_string(), "t".to_string()];
+    if n2 == 1 {
+        header.push("x2".into());
+    } else {
+        header.extend((0..n2).map(|i| format!("x2_{i}")));
+    }
+    if m == 1 {
+        header.push("u2".into());
+    } else {
+        header.extend((0..m).map(|i| format!("u2_{i}")));
+    }
+    let mut csv = CsvWriter::create(&out.join("controller.csv"), &header)?;
+
+    session.barrier()?;
+    let mode = session.spec.mode;
+    let clock = RealClock {
+        origin_ns: session.origin_ns,
+        speed: session.spec.speed,
+    };
+    if mode == Mode::Realtime {
+        minimise_timer_slack();
+    }
+    let dt = s.experiment.dt;
+    let ticks = (s.experiment.duration / dt).round() as u64;
+    let sps = s.steps_per_sample();
+    let period_ns = (dt / session.spec.speed * 1e9) as u64;
+    let mut y_hat = vec![0.0; m];
+    let mut y2 = vec![0.0; m];
+    let mut horizon: u64 = 0;
+    // Lock-step deliveries not yet applied, in (apply tick, seq) order as sent.
+    let mut pending: std::collections::VecDeque<NetMsg> = std::collections::VecDeque::new();
+    let mut batch = OutputBatch::empty(0, m);
+    let mut timing = CycleStats::default();
+    let mut jitter: Vec<i64> = Vec::new();
+    let mut ipc_latency: Vec<i64> = Vec::new();
+    let mut excess: Vec<i64> = Vec::new();
+    let mut row = Vec::with_capacity(header.len());
+    let mut last_seq: Option<u64> = None;
+
+    let flush = |batch: &mut OutputBatch, session: &Session| -> Result<(), RunError> {
+        if batch.count > 0 {
+            batch.sent_ns = monotonic_ns();
+            publisher.send_copy(*batch).map_err(ipc("cannot publish outputs"))?;
+            session.notify(Role::Plant)?;
+            *batch = OutputBatch::empty(batch.first_tick + batch.count as u64, batch.m as usize);
+        }
+        Ok(())
+    };
+
+    for k in 0..=ticks {
+        let t = k as f64 * dt;
+        if mode == Mode::Realtime {
+            // Periodic loop on absolute deadlines; apply what was delivered by now.
+            let deadline = clock.deadline_ns(t);
+            let woke = clock.sleep_until(deadline);
+            jitter.push(woke as i64 - deadline as i64);
+            timing.cycles += 1;
+            if woke > deadline + period_ns {
+                timing.deadline_misses += 1;
+            }
+            session.check()?;
+            let now = monotonic_ns();
+            while let Some(msg) = subscriber.receive().map_err(ipc("network"))? {
+                if msg.kind != net_kind::DELIVERY || last_seq.is_some_and(|l| msg.seq <= l) {
+                    continue;
+                }
+                last_seq = Some(msg.seq);
+                ipc_latency.push(now as i64 - msg.sent_ns as i64);
+                excess.push(now as i64 - clock.deadline_ns(msg.t_arrival) as i64);
+                apply(&msg, &mut y_hat, m, t)?;
+            }
+        }
+        // y2(k) and H2(k) depend on x2(k) only: publish before waiting for deliveries.
+        stepper.output(&mut y2);
+        if batch.count == 0 {
+            batch.first_tick = k;
+        }
+        let i = batch.count as usize;
+        batch.y2[i] = pack_port(&y2);
+        batch.h2[i] = stepper.energy();
+        batch.count += 1;
+        match mode {
+            Mode::Realtime => flush(&mut batch, session)?,
+            Mode::Lockstep => {
+                if batch.count as usize == BATCH || k >= horizon || k == ticks {
+                    flush(&mut batch, session)?;
+                }
+                let since = Instant::now();
+                while k >= horizon {
+                    while let Some(msg) = subscriber.receive().map_err(ipc("network"))? {
+                        match msg.kind {
+                            net_kind::DELIVERY => pending.push_back(*msg),
+                            net_kind::HORIZON => horizon = horizon.max(msg.horizon_tick),
+                            other => {
+                                return Err(RunError::Ipc(format!(
+                                    "unknown network message kind {other}"
+                                )))
+                            }
+                        }
+                    }
+                    if k >= horizon {
+                        session.wait(Role::Network, since)?;
+                    }
+                }
+                while pending.front().is_some_and(|p| p.apply_tick <= k) {
+                    let p = pending.pop_front().expect("front exists");
+                    apply(&p, &mut y_hat, m, t)?;
+                }
+            }
+        }
+        row.clear();
+        row.push(k as f64);
+        row.push(t);
+        row.extend_from_slice(stepper.x2());
+        row.extend_from_slice(&y_hat);
+        csv.row(&row)?;
+        summary.ticks = k;
+        if k == ticks {
+            break;
+        }
+        if k % sps == 0 {
+            csv.flush()?;
+        }
+        stepper.step(t, &y_hat, dt);
+        if stepper.x2().iter().any(|v| !v.is_finite()) {
+            return Err(RunError::NonFinite(format!(
+                "controller state {:?} at t = {}",
+                stepper.x2(),
+                t + dt
+            )));
+        }
+    }
+    csv.flush()?;
+    summary.controller = Some(ControllerFigures {
+        final_x2: stepper.x2().to_vec(),
+        ipc_delivery_latency: Percentiles::of_ns(&ipc_latency),
+        sample_to_controller_excess: Percentiles::of_ns(&excess),
+    });
+    if mode == Mode::Realtime {
+        timing.jitter = Percentiles::of_ns(&jitter);
+        summary.timing = Some(timing);
+    }
+    Ok(())
+}
+
+fn apply(p: &NetMsg, y_hat: &mut [f64], m: usize, t: f64) -> Result<(), RunError> {
+    if p.y[..m].iter().any(|v| !v.is_finite()) {
+        return Err(RunError::NonFinite(format!("delivered sample {:?} at t = {t}", &p.y[..m])));
+    }
+    y_hat.copy_from_slice(&p.y[..m]);
+    Ok(())
+}

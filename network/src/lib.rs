@@ -1,0 +1,253 @@
+//! The network process: the only place where the trigger gate and the delay live. At
+//! every sample it evaluates the trigger (core `NetworkLink`), draws τ from the seeded
+//! delay model, delivers the packet at t_sample + τ, discards stale packets, and logs
+//! every packet (seq, t_sample, requested τ, actual delivery time).
+//!
+//! Lock-step: after sample ℓ (tick s) every packet that can arrive before the next sample
+//! (tick s + h/dt) is known, so it releases those in (apply tick, seq) order — the order
+//! the grid simulator applies them — and promises that horizon to the controller.
+//! Realtime: deliveries are scheduled against absolute wall times (sleep, then a short
+//! spin) and the actual − requested error is recorded.
+
+use hamnet::link::Packet;
+use hamnet::sim::{arrival_tick, link_for, sample_schedule};
+use std::time::{Duration, Instant};
+use transport::clock::{minimise_timer_slack, monotonic_ns, RealClock};
+use transport::error::ipc;
+use transport::payloads::{net_kind, pack_port, NetMsg, SampleMsg};
+use transport::stats::Percentiles;
+use transport::summary::{CsvWriter, NetworkFigures, ProcessSummary};
+use transport::{Mode, ProcessArgs, Role, RunError, Session};
+
+/// Runs the network of a run to its end; writes `network.csv` and `network.json`.
+pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
+    let (scenario, spec) = args.load()?;
+    let out = args.out_dir();
+    let mut summary = ProcessSummary::new(Role::Network, &spec);
+    let started = Instant::now();
+    let mut session = Session::open(Role::Network, spec)?;
+    let result = run_in(&mut session, &scenario, &out, &mut summary);
+    summary.wall_time_s = started.elapsed().as_secs_f64();
+    match result {
+        Ok(()) => summary.completed = true,
+        Err(e) => {
+            let e = session.fail(e);
+            summary.error = Some(e.to_string());
+            summary.write(&out)?;
+            return Err(e);
+        }
+    }
+    summary.write(&out)?;
+    Ok(summary)
+}
+
+/// A transmitted packet waiting for its delivery.
+struct InFlight {
+    /// Lock-step: grid tick of application. Realtime: unused.
+    apply_tick: u64,
+    /// Realtime: CLOCK_MONOTONIC of the requested delivery.
+    due_ns: u64,
+    sample_sent_ns: u64,
+    packet: Packet,
+}
+
+fn row(p: &InFlight, applied: &str, actual_ns: Option<u64>) -> Vec<String> {
+    let err = actual_ns.map_or(String::new(), |a| format!("{:?}", (a as f64 - p.due_ns as f64) / 1e3));
+    vec![
+        p.packet.seq.to_string(),
+        p.packet.sample_index.to_string(),
+        format!("{:?}", p.packet.t_sample),
+        format!("{:?}", p.packet.delay),
+        format!("{:?}", p.packet.t_arrival),
+        p.apply_tick.to_string(),
+        applied.to_string(),
+        err,
+    ]
+}
+
+fn run_in(
+    session: &mut Session,
+    s: &hamnet::Scenario,
+    out: &std::path::Path,
+    summary: &mut ProcessSummary,
+) -> Result<(), RunError> {
+    let mut link = link_for(s);
+    let samples = session.pubsub::<SampleMsg>(&session.names.samples(), 64)?;
+    let subscriber = samples
+        .subscriber_builder()
+        .create()
+        .map_err(ipc("sample subscriber"))?;
+    let net = session.pubsub::<NetMsg>(&session.names.net(), 1024)?;
+    let publisher = net.publisher_builder().create().map_err(ipc("network publisher"))?;
+    let header: Vec<String> = [
+        "seq", "sample_index", "t_sample", "delay", "t_arrival", "apply_tick", "fate", "delivery_error_us",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut csv = CsvWriter::create(&out.join("network.csv"), &header)?;
+
+    session.barrier()?;
+    let mode = session.spec.mode;
+    let clock = RealClock {
+        origin_ns: session.origin_ns,
+        speed: session.spec.speed,
+    };
+    if mode == Mode::Realtime {
+        minimise_timer_slack();
+    }
+    let dt = s.experiment.dt;
+    let ticks = (s.experiment.duration / dt).round() as u64;
+    let t_end = s.experiment.duration;
+    let sps = s.steps_per_sample();
+    let (last_sample, _) = sample_schedule(s);
+    let mut in_flight: Vec<InFlight> = Vec::new();
+    let mut delivery_error: Vec<i64> = Vec::new();
+    let mut sample_latency: Vec<i64> = Vec::new();
+    let mut next_sample = 0u64;
+    let mut since = Instant::now();
+
+    let send = |p: &InFlight, kind: u32, horizon: u64| -> Result<u64, RunError> {
+        let now = monotonic_ns();
+        publisher
+            .send_copy(NetMsg {
+                kind,
+                m: p.packet.y.len() as u32,
+                seq: p.packet.seq,
+                sample_index: p.packet.sample_index,
+                apply_tick: p.apply_tick,
+                horizon_tick: horizon,
+                t_sample: p.packet.t_sample,
+                delay: p.packet.delay,
+                t_arrival: p.packet.t_arrival,
+                sent_ns: now,
+                sample_sent_ns: p.sample_sent_ns,
+                y: pack_port(&p.packet.y),
+            })
+            .map_err(ipc("cannot publish to the controller"))?;
+        Ok(now)
+    };
+    let horizon_msg = |horizon: u64| -> Result<(), RunError> {
+        publisher
+            .send_copy(NetMsg {
+                kind: net_kind::HORIZON,
+                m: 0,
+                seq: 0,
+                sample_index: 0,
+                apply_tick: 0,
+                horizon_tick: horizon,
+                t_sample: 0.0,
+                delay: 0.0,
+                t_arrival: 0.0,
+                sent_ns: monotonic_ns(),
+                sample_sent_ns: 0,
+                y: [0.0; transport::payloads::MAX_PORT],
+            })
+            .map(|_| ())
+            .map_err(ipc("cannot publish a horizon"))
+    };
+
+    loop {
+        // Take the samples that have arrived, in order.
+        while let Some(msg) = subscriber.receive().map_err(ipc("samples"))? {
+            let received = monotonic_ns();
+            if msg.sample_index != next_sample {
+                return Err(RunError::Ipc(format!(
+                    "sample {} arrived, expected {next_sample}",
+                    msg.sample_index
+                )));
+            }
+            let y = &msg.y1[..msg.m as usize];
+            if y.iter().any(|v| !v.is_finite()) {
+                return Err(RunError::NonFinite(format!("sampled y1 = {y:?} at t = {}", msg.t)));
+            }
+            since = Instant::now();
+            sample_latency.push(received as i64 - msg.sent_ns as i64);
+            next_sample += 1;
+            summary.ticks = msg.tick;
+            if let Some(packet) = link.on_sample(msg.sample_index, msg.t, y) {
+                let f = InFlight {
+                    apply_tick: arrival_tick(msg.tick, packet.delay, dt),
+                    due_ns: clock.deadline_ns(packet.t_arrival),
+                    sample_sent_ns: msg.sent_ns,
+                    packet,
+                };
+                let key = |x: &InFlight| (x.apply_tick, x.due_ns, x.packet.seq);
+                let at = in_flight.iter().position(|q| key(q) > key(&f)).unwrap_or(in_flight.len());
+                in_flight.insert(at, f);
+            }
+            if mode == Mode::Lockstep {
+                // Everything arriving before the next sample is known now.
+                let horizon = if msg.sample_index < last_sample {
+                    msg.tick + sps
+                } else {
+                    ticks + 1
+                };
+                while in_flight.first().is_some_and(|p| p.apply_tick < horizon && p.apply_tick <= ticks) {
+                    let p = in_flight.remove(0);
+                    if link.on_arrival(&p.packet) {
+                        send(&p, net_kind::DELIVERY, 0)?;
+                        csv.raw(&row(&p, "applied", None))?;
+                    } else {
+                        csv.raw(&row(&p, "dropped", None))?;
+                    }
+                }
+                horizon_msg(horizon)?;
+                session.notify(Role::Controller)?;
+            }
+            csv.flush()?;
+        }
+        if mode == Mode::Realtime {
+            // Deliver what is due (sleep, then a short spin, against absolute times).
+            while let Some(p) = in_flight.first() {
+                if p.packet.t_arrival > t_end {
+                    break;
+                }
+                let now = monotonic_ns();
+                if now + 150_000 < p.due_ns {
+                    break;
+                }
+                let p = in_flight.remove(0);
+                clock.sleep_until(p.due_ns);
+                if link.on_arrival(&p.packet) {
+                    let actual = send(&p, net_kind::DELIVERY, 0)?;
+                    delivery_error.push(actual as i64 - p.due_ns as i64);
+                    csv.raw(&row(&p, "applied", Some(actual)))?;
+                } else {
+                    csv.raw(&row(&p, "dropped", None))?;
+                }
+            }
+        }
+        let all_sampled = next_sample > last_sample;
+        let deliverable = in_flight.iter().any(|p| match mode {
+            Mode::Lockstep => p.apply_tick <= ticks,
+            Mode::Realtime => p.packet.t_arrival <= t_end,
+        });
+        if all_sampled && !deliverable {
+            break;
+        }
+        let max_wait = match (mode, in_flight.first()) {
+            (Mode::Realtime, Some(p)) => {
+                Duration::from_nanos(p.due_ns.saturating_sub(monotonic_ns() + 150_000))
+            }
+            _ => Duration::from_millis(5),
+        };
+        if all_sampled {
+            // Only deliveries left: no peer to wait for.
+            std::thread::sleep(max_wait.min(Duration::from_millis(5)));
+            session.check()?;
+        } else {
+            session.wait_at_most(Role::Plant, since, max_wait)?;
+        }
+    }
+    for p in &in_flight {
+        csv.raw(&row(p, "in-flight-at-end", None))?;
+    }
+    csv.flush()?;
+    summary.network = Some(NetworkFigures {
+        link: link.stats(),
+        delivery_error: Percentiles::of_ns(&delivery_error),
+        ipc_sample_latency: Percentiles::of_ns(&sample_latency),
+    });
+    Ok(())
+}

@@ -1,0 +1,23 @@
+//! `plant`: one of the three processes of a hamnet run. See `plant --help`.
+//! Exit status: 0 the run completed, 1 the run failed (peer died or hung, mismatch,
+//! non-finite value), 2 bad input, 130 interrupted (here or in a peer).
+
+use clap::Parser;
+
+#[derive(Debug, Parser)]
+#[command(name = "plant", version, about = "The plant process of a hamnet run")]
+struct Cli {
+    #[command(flatten)]
+    args: transport::ProcessArgs,
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    match hamnet_plant::run(&cli.args) {
+        Ok(_) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("plant: {e}");
+            std::process::ExitCode::from(e.exit_code())
+        }
+    }
+}
