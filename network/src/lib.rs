@@ -41,6 +41,10 @@ pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
     Ok(summary)
 }
 
+/// Within this much of a delivery's due time the network stops waiting on iceoryx2
+/// events (whose timed wait is not precise to the microsecond) and sleeps precisely.
+const PRECISE_NS: u64 = 1_500_000;
+
 /// A transmitted packet waiting for its delivery.
 struct InFlight {
     /// Lock-step: grid tick of application. Realtime: unused.
@@ -204,7 +208,7 @@ fn run_in(
                     break;
                 }
                 let now = monotonic_ns();
-                if now + 150_000 < p.due_ns {
+                if now + PRECISE_NS < p.due_ns {
                     break;
                 }
                 let p = in_flight.remove(0);
@@ -228,7 +232,7 @@ fn run_in(
         }
         let max_wait = match (mode, in_flight.first()) {
             (Mode::Realtime, Some(p)) => {
-                Duration::from_nanos(p.due_ns.saturating_sub(monotonic_ns() + 150_000))
+                Duration::from_nanos(p.due_ns.saturating_sub(monotonic_ns() + PRECISE_NS))
             }
             _ => Duration::from_millis(5),
         };

@@ -33,6 +33,10 @@ type Ipc = ipc::Service;
 
 /// How often a wait wakes up to check signals, stop messages and peer liveness.
 const SLICE: Duration = Duration::from_millis(5);
+/// The worst overshoot of iceoryx2's timed wait, with margin.
+const COARSE_TIMEOUT: Duration = Duration::from_millis(14);
+/// Polling period close to a deadline.
+const POLL: Duration = Duration::from_micros(100);
 
 pub struct Session {
     pub role: Role,
@@ -353,16 +357,14 @@ impl Session {
     /// Blocks until woken (or a short slice passes), then runs [`Session::check`].
     /// `waiting_for` and `since` turn a silent peer into [`RunError::PeerHung`].
     pub fn wait(&mut self, waiting_for: Role, since: Instant) -> Result<(), RunError> {
-        self.wait_at_most(waiting_for, since, SLICE)
-    }
-
-    /// Like [`Session::wait`] but never past `max` (realtime deadlines).
-    pub fn wait_at_most(&mut self, waiting_for: Role, since: Instant, max: Duration) -> Result<(), RunError> {
-        let timeout = max.min(SLICE);
         self.listener
-            .timed_wait(|_| {}, timeout)
+            .timed_wait(|_| {}, SLICE)
             .map_err(ipc("wait"))?;
         self.check()?;
+        self.check_stall(waiting_for, since)
+    }
+
+    fn check_stall(&self, waiting_for: Role, since: Instant) -> Result<(), RunError> {
         let waited = since.elapsed();
         if waited > self.spec.stall_timeout {
             return Err(RunError::PeerHung {
@@ -371,6 +373,31 @@ impl Session {
             });
         }
         Ok(())
+    }
+
+    /// Like [`Session::wait`] but never (much) past `max`, for realtime deadlines.
+    ///
+    /// iceoryx2's timed wait wakes at once on a notification but its timeout is coarse
+    /// (measured here: a 100 µs timeout returns after 4–12 ms), so it is only used for the
+    /// part of a wait that lies more than [`COARSE_TIMEOUT`] ahead; closer deadlines are
+    /// met by polling with short precise sleeps.
+    pub fn wait_at_most(&mut self, waiting_for: Role, since: Instant, max: Duration) -> Result<(), RunError> {
+        if max > COARSE_TIMEOUT + SLICE {
+            self.listener
+                .timed_wait(|_| {}, SLICE)
+                .map_err(ipc("wait"))?;
+        } else if max > COARSE_TIMEOUT {
+            self.listener
+                .timed_wait(|_| {}, max - COARSE_TIMEOUT)
+                .map_err(ipc("wait"))?;
+        } else {
+            let n = self.listener.try_wait(|_| {}).map_err(ipc("wait"))?;
+            if n == 0 {
+                std::thread::sleep(max.min(POLL));
+            }
+        }
+        self.check()?;
+        self.check_stall(waiting_for, since)
     }
 
     /// Reports a failure of this process to the peers and returns it.

@@ -144,12 +144,14 @@ pub fn collect(dir: &Path, s: &Scenario, reference: &SimResult, mode: Mode) -> R
     };
     let r = &reference.metrics;
     let same_len = trace.rows.len() == ref_trace.rows.len();
+    // State columns: x1 and x2, between t and u1.
+    let states = 1..u1_start - 2 + (u2_start - 2) + 1;
     let max_abs = if same_len {
         trace
             .rows
             .iter()
             .zip(&ref_trace.rows)
-            .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+            .flat_map(|(a, b)| a[states.clone()].iter().zip(&b[states.clone()]).map(|(x, y)| (x - y).abs()))
             .fold(0.0, f64::max)
     } else {
         f64::INFINITY
