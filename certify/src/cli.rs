@@ -3,11 +3,11 @@
 
 use crate::certificate::{check_scenario, problem_of, Report};
 use crate::check::{CertifyError, Form, Verdict};
-use hamnet_io::load_scenario;
 use crate::search::{max_delay, max_sigma};
 use crate::table1::table1;
 use clap::{Args, Parser, Subcommand};
 use hamnet::{Condition, Scenario};
+use hamnet_io::load_scenario;
 use std::ffi::OsString;
 use std::io::Write;
 use std::path::PathBuf;

@@ -2,9 +2,9 @@
 
 use crate::table_view;
 use crate::CliError;
-use hamnet_io::load_scenario;
 use hamnet::sim::{simulate, Integrator, SimOptions};
 use hamnet::{tables, Scenario};
+use hamnet_io::load_scenario;
 use std::io::Write;
 use std::path::PathBuf;
 

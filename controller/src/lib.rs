@@ -44,8 +44,13 @@ fn run_in(
     out: &std::path::Path,
     summary: &mut ProcessSummary,
 ) -> Result<(), RunError> {
-    let controller = s.build_controller().map_err(|e| RunError::BadInput(e.to_string()))?;
-    let n1 = s.build_plant().map(|p| p.state_dim()).map_err(|e| RunError::BadInput(e.to_string()))?;
+    let controller = s
+        .build_controller()
+        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let n1 = s
+        .build_plant()
+        .map(|p| p.state_dim())
+        .map_err(|e| RunError::BadInput(e.to_string()))?;
     let (n2, m) = (controller.state_dim(), controller.port_dim());
     let mut stepper = ControllerStepper::new(controller, &s.experiment.x0[n1..]);
 
@@ -103,7 +108,9 @@ fn run_in(
     let flush = |batch: &mut OutputBatch, session: &Session| -> Result<(), RunError> {
         if batch.count > 0 {
             batch.sent_ns = monotonic_ns();
-            publisher.send_copy(*batch).map_err(ipc("cannot publish outputs"))?;
+            publisher
+                .send_copy(*batch)
+                .map_err(ipc("cannot publish outputs"))?;
             session.notify(Role::Plant)?;
             *batch = OutputBatch::empty(batch.first_tick + batch.count as u64, batch.m as usize);
         }
@@ -208,7 +215,10 @@ fn run_in(
 
 fn apply(p: &NetMsg, y_hat: &mut [f64], m: usize, t: f64) -> Result<(), RunError> {
     if p.y[..m].iter().any(|v| !v.is_finite()) {
-        return Err(RunError::NonFinite(format!("delivered sample {:?} at t = {t}", &p.y[..m])));
+        return Err(RunError::NonFinite(format!(
+            "delivered sample {:?} at t = {t}",
+            &p.y[..m]
+        )));
     }
     y_hat.copy_from_slice(&p.y[..m]);
     Ok(())

@@ -5,7 +5,11 @@
 use clap::Parser;
 
 #[derive(Debug, Parser)]
-#[command(name = "controller", version, about = "The controller process of a hamnet run")]
+#[command(
+    name = "controller",
+    version,
+    about = "The controller process of a hamnet run"
+)]
 struct Cli {
     #[command(flatten)]
     args: transport::ProcessArgs,

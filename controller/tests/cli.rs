@@ -11,13 +11,43 @@ fn paper() -> PathBuf {
 #[test]
 fn bad_input_exits_two_naming_the_problem() {
     let cases: Vec<(Vec<String>, &str)> = vec![
-        (vec!["--scenario".into(), "/nonexistent.toml".into()], "cannot read"),
-        (vec!["--scenario".into(), paper().display().to_string(), "--set".into(), "trigger.h=0".into()], "trigger.h"),
-        (vec!["--scenario".into(), paper().display().to_string(), "--speed".into(), "0".into()], "--speed"),
-        (vec!["--scenario".into(), paper().display().to_string(), "--run".into(), "a/b".into()], "run id"),
+        (
+            vec!["--scenario".into(), "/nonexistent.toml".into()],
+            "cannot read",
+        ),
+        (
+            vec![
+                "--scenario".into(),
+                paper().display().to_string(),
+                "--set".into(),
+                "trigger.h=0".into(),
+            ],
+            "trigger.h",
+        ),
+        (
+            vec![
+                "--scenario".into(),
+                paper().display().to_string(),
+                "--speed".into(),
+                "0".into(),
+            ],
+            "--speed",
+        ),
+        (
+            vec![
+                "--scenario".into(),
+                paper().display().to_string(),
+                "--run".into(),
+                "a/b".into(),
+            ],
+            "run id",
+        ),
     ];
     for (args, needle) in cases {
-        let o = Command::new(env!("CARGO_BIN_EXE_controller")).args(&args).output().unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_controller"))
+            .args(&args)
+            .output()
+            .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: `{needle}` not in {err}");
@@ -30,7 +60,14 @@ fn alone_at_the_barrier_it_names_the_missing_processes_and_leaves_nothing_behind
     let out = std::env::temp_dir().join(&run);
     let started = Instant::now();
     let o = Command::new(env!("CARGO_BIN_EXE_controller"))
-        .args(["--scenario", &paper().display().to_string(), "--run", &run, "--barrier-timeout", "0.3"])
+        .args([
+            "--scenario",
+            &paper().display().to_string(),
+            "--run",
+            &run,
+            "--barrier-timeout",
+            "0.3",
+        ])
         .arg("--out")
         .arg(&out)
         .output()

@@ -56,7 +56,9 @@ struct InFlight {
 }
 
 fn row(p: &InFlight, applied: &str, actual_ns: Option<u64>) -> Vec<String> {
-    let err = actual_ns.map_or(String::new(), |a| format!("{:?}", (a as f64 - p.due_ns as f64) / 1e3));
+    let err = actual_ns.map_or(String::new(), |a| {
+        format!("{:?}", (a as f64 - p.due_ns as f64) / 1e3)
+    });
     vec![
         p.packet.seq.to_string(),
         p.packet.sample_index.to_string(),
@@ -82,9 +84,19 @@ fn run_in(
         .create()
         .map_err(ipc("sample subscriber"))?;
     let net = session.pubsub::<NetMsg>(&session.names.net(), 1024)?;
-    let publisher = net.publisher_builder().create().map_err(ipc("network publisher"))?;
+    let publisher = net
+        .publisher_builder()
+        .create()
+        .map_err(ipc("network publisher"))?;
     let header: Vec<String> = [
-        "seq", "sample_index", "t_sample", "delay", "t_arrival", "apply_tick", "fate", "delivery_error_us",
+        "seq",
+        "sample_index",
+        "t_sample",
+        "delay",
+        "t_arrival",
+        "apply_tick",
+        "fate",
+        "delivery_error_us",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -163,7 +175,10 @@ fn run_in(
             }
             let y = &msg.y1[..msg.m as usize];
             if y.iter().any(|v| !v.is_finite()) {
-                return Err(RunError::NonFinite(format!("sampled y1 = {y:?} at t = {}", msg.t)));
+                return Err(RunError::NonFinite(format!(
+                    "sampled y1 = {y:?} at t = {}",
+                    msg.t
+                )));
             }
             since = Instant::now();
             sample_latency.push(received as i64 - msg.sent_ns as i64);
@@ -177,7 +192,10 @@ fn run_in(
                     packet,
                 };
                 let key = |x: &InFlight| (x.apply_tick, x.due_ns, x.packet.seq);
-                let at = in_flight.iter().position(|q| key(q) > key(&f)).unwrap_or(in_flight.len());
+                let at = in_flight
+                    .iter()
+                    .position(|q| key(q) > key(&f))
+                    .unwrap_or(in_flight.len());
                 in_flight.insert(at, f);
             }
             if mode == Mode::Lockstep {
@@ -187,7 +205,10 @@ fn run_in(
                 } else {
                     ticks + 1
                 };
-                while in_flight.first().is_some_and(|p| p.apply_tick < horizon && p.apply_tick <= ticks) {
+                while in_flight
+                    .first()
+                    .is_some_and(|p| p.apply_tick < horizon && p.apply_tick <= ticks)
+                {
                     let p = in_flight.remove(0);
                     if link.on_arrival(&p.packet) {
                         send(&p, net_kind::DELIVERY, 0)?;

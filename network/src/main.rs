@@ -5,7 +5,11 @@
 use clap::Parser;
 
 #[derive(Debug, Parser)]
-#[command(name = "network", version, about = "The network process of a hamnet run")]
+#[command(
+    name = "network",
+    version,
+    about = "The network process of a hamnet run"
+)]
 struct Cli {
     #[command(flatten)]
     args: transport::ProcessArgs,

@@ -45,8 +45,12 @@ fn run_in(
     out: &std::path::Path,
     summary: &mut ProcessSummary,
 ) -> Result<(), RunError> {
-    let plant = s.build_plant().map_err(|e| RunError::BadInput(e.to_string()))?;
-    let controller = s.build_controller().map_err(|e| RunError::BadInput(e.to_string()))?;
+    let plant = s
+        .build_plant()
+        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let controller = s
+        .build_controller()
+        .map_err(|e| RunError::BadInput(e.to_string()))?;
     let (n1, n2, m) = (plant.state_dim(), controller.state_dim(), plant.port_dim());
     let x0 = &s.experiment.x0;
     // Before the controller's first output arrives (realtime) the plant uses y2(x2(0)).
@@ -119,7 +123,9 @@ fn run_in(
                 m: m as u32,
                 y1: pack_port(&y1),
             };
-            publisher.send_copy(msg).map_err(ipc("cannot publish a sample"))?;
+            publisher
+                .send_copy(msg)
+                .map_err(ipc("cannot publish a sample"))?;
             session.notify(Role::Network)?;
             csv.flush()?;
         }
@@ -164,7 +170,9 @@ fn run_in(
             }
         }
         if y2.iter().any(|v| !v.is_finite()) || !h2.is_finite() {
-            return Err(RunError::NonFinite(format!("controller output y2 = {y2:?} at t = {t}")));
+            return Err(RunError::NonFinite(format!(
+                "controller output y2 = {y2:?} at t = {t}"
+            )));
         }
         for (u, v) in u1.iter_mut().zip(&y2) {
             *u = -v;

@@ -44,7 +44,10 @@ impl ProcessArgs {
     /// period takes microseconds and only a hang is that slow).
     pub fn load(&self) -> Result<(Scenario, RunSpec), RunError> {
         if !(self.speed.is_finite() && self.speed > 0.0) {
-            return Err(RunError::BadInput(format!("--speed must be > 0, got {}", self.speed)));
+            return Err(RunError::BadInput(format!(
+                "--speed must be > 0, got {}",
+                self.speed
+            )));
         }
         if !(self.barrier_timeout.is_finite() && self.barrier_timeout > 0.0) {
             return Err(RunError::BadInput("--barrier-timeout must be > 0".into()));
@@ -52,7 +55,10 @@ impl ProcessArgs {
         crate::names::validate_run_id(&self.run).map_err(|e| RunError::BadInput(e.to_string()))?;
         let s = hamnet_io::load_scenario(&self.scenario, &self.set)
             .map_err(|e| RunError::BadInput(format!("scenario error: {e}")))?;
-        let m = s.build_plant().map(|p| hamnet::ph::PortHamiltonian::port_dim(&p)).unwrap_or(1);
+        let m = s
+            .build_plant()
+            .map(|p| hamnet::ph::PortHamiltonian::port_dim(&p))
+            .unwrap_or(1);
         if m > crate::payloads::MAX_PORT {
             return Err(RunError::BadInput(format!(
                 "the distributed emulator carries at most {} port dimensions, the plant has {m}",

@@ -69,14 +69,20 @@ mod tests {
 
     #[test]
     fn deadlines_scale_with_speed() {
-        let c = RealClock { origin_ns: 1_000, speed: 2.0 };
+        let c = RealClock {
+            origin_ns: 1_000,
+            speed: 2.0,
+        };
         assert_eq!(c.deadline_ns(1.0), 1_000 + 500_000_000);
     }
 
     #[test]
     fn sleeping_until_a_deadline_never_wakes_early() {
         minimise_timer_slack();
-        let c = RealClock { origin_ns: monotonic_ns(), speed: 1.0 };
+        let c = RealClock {
+            origin_ns: monotonic_ns(),
+            speed: 1.0,
+        };
         let d = c.deadline_ns(0.002);
         assert!(c.sleep_until(d) >= d);
     }

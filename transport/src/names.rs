@@ -31,8 +31,8 @@ pub fn file_prefix(run_id: &str) -> String {
 /// The iceoryx2 configuration of a run.
 pub fn run_config(run_id: &str) -> Config {
     let mut config = Config::default();
-    config.global.prefix =
-        FileName::new(file_prefix(run_id).as_bytes()).expect("a validated run id makes a file name");
+    config.global.prefix = FileName::new(file_prefix(run_id).as_bytes())
+        .expect("a validated run id makes a file name");
     config
 }
 
@@ -71,28 +71,6 @@ impl Names {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn run_ids_are_restricted_to_file_name_characters() {
-        assert!(validate_run_id("demo").is_ok());
-        assert!(validate_run_id("t-1_x").is_ok());
-        assert!(validate_run_id("").is_err());
-        assert!(validate_run_id("a/b").is_err());
-        assert!(validate_run_id(&"x".repeat(41)).is_err());
-    }
-
-    #[test]
-    fn services_live_under_the_run_prefix() {
-        let n = Names::new("r1");
-        assert_eq!(n.samples(), "hamnet/r1/samples");
-        assert_eq!(n.wake(Role::Plant), "hamnet/r1/wake/plant");
-        assert!(run_config("r1").global.prefix.as_str().starts_with("iox2_hamnet_r1_"));
-    }
-}
-
 /// Removes the files a finished (or dead) run left in /dev/shm: iceoryx2 keeps a small
 /// management segment per config prefix after the last node is gone. Only call this when
 /// no process of the run is alive.
@@ -121,4 +99,30 @@ pub fn leftover_files(run_id: &str) -> Vec<String> {
                 .collect()
         })
         .unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_ids_are_restricted_to_file_name_characters() {
+        assert!(validate_run_id("demo").is_ok());
+        assert!(validate_run_id("t-1_x").is_ok());
+        assert!(validate_run_id("").is_err());
+        assert!(validate_run_id("a/b").is_err());
+        assert!(validate_run_id(&"x".repeat(41)).is_err());
+    }
+
+    #[test]
+    fn services_live_under_the_run_prefix() {
+        let n = Names::new("r1");
+        assert_eq!(n.samples(), "hamnet/r1/samples");
+        assert_eq!(n.wake(Role::Plant), "hamnet/r1/wake/plant");
+        assert!(run_config("r1")
+            .global
+            .prefix
+            .as_str()
+            .starts_with("iox2_hamnet_r1_"));
+    }
 }

@@ -32,7 +32,9 @@ impl fmt::Display for Role {
 }
 
 /// The two clocks of the emulator, one code path.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// Virtual time, conservative synchronisation: bit-identical to `hamnet sim --integrator grid`.

@@ -6,7 +6,7 @@ use crate::error::{ipc, RunError};
 use crate::names::{run_config, Names};
 use crate::payloads::{control_kind, Control, Hello};
 use crate::role::{Mode, Role};
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -101,7 +101,8 @@ pub fn clean_stale_resources(run_id: &str) -> usize {
 impl Session {
     /// Creates the node and the run's common services; cleans stale resources first.
     pub fn open(role: Role, spec: RunSpec) -> Result<Self, RunError> {
-        crate::names::validate_run_id(&spec.run_id).map_err(|e| RunError::BadInput(e.to_string()))?;
+        crate::names::validate_run_id(&spec.run_id)
+            .map_err(|e| RunError::BadInput(e.to_string()))?;
         clean_stale_resources(&spec.run_id);
         let names = Names::new(&spec.run_id);
         let config = run_config(&spec.run_id);
@@ -357,11 +358,22 @@ impl Session {
     /// Blocks until woken (or a short slice passes), then runs [`Session::check`].
     /// `waiting_for` and `since` turn a silent peer into [`RunError::PeerHung`].
     pub fn wait(&mut self, waiting_for: Role, since: Instant) -> Result<(), RunError> {
-        self.listener
-            .timed_wait(|_| {}, SLICE)
-            .map_err(ipc("wait"))?;
+        let r = self.listener.timed_wait(|_| {}, SLICE);
+        self.woken(r)?;
         self.check()?;
         self.check_stall(waiting_for, since)
+    }
+
+    /// A wait that a signal interrupted is how a Ctrl-C shows up first: report it as one.
+    fn woken(&self, r: Result<u64, ListenerWaitError>) -> Result<u64, RunError> {
+        match r {
+            Ok(n) => Ok(n),
+            Err(ListenerWaitError::InterruptSignal) => {
+                self.check_signals()?;
+                Ok(0)
+            }
+            Err(e) => Err(RunError::Ipc(format!("wait: {e:?}"))),
+        }
     }
 
     fn check_stall(&self, waiting_for: Role, since: Instant) -> Result<(), RunError> {
@@ -381,17 +393,21 @@ impl Session {
     /// (measured here: a 100 µs timeout returns after 4–12 ms), so it is only used for the
     /// part of a wait that lies more than [`COARSE_TIMEOUT`] ahead; closer deadlines are
     /// met by polling with short precise sleeps.
-    pub fn wait_at_most(&mut self, waiting_for: Role, since: Instant, max: Duration) -> Result<(), RunError> {
+    pub fn wait_at_most(
+        &mut self,
+        waiting_for: Role,
+        since: Instant,
+        max: Duration,
+    ) -> Result<(), RunError> {
         if max > COARSE_TIMEOUT + SLICE {
-            self.listener
-                .timed_wait(|_| {}, SLICE)
-                .map_err(ipc("wait"))?;
+            let r = self.listener.timed_wait(|_| {}, SLICE);
+            self.woken(r)?;
         } else if max > COARSE_TIMEOUT {
-            self.listener
-                .timed_wait(|_| {}, max - COARSE_TIMEOUT)
-                .map_err(ipc("wait"))?;
+            let r = self.listener.timed_wait(|_| {}, max - COARSE_TIMEOUT);
+            self.woken(r)?;
         } else {
-            let n = self.listener.try_wait(|_| {}).map_err(ipc("wait"))?;
+            let r = self.listener.try_wait(|_| {});
+            let n = self.woken(r)?;
             if n == 0 {
                 std::thread::sleep(max.min(POLL));
             }

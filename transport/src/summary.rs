@@ -141,7 +141,10 @@ impl ProcessSummary {
     pub fn write(&self, dir: &Path) -> Result<(), RunError> {
         std::fs::create_dir_all(dir).map_err(|e| RunError::Io(e.to_string()))?;
         let path = dir.join(format!("{}.json", self.role));
-        std::fs::write(&path, serde_json::to_string_pretty(self).expect("summary serialises"))
-            .map_err(|e| RunError::Io(format!("cannot write `{}`: {e}", path.display())))
+        std::fs::write(
+            &path,
+            serde_json::to_string_pretty(self).expect("summary serialises"),
+        )
+        .map_err(|e| RunError::Io(format!("cannot write `{}`: {e}", path.display())))
     }
 }

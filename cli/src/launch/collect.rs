@@ -65,7 +65,9 @@ fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), CliError> {
             l.split(',')
                 .map(|v| v.parse::<f64>())
                 .collect::<Result<Vec<f64>, _>>()
-                .map_err(|e| CliError::Failed(format!("`{}`: bad number ({e}) in `{l}`", path.display())))
+                .map_err(|e| {
+                    CliError::Failed(format!("`{}`: bad number ({e}) in `{l}`", path.display()))
+                })
         })
         .collect::<Result<Vec<_>, _>>()?;
     Ok((header, rows))
@@ -86,7 +88,12 @@ fn rel(a: f64, b: f64) -> f64 {
     }
 }
 
-pub fn collect(dir: &Path, s: &Scenario, reference: &SimResult, mode: Mode) -> Result<Collected, CliError> {
+pub fn collect(
+    dir: &Path,
+    s: &Scenario,
+    reference: &SimResult,
+    mode: Mode,
+) -> Result<Collected, CliError> {
     let (ph, plant) = read_csv(&dir.join("plant.csv"))?;
     let (ch, ctrl) = read_csv(&dir.join("controller.csv"))?;
     if plant.len() != ctrl.len() {
@@ -99,12 +106,21 @@ pub fn collect(dir: &Path, s: &Scenario, reference: &SimResult, mode: Mode) -> R
     let ref_trace = reference.trace.as_ref().expect("the reference is traced");
     // Reference columns: t, x1…, x2…, u1…, u2…, H1. plant.csv: tick, t, x1…, u1…, H1;
     // controller.csv: tick, t, x2…, u2….
-    let u1_start = ph.iter().position(|h| h.starts_with("u1")).ok_or_else(|| CliError::Failed("plant.csv has no u1 column".into()))?;
-    let u2_start = ch.iter().position(|h| h.starts_with("u2")).ok_or_else(|| CliError::Failed("controller.csv has no u2 column".into()))?;
+    let u1_start = ph
+        .iter()
+        .position(|h| h.starts_with("u1"))
+        .ok_or_else(|| CliError::Failed("plant.csv has no u1 column".into()))?;
+    let u2_start = ch
+        .iter()
+        .position(|h| h.starts_with("u2"))
+        .ok_or_else(|| CliError::Failed("controller.csv has no u2 column".into()))?;
     let mut rows = Vec::with_capacity(plant.len());
     for (p, c) in plant.iter().zip(&ctrl) {
         if p[0] != c[0] {
-            return Err(CliError::Failed(format!("tick mismatch: plant {} vs controller {}", p[0], c[0])));
+            return Err(CliError::Failed(format!(
+                "tick mismatch: plant {} vs controller {}",
+                p[0], c[0]
+            )));
         }
         let mut r = vec![p[1]];
         r.extend_from_slice(&p[2..u1_start]);
@@ -121,9 +137,18 @@ pub fn collect(dir: &Path, s: &Scenario, reference: &SimResult, mode: Mode) -> R
     let plant_s = summary(dir, "plant")?;
     let net_s = summary(dir, "network")?;
     let ctrl_s = summary(dir, "controller")?;
-    let pf = plant_s.plant.clone().ok_or_else(|| CliError::Failed("plant.json has no figures".into()))?;
-    let nf = net_s.network.clone().ok_or_else(|| CliError::Failed("network.json has no figures".into()))?;
-    let cf = ctrl_s.controller.clone().ok_or_else(|| CliError::Failed("controller.json has no figures".into()))?;
+    let pf = plant_s
+        .plant
+        .clone()
+        .ok_or_else(|| CliError::Failed("plant.json has no figures".into()))?;
+    let nf = net_s
+        .network
+        .clone()
+        .ok_or_else(|| CliError::Failed("network.json has no figures".into()))?;
+    let cf = ctrl_s
+        .controller
+        .clone()
+        .ok_or_else(|| CliError::Failed("controller.json has no figures".into()))?;
     let mut final_state = pf.final_x1.clone();
     final_state.extend_from_slice(&cf.final_x2);
     let t = s.experiment.duration;
@@ -151,7 +176,12 @@ pub fn collect(dir: &Path, s: &Scenario, reference: &SimResult, mode: Mode) -> R
             .rows
             .iter()
             .zip(&ref_trace.rows)
-            .flat_map(|(a, b)| a[states.clone()].iter().zip(&b[states.clone()]).map(|(x, y)| (x - y).abs()))
+            .flat_map(|(a, b)| {
+                a[states.clone()]
+                    .iter()
+                    .zip(&b[states.clone()])
+                    .map(|(x, y)| (x - y).abs())
+            })
             .fold(0.0, f64::max)
     } else {
         f64::INFINITY
@@ -169,12 +199,24 @@ pub fn collect(dir: &Path, s: &Scenario, reference: &SimResult, mode: Mode) -> R
         && metrics.transmissions == r.transmissions
         && metrics.delivered == r.delivered
         && metrics.dropped == r.dropped;
-    let (ise_d, iae_d, itae_d) = (rel(metrics.ise, r.ise), rel(metrics.iae, r.iae), rel(metrics.itae, r.itae));
+    let (ise_d, iae_d, itae_d) = (
+        rel(metrics.ise, r.ise),
+        rel(metrics.iae, r.iae),
+        rel(metrics.itae, r.itae),
+    );
     let (tolerance, within) = match mode {
-        Mode::Lockstep => ("bit-identical to `hamnet sim --integrator grid`".to_string(), bit_identical),
+        Mode::Lockstep => (
+            "bit-identical to `hamnet sim --integrator grid`".to_string(),
+            bit_identical,
+        ),
         Mode::Realtime => (
-            format!("ISE, IAE and ITAE within {:.0} % of the grid reference", REALTIME_TOLERANCE * 100.0),
-            ise_d <= REALTIME_TOLERANCE && iae_d <= REALTIME_TOLERANCE && itae_d <= REALTIME_TOLERANCE,
+            format!(
+                "ISE, IAE and ITAE within {:.0} % of the grid reference",
+                REALTIME_TOLERANCE * 100.0
+            ),
+            ise_d <= REALTIME_TOLERANCE
+                && iae_d <= REALTIME_TOLERANCE
+                && itae_d <= REALTIME_TOLERANCE,
         ),
     };
     let comparison = Comparison {
@@ -213,8 +255,16 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
         "run {} ({} mode{}) — {}",
         m.run_id,
         m.mode.name(),
-        if m.mode == Mode::Realtime { format!(", speed {}", m.speed) } else { String::new() },
-        if g.uncertified_launch { "UNCERTIFIED launch".to_string() } else { format!("certified ({} condition: {})", g.condition.name(), g.proves) }
+        if m.mode == Mode::Realtime {
+            format!(", speed {}", m.speed)
+        } else {
+            String::new()
+        },
+        if g.uncertified_launch {
+            "UNCERTIFIED launch".to_string()
+        } else {
+            format!("certified ({} condition: {})", g.condition.name(), g.proves)
+        }
     );
     s.push_str(&crate::table_view_metrics(&m.metrics));
     let cmp = &c.comparison;
@@ -228,7 +278,16 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
         "difference        ISE {:.2e}  IAE {:.2e}  ITAE {:.2e} (relative), max |state| {:.2e}, bit-identical: {}",
         cmp.ise_relative_difference, cmp.iae_relative_difference, cmp.itae_relative_difference, cmp.max_abs_state_difference, cmp.bit_identical
     );
-    let _ = writeln!(s, "tolerance         {}: {}", cmp.tolerance, if cmp.within_tolerance { "met" } else { "NOT met" });
+    let _ = writeln!(
+        s,
+        "tolerance         {}: {}",
+        cmp.tolerance,
+        if cmp.within_tolerance {
+            "met"
+        } else {
+            "NOT met"
+        }
+    );
     if let Some(p) = &c.timing.plant {
         let _ = writeln!(s, "plant timing      {} cycles, {} deadline misses, jitter p50 {:.1} µs p99 {:.1} µs max {:.1} µs", p.cycles, p.deadline_misses, p.jitter.p50_us, p.jitter.p99_us, p.jitter.max_us);
     }
@@ -236,11 +295,23 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
         let _ = writeln!(s, "controller timing {} cycles, {} deadline misses, jitter p50 {:.1} µs p99 {:.1} µs max {:.1} µs", p.cycles, p.deadline_misses, p.jitter.p50_us, p.jitter.p99_us, p.jitter.max_us);
     }
     if let Some(d) = &c.timing.delivery_error {
-        let _ = writeln!(s, "delivery error    p50 {:.1} µs p99 {:.1} µs max {:.1} µs ({} packets)", d.p50_us, d.p99_us, d.max_us, d.count);
+        let _ = writeln!(
+            s,
+            "delivery error    p50 {:.1} µs p99 {:.1} µs max {:.1} µs ({} packets)",
+            d.p50_us, d.p99_us, d.max_us, d.count
+        );
     }
     if let Some(d) = &c.timing.ipc_sample_latency {
-        let _ = writeln!(s, "IPC plant→network p50 {:.1} µs p99 {:.1} µs max {:.1} µs", d.p50_us, d.p99_us, d.max_us);
+        let _ = writeln!(
+            s,
+            "IPC plant→network p50 {:.1} µs p99 {:.1} µs max {:.1} µs",
+            d.p50_us, d.p99_us, d.max_us
+        );
     }
-    let _ = writeln!(s, "wall time         {:.3} s ({:.0}× real time)", m.wall_time_s, m.simulated_per_wall);
+    let _ = writeln!(
+        s,
+        "wall time         {:.3} s ({:.0}× real time)",
+        m.wall_time_s, m.simulated_per_wall
+    );
     s
 }

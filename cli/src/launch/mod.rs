@@ -113,7 +113,10 @@ fn bin_dir(args: &LaunchArgs) -> Result<PathBuf, CliError> {
 pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let scenario = hamnet_io::load_scenario(&args.scenario, &args.set)?;
     if !(args.speed.is_finite() && args.speed > 0.0) {
-        return Err(CliError::BadInput(format!("--speed must be > 0, got {}", args.speed)));
+        return Err(CliError::BadInput(format!(
+            "--speed must be > 0, got {}",
+            args.speed
+        )));
     }
     let run_id = args.run.clone().unwrap_or_else(new_run_id);
     transport::names::validate_run_id(&run_id).map_err(|e| CliError::BadInput(e.to_string()))?;
@@ -142,12 +145,16 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         );
     }
 
-    let dir = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&run_id));
+    let dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&run_id));
     std::fs::create_dir_all(&dir)
         .map_err(|e| CliError::Failed(format!("cannot create `{}`: {e}", dir.display())))?;
     let scenario_file = dir.join("scenario.toml");
-    std::fs::write(&scenario_file, scenario.to_canonical_toml())
-        .map_err(|e| CliError::Failed(format!("cannot write `{}`: {e}", scenario_file.display())))?;
+    std::fs::write(&scenario_file, scenario.to_canonical_toml()).map_err(|e| {
+        CliError::Failed(format!("cannot write `{}`: {e}", scenario_file.display()))
+    })?;
 
     let started = std::time::Instant::now();
     let plan = supervise::Plan {
@@ -158,8 +165,12 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         speed: args.speed,
         dir: dir.clone(),
         timeout: match args.mode {
-            Mode::Lockstep => std::time::Duration::from_secs_f64(60.0 + scenario.experiment.duration / 10.0),
-            Mode::Realtime => std::time::Duration::from_secs_f64(30.0 + scenario.experiment.duration / args.speed),
+            Mode::Lockstep => {
+                std::time::Duration::from_secs_f64(60.0 + scenario.experiment.duration / 10.0)
+            }
+            Mode::Realtime => {
+                std::time::Duration::from_secs_f64(30.0 + scenario.experiment.duration / args.speed)
+            }
         },
     };
     let outcome = supervise::run(&plan);

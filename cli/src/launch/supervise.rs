@@ -41,7 +41,12 @@ fn describe(role: Role, status: std::process::ExitStatus) -> String {
 fn last_line(path: &std::path::Path) -> String {
     std::fs::read_to_string(path)
         .ok()
-        .and_then(|s| s.lines().rev().find(|l| !l.trim().is_empty()).map(str::to_string))
+        .and_then(|s| {
+            s.lines()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .map(str::to_string)
+        })
         .unwrap_or_default()
 }
 

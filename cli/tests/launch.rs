@@ -1,0 +1,486 @@
+//! `hamnet launch` and the three processes end to end. Every test has its own run id
+//! (hence its own iceoryx2 service prefix and /dev/shm file prefix), a watchdog that
+//! kills what it started, and checks that nothing of its run is left in /dev/shm.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn paper() -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios/paper.toml")
+        .display()
+        .to_string()
+}
+
+fn bin(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_BIN_EXE_hamnet")).with_file_name(name)
+}
+
+fn run_id(name: &str) -> String {
+    format!("t-{name}-{}", std::process::id())
+}
+
+fn scratch(run: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hamnet-{run}"));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// Waits for `child` at most `limit`; kills it (and fails) past that.
+fn wait_or_kill(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
+    let started = Instant::now();
+    loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            return st;
+        }
+        if started.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("watchdog: {what} still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn output_with_watchdog(cmd: &mut Command, limit: Duration) -> Output {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let status = wait_or_kill(&mut child, limit, "hamnet launch");
+    let mut stdout = Vec::new();
+    let mut stderr = Vec::new();
+    use std::io::Read;
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_end(&mut stdout)
+        .unwrap();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_end(&mut stderr)
+        .unwrap();
+    Output {
+        status,
+        stdout,
+        stderr,
+    }
+}
+
+fn assert_no_leftovers(run: &str) {
+    let left = transport::names::leftover_files(run);
+    transport::names::remove_run_files(run);
+    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
+}
+
+fn launch(run: &str, dir: &Path, extra: &[&str]) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_hamnet"));
+    cmd.args(["launch", "--scenario", &paper(), "--run", run, "--json"])
+        .arg("--out")
+        .arg(dir)
+        .args(extra);
+    output_with_watchdog(&mut cmd, Duration::from_secs(120))
+}
+
+fn json(o: &Output) -> serde_json::Value {
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "not JSON ({e}): {}\n{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )
+    })
+}
+
+#[test]
+fn a_lockstep_launch_of_the_paper_is_bit_identical_to_the_grid_simulation() {
+    let run = run_id("lockstep");
+    let dir = scratch(&run);
+    let o = launch(&run, &dir, &["--mode", "lockstep"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v = json(&o);
+    assert_eq!(v["comparison"]["bit_identical"], true, "{v}");
+    assert_eq!(v["certificate"]["verdict"], "certified");
+    // The same keys as `hamnet sim --json`, and the same values to the last bit.
+    let sim = Command::new(env!("CARGO_BIN_EXE_hamnet"))
+        .args([
+            "sim",
+            "--scenario",
+            &paper(),
+            "--integrator",
+            "grid",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let s: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+    for key in [
+        "transmissions",
+        "inter_event_time",
+        "ise",
+        "iae",
+        "itae",
+        "metric",
+        "delivered",
+        "dropped",
+        "final_state",
+    ] {
+        assert_eq!(v[key], s[key], "{key}");
+    }
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    for key in [
+        "scenario",
+        "seed",
+        "mode",
+        "certificate",
+        "metrics",
+        "processes",
+        "versions",
+    ] {
+        assert!(manifest.get(key).is_some(), "run.json lacks {key}");
+    }
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(trace.lines().count(), 20_002);
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_short_realtime_launch_at_speed_four_is_within_tolerance_of_the_reference() {
+    let run = run_id("realtime");
+    let dir = scratch(&run);
+    let started = Instant::now();
+    let o = launch(
+        &run,
+        &dir,
+        &[
+            "--mode",
+            "realtime",
+            "--speed",
+            "4",
+            "--set",
+            "experiment.duration=4",
+        ],
+    );
+    let wall = started.elapsed();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v = json(&o);
+    // 4 simulated seconds at speed 4 take one wall second at least.
+    assert!(wall >= Duration::from_millis(950), "{wall:?}");
+    assert_eq!(
+        v["comparison"]["within_tolerance"], true,
+        "{}",
+        v["comparison"]
+    );
+    assert!(v["transmissions"].as_u64().unwrap() >= 5);
+    assert!(v["timing"]["plant"]["cycles"].as_u64().unwrap() == 4001);
+    assert!(v["timing"]["delivery_error"]["count"].as_u64().unwrap() >= 5);
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+fn pids(dir: &Path) -> serde_json::Value {
+    let started = Instant::now();
+    loop {
+        if let Ok(t) = std::fs::read_to_string(dir.join("pids.json")) {
+            if let Ok(v) = serde_json::from_str::<serde_json::Value>(&t) {
+                return v;
+            }
+        }
+        assert!(started.elapsed() < Duration::from_secs(30), "no pids.json");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Waits until the run is past its barrier (the plant has written trace rows).
+fn wait_until_running(dir: &Path) {
+    let started = Instant::now();
+    while std::fs::metadata(dir.join("plant.csv")).map_or(0, |m| m.len()) < 10_000 {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "the run never started"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn killing_the_plant_mid_run_makes_the_launcher_fail_within_two_seconds_naming_it() {
+    let run = run_id("sigkill");
+    let dir = scratch(&run);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_hamnet"))
+        .args([
+            "launch",
+            "--scenario",
+            &paper(),
+            "--run",
+            &run,
+            "--mode",
+            "realtime",
+            "--set",
+            "experiment.duration=60",
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let p = pids(&dir);
+    wait_until_running(&dir);
+    let plant = p["plant"].as_u64().unwrap() as i32;
+    // SAFETY: killing the plant process this test's launcher started.
+    unsafe { libc::kill(plant, libc::SIGKILL) };
+    let killed = Instant::now();
+    let status = wait_or_kill(
+        &mut child,
+        Duration::from_secs(10),
+        "launcher after SIGKILL",
+    );
+    let took = killed.elapsed();
+    let mut err = String::new();
+    use std::io::Read;
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(took < Duration::from_secs(2), "took {took:?}");
+    assert!(err.contains("plant"), "{err}");
+    for role in ["network", "controller"] {
+        let pid = p[role].as_u64().unwrap() as i32;
+        // SAFETY: signal 0 only asks whether the process exists.
+        let alive = unsafe { libc::kill(pid, 0) } == 0;
+        assert!(!alive, "the {role} survived");
+    }
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn an_uncertified_configuration_is_refused_unless_asked_for_loudly() {
+    let run = run_id("uncertified");
+    let dir = scratch(&run);
+    let o = launch(&run, &dir, &["--set", "trigger.sigma=5"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("refusing to launch") && err.contains("infeasible"),
+        "{err}"
+    );
+    assert!(!dir.join("pids.json").exists(), "processes were started");
+
+    let o = launch(
+        &run,
+        &dir,
+        &[
+            "--set",
+            "trigger.sigma=5",
+            "--set",
+            "experiment.duration=2",
+            "--uncertified",
+        ],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(err.contains("UNCERTIFIED"), "{err}");
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(manifest["certificate"]["uncertified_launch"], true);
+    assert_eq!(manifest["certificate"]["verdict"], "infeasible");
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+fn start(role: &str, run: &str, dir: &Path, extra: &[&str]) -> Child {
+    Command::new(bin(role))
+        .args([
+            "--scenario",
+            &paper(),
+            "--run",
+            run,
+            "--mode",
+            "lockstep",
+            "--barrier-timeout",
+            "20",
+        ])
+        .arg("--out")
+        .arg(dir)
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn stderr_of(child: &mut Child) -> String {
+    let mut s = String::new();
+    use std::io::Read;
+    child.stderr.take().unwrap().read_to_string(&mut s).unwrap();
+    s
+}
+
+#[test]
+fn processes_started_with_different_scenarios_refuse_to_run_together() {
+    let run = run_id("mismatch");
+    let dir = scratch(&run);
+    let mut plant = start("plant", &run, &dir, &[]);
+    let mut network = start("network", &run, &dir, &["--set", "trigger.sigma=0.2"]);
+    let mut controller = start("controller", &run, &dir, &[]);
+    let mut errors = String::new();
+    for (name, c) in [
+        ("plant", &mut plant),
+        ("network", &mut network),
+        ("controller", &mut controller),
+    ] {
+        let st = wait_or_kill(c, Duration::from_secs(30), name);
+        let e = stderr_of(c);
+        assert!(!st.success(), "the {name} ran: {e}");
+        errors.push_str(&e);
+    }
+    assert!(errors.contains("different scenario"), "{errors}");
+    transport::names::remove_run_files(&run);
+    assert_no_leftovers(&run);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn the_others_notice_a_dead_peer_within_three_sampling_periods() {
+    let run = run_id("dead-peer");
+    let dir = scratch(&run);
+    let args = ["--mode", "realtime", "--set", "experiment.duration=60"];
+    let start_rt = |role: &str| {
+        Command::new(bin(role))
+            .args([
+                "--scenario",
+                &paper(),
+                "--run",
+                &run,
+                "--barrier-timeout",
+                "20",
+            ])
+            .args(args)
+            .arg("--out")
+            .arg(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut plant = start_rt("plant");
+    let mut network = start_rt("network");
+    let mut controller = start_rt("controller");
+    wait_until_running(&dir);
+    plant.kill().unwrap();
+    let killed = Instant::now();
+    let _ = plant.wait();
+    for (name, c) in [("network", &mut network), ("controller", &mut controller)] {
+        let st = wait_or_kill(c, Duration::from_secs(10), name);
+        let took = killed.elapsed();
+        let e = stderr_of(c);
+        assert_eq!(st.code(), Some(1), "{name}: {e}");
+        assert!(e.contains("plant") && e.contains("died"), "{name}: {e}");
+        // Three sampling periods of the paper scenario: 0.6 s.
+        assert!(took < Duration::from_millis(600), "{name} took {took:?}");
+    }
+    transport::names::remove_run_files(&run);
+    assert_no_leftovers(&run);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn ctrl_c_in_one_process_stops_all_three_cleanly_with_their_traces() {
+    let run = run_id("sigint");
+    let dir = scratch(&run);
+    let start_rt = |role: &str| {
+        Command::new(bin(role))
+            .args([
+                "--scenario",
+                &paper(),
+                "--run",
+                &run,
+                "--barrier-timeout",
+                "20",
+                "--mode",
+                "realtime",
+            ])
+            .args(["--set", "experiment.duration=60"])
+            .arg("--out")
+            .arg(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut plant = start_rt("plant");
+    let mut network = start_rt("network");
+    let mut controller = start_rt("controller");
+    wait_until_running(&dir);
+    // SAFETY: interrupting the network process this test started.
+    unsafe { libc::kill(network.id() as i32, libc::SIGINT) };
+    for (name, c) in [
+        ("network", &mut network),
+        ("plant", &mut plant),
+        ("controller", &mut controller),
+    ] {
+        let st = wait_or_kill(c, Duration::from_secs(10), name);
+        let e = stderr_of(c);
+        assert_eq!(st.code(), Some(130), "{name}: {e}");
+        let summary = std::fs::read_to_string(dir.join(format!("{name}.json"))).unwrap();
+        assert!(summary.contains("interrupted"), "{summary}");
+    }
+    // Nothing lost: every trace line is complete and the plant trace has many rows.
+    let plant_csv = std::fs::read_to_string(dir.join("plant.csv")).unwrap();
+    assert!(plant_csv.ends_with('\n'));
+    assert!(plant_csv.lines().count() > 100);
+    assert!(
+        plant_csv.lines().skip(1).all(|l| l.split(',').count() == 6),
+        "a torn line"
+    );
+    transport::names::remove_run_files(&run);
+    assert_no_leftovers(&run);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn bad_launch_input_exits_two() {
+    let run = run_id("bad");
+    let dir = scratch(&run);
+    for (extra, needle) in [
+        (vec!["--speed", "0"], "--speed"),
+        (vec!["--set", "trigger.h=0"], "trigger.h"),
+        (vec!["--bin-dir", "/nonexistent"], "binary"),
+        (vec!["--run", "a b"], "run id"),
+    ] {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_hamnet"));
+        cmd.args(["launch", "--scenario", &paper(), "--out"])
+            .arg(&dir)
+            .args(&extra);
+        if !extra.contains(&"--run") {
+            cmd.args(["--run", &run]);
+        }
+        let o = output_with_watchdog(&mut cmd, Duration::from_secs(30));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(err.contains(needle), "{extra:?}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
