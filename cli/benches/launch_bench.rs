@@ -1,1 +1,291 @@
-fn main() {}
+//! Benchmarks of the distributed emulator that print numbers (no timing assertions):
+//!
+//! 1. lock-step speed: a whole `hamnet launch` (certify, start-up, run, collection) of the
+//!    paper pendulum for 100 simulated seconds at dt = 1 ms: simulated seconds per wall
+//!    second (target ≥ 200×);
+//! 2. one-way IPC latency sample → network → controller without injected delay, over
+//!    iceoryx2 (the emulator's own session, payloads and wake-up events) and, as the
+//!    baseline in the same run, over UDP loopback with the same payload bytes (p50/p99;
+//!    target p99 ≤ 50 µs);
+//! 3. a realtime launch at speed 1 (dt = 1 ms, 20 s): delivery error p50/p99/max (target
+//!    p99 < 200 µs) and deadline misses (target < 0.1 % of cycles).
+//!
+//! Run: `cargo bench -p hamnet-cli --bench launch_bench` (after `cargo build --release`).
+//! `HAMNET_BENCH_QUICK=1` shortens parts 2 and 3.
+
+use std::net::UdpSocket;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+use transport::clock::{minimise_timer_slack, monotonic_ns, RealClock};
+use transport::payloads::{net_kind, NetMsg, SampleMsg, MAX_PORT};
+use transport::stats::Percentiles;
+use transport::{Mode, Role, RunSpec, Session};
+
+const ROLE_VAR: &str = "HAMNET_BENCH_ROLE";
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn hamnet_bin() -> PathBuf {
+    let exe = std::env::current_exe().expect("bench exe");
+    // target/release/deps/launch_bench-… → target/release/hamnet
+    exe.parent().and_then(|d| d.parent()).expect("target dir").join("hamnet")
+}
+
+fn quick() -> bool {
+    std::env::var_os("HAMNET_BENCH_QUICK").is_some()
+}
+
+fn main() {
+    if let Ok(role) = std::env::var(ROLE_VAR) {
+        child(&role);
+        return;
+    }
+    if std::env::args().any(|a| a == "--list") {
+        return;
+    }
+    lockstep_speed();
+    ipc_latency();
+    realtime_timing();
+}
+
+fn launch(extra: &[&str]) -> (serde_json::Value, f64) {
+    let started = Instant::now();
+    let out = Command::new(hamnet_bin())
+        .current_dir(root())
+        .args(["launch", "--scenario", "scenarios/paper.toml", "--json", "--out"])
+        .arg(std::env::temp_dir().join(format!("hamnet-bench-{}", std::process::id())))
+        .args(extra)
+        .output()
+        .expect("hamnet launch runs (cargo build --release first)");
+    let wall = started.elapsed().as_secs_f64();
+    assert!(out.status.success(), "launch failed: {}", String::from_utf8_lossy(&out.stderr));
+    (serde_json::from_slice(&out.stdout).expect("json"), wall)
+}
+
+fn lockstep_speed() {
+    let mut best = 0.0f64;
+    let mut walls = Vec::new();
+    for _ in 0..3 {
+        let (v, wall) = launch(&["--mode", "lockstep", "--set", "experiment.duration=100"]);
+        assert_eq!(v["comparison"]["bit_identical"], true);
+        walls.push(wall);
+        best = best.max(100.0 / wall);
+    }
+    println!(
+        "lock-step launch, paper pendulum, 100 simulated s at dt = 1 ms: wall {:.3} / {:.3} / {:.3} s (whole command) → best {:.0}× real time",
+        walls[0], walls[1], walls[2], best
+    );
+}
+
+fn realtime_timing() {
+    let duration = if quick() { "5" } else { "20" };
+    let (v, _) = launch(&["--mode", "realtime", "--speed", "1", "--set", &format!("experiment.duration={duration}")]);
+    let t = &v["timing"];
+    let cycles = t["plant"]["cycles"].as_u64().unwrap_or(0) + t["controller"]["cycles"].as_u64().unwrap_or(0);
+    let misses = t["plant"]["deadline_misses"].as_u64().unwrap_or(0) + t["controller"]["deadline_misses"].as_u64().unwrap_or(0);
+    let d = &t["delivery_error"];
+    println!(
+        "realtime launch, speed 1, dt = 1 ms, {duration} s: delivery error p50 {:.1} µs p99 {:.1} µs max {:.1} µs ({} packets); deadline misses {misses} of {cycles} cycles ({:.3} %); jitter p99 plant {:.1} µs controller {:.1} µs; ISE vs reference {:.2e}",
+        d["p50_us"].as_f64().unwrap_or(f64::NAN),
+        d["p99_us"].as_f64().unwrap_or(f64::NAN),
+        d["max_us"].as_f64().unwrap_or(f64::NAN),
+        d["count"],
+        100.0 * misses as f64 / cycles.max(1) as f64,
+        t["plant"]["jitter"]["p99_us"].as_f64().unwrap_or(f64::NAN),
+        t["controller"]["jitter"]["p99_us"].as_f64().unwrap_or(f64::NAN),
+        v["comparison"]["ise_relative_difference"].as_f64().unwrap_or(f64::NAN),
+    );
+}
+
+fn messages() -> u64 {
+    if quick() {
+        500
+    } else {
+        3000
+    }
+}
+
+/// Period between samples of the latency runs.
+const PERIOD: Duration = Duration::from_micros(500);
+
+fn ipc_latency() {
+    let me = std::env::current_exe().expect("bench exe");
+    let run = format!("bench-ipc-{}", std::process::id());
+    // iceoryx2: three processes through the emulator's own session.
+    let spawn = |role: &str, extra: &[(&str, String)]| {
+        let mut c = Command::new(&me);
+        c.env(ROLE_VAR, role).env("HAMNET_BENCH_RUN", &run).stdout(Stdio::piped()).stderr(Stdio::inherit());
+        for (k, v) in extra {
+            c.env(k, v);
+        }
+        c.spawn().expect("bench child")
+    };
+    let c = spawn("iox-controller", &[]);
+    let n = spawn("iox-network", &[]);
+    let p = spawn("iox-plant", &[]);
+    let iox = c.wait_with_output().expect("controller child");
+    let _ = n.wait_with_output();
+    let _ = p.wait_with_output();
+    transport::names::remove_run_files(&run);
+    let iox: Percentiles = serde_json::from_slice(&iox.stdout).expect("iceoryx2 latency");
+
+    // UDP loopback with the same payload bytes.
+    let c = spawn("udp-controller", &[]);
+    let mut c = c;
+    let port_c = read_port(&mut c);
+    let mut n = spawn("udp-network", &[("HAMNET_BENCH_NEXT", port_c.to_string())]);
+    let port_n = read_port(&mut n);
+    let p = spawn("udp-plant", &[("HAMNET_BENCH_NEXT", port_n.to_string())]);
+    let udp = c.wait_with_output().expect("udp controller");
+    let _ = n.wait_with_output();
+    let _ = p.wait_with_output();
+    let udp: Percentiles = serde_json::from_slice(&udp.stdout).expect("udp latency");
+    println!(
+        "one-way latency sample → network → controller, no injected delay, {} messages: iceoryx2 p50 {:.1} µs p99 {:.1} µs max {:.1} µs | UDP loopback p50 {:.1} µs p99 {:.1} µs max {:.1} µs",
+        iox.count, iox.p50_us, iox.p99_us, iox.max_us, udp.p50_us, udp.p99_us, udp.max_us
+    );
+}
+
+fn read_port(child: &mut std::process::Child) -> u16 {
+    use std::io::BufRead;
+    let out = child.stdout.as_mut().expect("piped");
+    let mut line = String::new();
+    std::io::BufReader::new(out).read_line(&mut line).expect("port line");
+    line.trim().parse().expect("a port number")
+}
+
+fn session(role: Role) -> Session {
+    let run = std::env::var("HAMNET_BENCH_RUN").expect("run id");
+    let spec = RunSpec {
+        run_id: run,
+        mode: Mode::Realtime,
+        speed: 1.0,
+        scenario_hash: "0".repeat(64),
+        stall_timeout: Duration::from_secs(10),
+        barrier_timeout: Duration::from_secs(20),
+    };
+    let mut s = Session::open(role, spec).expect("session");
+    s.barrier().expect("barrier");
+    s
+}
+
+fn sample(i: u64) -> SampleMsg {
+    SampleMsg { sample_index: i, tick: i, t: i as f64, sent_ns: monotonic_ns(), m: 1, y1: [0.5; MAX_PORT] }
+}
+
+fn net_of(s: &SampleMsg) -> NetMsg {
+    NetMsg {
+        kind: net_kind::DELIVERY,
+        m: 1,
+        seq: s.sample_index,
+        sample_index: s.sample_index,
+        apply_tick: s.tick,
+        horizon_tick: 0,
+        t_sample: s.t,
+        delay: 0.0,
+        t_arrival: s.t,
+        sent_ns: monotonic_ns(),
+        sample_sent_ns: s.sent_ns,
+        y: s.y1,
+    }
+}
+
+fn as_bytes<T: Copy>(v: &T) -> Vec<u8> {
+    // SAFETY: the payloads are #[repr(C)] plain data; reading their bytes is defined.
+    unsafe { std::slice::from_raw_parts(v as *const T as *const u8, std::mem::size_of::<T>()).to_vec() }
+}
+
+fn from_bytes<T: Copy>(b: &[u8]) -> T {
+    assert_eq!(b.len(), std::mem::size_of::<T>());
+    // SAFETY: `b` holds the bytes of a T written by `as_bytes` in a sibling process.
+    unsafe { std::ptr::read_unaligned(b.as_ptr() as *const T) }
+}
+
+fn child(role: &str) {
+    minimise_timer_slack();
+    let n = messages();
+    match role {
+        "iox-plant" => {
+            let s = session(Role::Plant);
+            let f = s.pubsub::<SampleMsg>(&s.names.samples(), 64).unwrap();
+            let p = f.publisher_builder().create().unwrap();
+            let clock = RealClock { origin_ns: monotonic_ns() + 50_000_000, speed: 1.0 };
+            for i in 0..n {
+                clock.sleep_until(clock.deadline_ns(i as f64 * PERIOD.as_secs_f64()));
+                p.send_copy(sample(i)).unwrap();
+                s.notify(Role::Network).unwrap();
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        "iox-network" => {
+            let mut s = session(Role::Network);
+            let f = s.pubsub::<SampleMsg>(&s.names.samples(), 64).unwrap();
+            let sub = f.subscriber_builder().create().unwrap();
+            let g = s.pubsub::<NetMsg>(&s.names.net(), 64).unwrap();
+            let p = g.publisher_builder().create().unwrap();
+            let mut got = 0;
+            while got < n {
+                while let Some(m) = sub.receive().unwrap() {
+                    p.send_copy(net_of(&m)).unwrap();
+                    s.notify(Role::Controller).unwrap();
+                    got += 1;
+                }
+                if got < n {
+                    s.wait(Role::Plant, Instant::now()).unwrap();
+                }
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        "iox-controller" => {
+            let mut s = session(Role::Controller);
+            let g = s.pubsub::<NetMsg>(&s.names.net(), 64).unwrap();
+            let sub = g.subscriber_builder().create().unwrap();
+            let mut lat = Vec::new();
+            while (lat.len() as u64) < n {
+                while let Some(m) = sub.receive().unwrap() {
+                    lat.push(monotonic_ns() as i64 - m.sample_sent_ns as i64);
+                }
+                if (lat.len() as u64) < n {
+                    s.wait(Role::Network, Instant::now()).unwrap();
+                }
+            }
+            println!("{}", serde_json::to_string(&Percentiles::of_ns(&lat[50..])).unwrap());
+        }
+        "udp-controller" => {
+            let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+            println!("{}", sock.local_addr().unwrap().port());
+            let mut buf = vec![0u8; 4096];
+            let mut lat = Vec::new();
+            while (lat.len() as u64) < n {
+                let len = sock.recv(&mut buf).unwrap();
+                let m: NetMsg = from_bytes(&buf[..len]);
+                lat.push(monotonic_ns() as i64 - m.sample_sent_ns as i64);
+            }
+            println!("{}", serde_json::to_string(&Percentiles::of_ns(&lat[50..])).unwrap());
+        }
+        "udp-network" => {
+            let next: u16 = std::env::var("HAMNET_BENCH_NEXT").unwrap().parse().unwrap();
+            let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+            println!("{}", sock.local_addr().unwrap().port());
+            let mut buf = vec![0u8; 4096];
+            for _ in 0..n {
+                let len = sock.recv(&mut buf).unwrap();
+                let s: SampleMsg = from_bytes(&buf[..len]);
+                sock.send_to(&as_bytes(&net_of(&s)), ("127.0.0.1", next)).unwrap();
+            }
+        }
+        "udp-plant" => {
+            let next: u16 = std::env::var("HAMNET_BENCH_NEXT").unwrap().parse().unwrap();
+            let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+            let clock = RealClock { origin_ns: monotonic_ns() + 50_000_000, speed: 1.0 };
+            for i in 0..n {
+                clock.sleep_until(clock.deadline_ns(i as f64 * PERIOD.as_secs_f64()));
+                sock.send_to(&as_bytes(&sample(i)), ("127.0.0.1", next)).unwrap();
+            }
+        }
+        other => panic!("unknown bench role {other}"),
+    }
+}

@@ -233,7 +233,7 @@ pub fn collect(
         plant: plant_s.timing.clone(),
         controller: ctrl_s.timing.clone(),
         delivery_error: (mode == Mode::Realtime).then_some(nf.delivery_error),
-        ipc_sample_latency: Some(nf.ipc_sample_latency),
+        ipc_sample_latency: (mode == Mode::Realtime).then_some(nf.ipc_sample_latency),
         ipc_delivery_latency: (mode == Mode::Realtime).then_some(cf.ipc_delivery_latency),
     };
     Ok(Collected {
