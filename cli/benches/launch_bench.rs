@@ -31,7 +31,10 @@ fn root() -> PathBuf {
 fn hamnet_bin() -> PathBuf {
     let exe = std::env::current_exe().expect("bench exe");
     // target/release/deps/launch_bench-… → target/release/hamnet
-    exe.parent().and_then(|d| d.parent()).expect("target dir").join("hamnet")
+    exe.parent()
+        .and_then(|d| d.parent())
+        .expect("target dir")
+        .join("hamnet")
 }
 
 fn quick() -> bool {
@@ -55,13 +58,23 @@ fn launch(extra: &[&str]) -> (serde_json::Value, f64) {
     let started = Instant::now();
     let out = Command::new(hamnet_bin())
         .current_dir(root())
-        .args(["launch", "--scenario", "scenarios/paper.toml", "--json", "--out"])
+        .args([
+            "launch",
+            "--scenario",
+            "scenarios/paper.toml",
+            "--json",
+            "--out",
+        ])
         .arg(std::env::temp_dir().join(format!("hamnet-bench-{}", std::process::id())))
         .args(extra)
         .output()
         .expect("hamnet launch runs (cargo build --release first)");
     let wall = started.elapsed().as_secs_f64();
-    assert!(out.status.success(), "launch failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "launch failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     (serde_json::from_slice(&out.stdout).expect("json"), wall)
 }
 
@@ -81,14 +94,28 @@ fn lockstep_speed() {
 }
 
 fn realtime_timing() {
+    for prio in [None, Some("10")] {
+        realtime_timing_with(prio);
+    }
+}
+
+fn realtime_timing_with(prio: Option<&str>) {
     let duration = if quick() { "5" } else { "20" };
-    let (v, _) = launch(&["--mode", "realtime", "--speed", "1", "--set", &format!("experiment.duration={duration}")]);
+    let set = format!("experiment.duration={duration}");
+    let mut args = vec!["--mode", "realtime", "--speed", "1", "--set", &set];
+    if let Some(p) = prio {
+        args.extend(["--rt-priority", p]);
+    }
+    let (v, _) = launch(&args);
     let t = &v["timing"];
-    let cycles = t["plant"]["cycles"].as_u64().unwrap_or(0) + t["controller"]["cycles"].as_u64().unwrap_or(0);
-    let misses = t["plant"]["deadline_misses"].as_u64().unwrap_or(0) + t["controller"]["deadline_misses"].as_u64().unwrap_or(0);
+    let cycles = t["plant"]["cycles"].as_u64().unwrap_or(0)
+        + t["controller"]["cycles"].as_u64().unwrap_or(0);
+    let misses = t["plant"]["deadline_misses"].as_u64().unwrap_or(0)
+        + t["controller"]["deadline_misses"].as_u64().unwrap_or(0);
     let d = &t["delivery_error"];
     println!(
-        "realtime launch, speed 1, dt = 1 ms, {duration} s: delivery error p50 {:.1} µs p99 {:.1} µs max {:.1} µs ({} packets); deadline misses {misses} of {cycles} cycles ({:.3} %); jitter p99 plant {:.1} µs controller {:.1} µs; ISE vs reference {:.2e}",
+        "realtime launch{}, speed 1, dt = 1 ms, {duration} s: delivery error p50 {:.1} µs p99 {:.1} µs max {:.1} µs ({} packets); deadline misses {misses} of {cycles} cycles ({:.3} %); jitter p99 plant {:.1} µs controller {:.1} µs; ISE vs reference {:.2e}",
+        prio.map_or(String::new(), |p| format!(" (SCHED_FIFO {p})")),
         d["p50_us"].as_f64().unwrap_or(f64::NAN),
         d["p99_us"].as_f64().unwrap_or(f64::NAN),
         d["max_us"].as_f64().unwrap_or(f64::NAN),
@@ -112,12 +139,24 @@ fn messages() -> u64 {
 const PERIOD: Duration = Duration::from_micros(500);
 
 fn ipc_latency() {
+    for spin in [false, true] {
+        ipc_latency_with(spin);
+    }
+}
+
+fn ipc_latency_with(spin: bool) {
     let me = std::env::current_exe().expect("bench exe");
-    let run = format!("bench-ipc-{}", std::process::id());
+    let run = format!("bench-ipc-{}-{}", std::process::id(), spin as u8);
     // iceoryx2: three processes through the emulator's own session.
     let spawn = |role: &str, extra: &[(&str, String)]| {
         let mut c = Command::new(&me);
-        c.env(ROLE_VAR, role).env("HAMNET_BENCH_RUN", &run).stdout(Stdio::piped()).stderr(Stdio::inherit());
+        c.env(ROLE_VAR, role)
+            .env("HAMNET_BENCH_RUN", &run)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit());
+        if spin {
+            c.env("HAMNET_BENCH_SPIN", "1");
+        }
         for (k, v) in extra {
             c.env(k, v);
         }
@@ -144,8 +183,10 @@ fn ipc_latency() {
     let _ = p.wait_with_output();
     let udp: Percentiles = serde_json::from_slice(&udp.stdout).expect("udp latency");
     println!(
-        "one-way latency sample → network → controller, no injected delay, {} messages: iceoryx2 p50 {:.1} µs p99 {:.1} µs max {:.1} µs | UDP loopback p50 {:.1} µs p99 {:.1} µs max {:.1} µs",
-        iox.count, iox.p50_us, iox.p99_us, iox.max_us, udp.p50_us, udp.p99_us, udp.max_us
+        "one-way latency sample → network → controller, no injected delay, {} messages, receivers {}: iceoryx2 p50 {:.1} µs p99 {:.1} µs max {:.1} µs | UDP loopback p50 {:.1} µs p99 {:.1} µs max {:.1} µs",
+        iox.count,
+        if spin { "spin-polling" } else { "blocking on wake-ups (iceoryx2 events / recv)" },
+        iox.p50_us, iox.p99_us, iox.max_us, udp.p50_us, udp.p99_us, udp.max_us
     );
 }
 
@@ -153,7 +194,9 @@ fn read_port(child: &mut std::process::Child) -> u16 {
     use std::io::BufRead;
     let out = child.stdout.as_mut().expect("piped");
     let mut line = String::new();
-    std::io::BufReader::new(out).read_line(&mut line).expect("port line");
+    std::io::BufReader::new(out)
+        .read_line(&mut line)
+        .expect("port line");
     line.trim().parse().expect("a port number")
 }
 
@@ -173,7 +216,14 @@ fn session(role: Role) -> Session {
 }
 
 fn sample(i: u64) -> SampleMsg {
-    SampleMsg { sample_index: i, tick: i, t: i as f64, sent_ns: monotonic_ns(), m: 1, y1: [0.5; MAX_PORT] }
+    SampleMsg {
+        sample_index: i,
+        tick: i,
+        t: i as f64,
+        sent_ns: monotonic_ns(),
+        m: 1,
+        y1: [0.5; MAX_PORT],
+    }
 }
 
 fn net_of(s: &SampleMsg) -> NetMsg {
@@ -195,13 +245,31 @@ fn net_of(s: &SampleMsg) -> NetMsg {
 
 fn as_bytes<T: Copy>(v: &T) -> Vec<u8> {
     // SAFETY: the payloads are #[repr(C)] plain data; reading their bytes is defined.
-    unsafe { std::slice::from_raw_parts(v as *const T as *const u8, std::mem::size_of::<T>()).to_vec() }
+    unsafe {
+        std::slice::from_raw_parts(v as *const T as *const u8, std::mem::size_of::<T>()).to_vec()
+    }
 }
 
 fn from_bytes<T: Copy>(b: &[u8]) -> T {
     assert_eq!(b.len(), std::mem::size_of::<T>());
     // SAFETY: `b` holds the bytes of a T written by `as_bytes` in a sibling process.
     unsafe { std::ptr::read_unaligned(b.as_ptr() as *const T) }
+}
+
+fn spin() -> bool {
+    std::env::var_os("HAMNET_BENCH_SPIN").is_some()
+}
+
+/// One datagram, or None when a non-blocking socket has none yet.
+fn recv(sock: &UdpSocket, buf: &mut [u8]) -> Option<usize> {
+    match sock.recv(buf) {
+        Ok(n) => Some(n),
+        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+            std::hint::spin_loop();
+            None
+        }
+        Err(e) => panic!("udp: {e}"),
+    }
 }
 
 fn child(role: &str) {
@@ -212,7 +280,10 @@ fn child(role: &str) {
             let s = session(Role::Plant);
             let f = s.pubsub::<SampleMsg>(&s.names.samples(), 64).unwrap();
             let p = f.publisher_builder().create().unwrap();
-            let clock = RealClock { origin_ns: monotonic_ns() + 50_000_000, speed: 1.0 };
+            let clock = RealClock {
+                origin_ns: monotonic_ns() + 50_000_000,
+                speed: 1.0,
+            };
             for i in 0..n {
                 clock.sleep_until(clock.deadline_ns(i as f64 * PERIOD.as_secs_f64()));
                 p.send_copy(sample(i)).unwrap();
@@ -234,7 +305,11 @@ fn child(role: &str) {
                     got += 1;
                 }
                 if got < n {
-                    s.wait(Role::Plant, Instant::now()).unwrap();
+                    if spin() {
+                        std::hint::spin_loop();
+                    } else {
+                        s.wait(Role::Plant, Instant::now()).unwrap();
+                    }
                 }
             }
             std::thread::sleep(Duration::from_millis(200));
@@ -249,41 +324,64 @@ fn child(role: &str) {
                     lat.push(monotonic_ns() as i64 - m.sample_sent_ns as i64);
                 }
                 if (lat.len() as u64) < n {
-                    s.wait(Role::Network, Instant::now()).unwrap();
+                    if spin() {
+                        std::hint::spin_loop();
+                    } else {
+                        s.wait(Role::Network, Instant::now()).unwrap();
+                    }
                 }
             }
-            println!("{}", serde_json::to_string(&Percentiles::of_ns(&lat[50..])).unwrap());
+            println!(
+                "{}",
+                serde_json::to_string(&Percentiles::of_ns(&lat[50..])).unwrap()
+            );
         }
         "udp-controller" => {
             let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+            sock.set_nonblocking(spin()).unwrap();
             println!("{}", sock.local_addr().unwrap().port());
             let mut buf = vec![0u8; 4096];
             let mut lat = Vec::new();
             while (lat.len() as u64) < n {
-                let len = sock.recv(&mut buf).unwrap();
+                let Some(len) = recv(&sock, &mut buf) else {
+                    continue;
+                };
                 let m: NetMsg = from_bytes(&buf[..len]);
                 lat.push(monotonic_ns() as i64 - m.sample_sent_ns as i64);
             }
-            println!("{}", serde_json::to_string(&Percentiles::of_ns(&lat[50..])).unwrap());
+            println!(
+                "{}",
+                serde_json::to_string(&Percentiles::of_ns(&lat[50..])).unwrap()
+            );
         }
         "udp-network" => {
             let next: u16 = std::env::var("HAMNET_BENCH_NEXT").unwrap().parse().unwrap();
             let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+            sock.set_nonblocking(spin()).unwrap();
             println!("{}", sock.local_addr().unwrap().port());
             let mut buf = vec![0u8; 4096];
-            for _ in 0..n {
-                let len = sock.recv(&mut buf).unwrap();
+            let mut got = 0;
+            while got < n {
+                let Some(len) = recv(&sock, &mut buf) else {
+                    continue;
+                };
+                got += 1;
                 let s: SampleMsg = from_bytes(&buf[..len]);
-                sock.send_to(&as_bytes(&net_of(&s)), ("127.0.0.1", next)).unwrap();
+                sock.send_to(&as_bytes(&net_of(&s)), ("127.0.0.1", next))
+                    .unwrap();
             }
         }
         "udp-plant" => {
             let next: u16 = std::env::var("HAMNET_BENCH_NEXT").unwrap().parse().unwrap();
             let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-            let clock = RealClock { origin_ns: monotonic_ns() + 50_000_000, speed: 1.0 };
+            let clock = RealClock {
+                origin_ns: monotonic_ns() + 50_000_000,
+                speed: 1.0,
+            };
             for i in 0..n {
                 clock.sleep_until(clock.deadline_ns(i as f64 * PERIOD.as_secs_f64()));
-                sock.send_to(&as_bytes(&sample(i)), ("127.0.0.1", next)).unwrap();
+                sock.send_to(&as_bytes(&sample(i)), ("127.0.0.1", next))
+                    .unwrap();
             }
         }
         other => panic!("unknown bench role {other}"),

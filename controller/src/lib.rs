@@ -19,6 +19,7 @@ use transport::{Mode, ProcessArgs, Role, RunError, Session};
 /// Runs the controller of a run to its end; writes `controller.csv` and `controller.json`.
 pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
     let (scenario, spec) = args.load()?;
+    args.apply_priority()?;
     let out = args.out_dir();
     let mut summary = ProcessSummary::new(Role::Controller, &spec);
     let started = Instant::now();
@@ -123,11 +124,7 @@ fn run_in(
             // Periodic loop on absolute deadlines; apply what was delivered by now.
             let deadline = clock.deadline_ns(t);
             let woke = clock.sleep_until(deadline);
-            jitter.push(woke as i64 - deadline as i64);
-            timing.cycles += 1;
-            if woke > deadline + period_ns {
-                timing.deadline_misses += 1;
-            }
+            jitter.push(timing.record(k, woke as i64 - deadline as i64, period_ns));
             session.check()?;
             let now = monotonic_ns();
             while let Some(msg) = subscriber.receive().map_err(ipc("network"))? {

@@ -22,6 +22,7 @@ use transport::{Mode, ProcessArgs, Role, RunError, Session};
 /// Runs the network of a run to its end; writes `network.csv` and `network.json`.
 pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
     let (scenario, spec) = args.load()?;
+    args.apply_priority()?;
     let out = args.out_dir();
     let mut summary = ProcessSummary::new(Role::Network, &spec);
     let started = Instant::now();
@@ -45,6 +46,11 @@ pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
 /// events (whose timed wait is not precise to the microsecond) and sleeps precisely.
 const PRECISE_NS: u64 = 1_500_000;
 
+/// How long before an expected sample the realtime network is awake for it.
+const SAMPLE_LEAD_NS: u64 = 50_000;
+/// How long after its expected time the network spins for a sample before it blocks.
+const SAMPLE_SPIN_NS: u64 = 300_000;
+
 /// A transmitted packet waiting for its delivery.
 struct InFlight {
     /// Lock-step: grid tick of application. Realtime: unused.
@@ -52,6 +58,8 @@ struct InFlight {
     /// Realtime: CLOCK_MONOTONIC of the requested delivery.
     due_ns: u64,
     sample_sent_ns: u64,
+    /// CLOCK_MONOTONIC when the network received the sample.
+    received_ns: u64,
     packet: Packet,
 }
 
@@ -119,6 +127,7 @@ fn run_in(
     let (last_sample, _) = sample_schedule(s);
     let mut in_flight: Vec<InFlight> = Vec::new();
     let mut delivery_error: Vec<i64> = Vec::new();
+    let mut due_before_reception = 0u64;
     let mut sample_latency: Vec<i64> = Vec::new();
     let mut next_sample = 0u64;
     let mut since = Instant::now();
@@ -189,6 +198,7 @@ fn run_in(
                     apply_tick: arrival_tick(msg.tick, packet.delay, dt),
                     due_ns: clock.deadline_ns(packet.t_arrival),
                     sample_sent_ns: msg.sent_ns,
+                    received_ns: received,
                     packet,
                 };
                 let key = |x: &InFlight| (x.apply_tick, x.due_ns, x.packet.seq);
@@ -236,7 +246,12 @@ fn run_in(
                 clock.sleep_until(p.due_ns);
                 if link.on_arrival(&p.packet) {
                     let actual = send(&p, net_kind::DELIVERY, 0)?;
-                    delivery_error.push(actual as i64 - p.due_ns as i64);
+                    if p.due_ns >= p.received_ns {
+                        delivery_error.push(actual as i64 - p.due_ns as i64);
+                    } else {
+                        // τ shorter than the sample's own IPC latency: due before it was known.
+                        due_before_reception += 1;
+                    }
                     csv.raw(&row(&p, "applied", Some(actual)))?;
                 } else {
                     csv.raw(&row(&p, "dropped", None))?;
@@ -251,18 +266,55 @@ fn run_in(
         if all_sampled && !deliverable {
             break;
         }
-        let max_wait = match (mode, in_flight.first()) {
-            (Mode::Realtime, Some(p)) => {
-                Duration::from_nanos(p.due_ns.saturating_sub(monotonic_ns() + PRECISE_NS))
+        if all_sampled && mode == Mode::Lockstep {
+            unreachable!("lock-step releases every deliverable packet with the last sample");
+        }
+        match mode {
+            Mode::Lockstep => session.wait(Role::Plant, since)?,
+            Mode::Realtime => {
+                // The next thing to do: a delivery, or the next sample, which the plant
+                // publishes at a known time. Sleep precisely until just before it, then
+                // spin briefly for the sample so that its reception does not wait for a
+                // scheduler wake-up.
+                let now = monotonic_ns();
+                let due = in_flight
+                    .first()
+                    .filter(|p| p.packet.t_arrival <= t_end)
+                    .map(|p| p.due_ns);
+                let expected =
+                    (!all_sampled).then(|| clock.deadline_ns((next_sample * sps) as f64 * dt));
+                let next = [due, expected.map(|e| e.saturating_sub(SAMPLE_LEAD_NS))]
+                    .into_iter()
+                    .flatten()
+                    .min()
+                    .unwrap_or(now + 5_000_000);
+                if next > now + PRECISE_NS {
+                    session.wait_at_most(
+                        Role::Plant,
+                        since,
+                        Duration::from_nanos(next - now - PRECISE_NS),
+                    )?;
+                } else {
+                    clock.sleep_until(next);
+                    if let Some(e) = expected {
+                        if due.is_none_or(|d| d > e + SAMPLE_SPIN_NS) {
+                            let until = monotonic_ns().max(e) + SAMPLE_SPIN_NS;
+                            while !subscriber.has_samples().map_err(ipc("samples"))?
+                                && monotonic_ns() < until
+                            {
+                                std::hint::spin_loop();
+                            }
+                        }
+                    }
+                    session.check()?;
+                    if since.elapsed() > session.spec.stall_timeout {
+                        return Err(RunError::PeerHung {
+                            role: Role::Plant,
+                            waited_s: since.elapsed().as_secs_f64(),
+                        });
+                    }
+                }
             }
-            _ => Duration::from_millis(5),
-        };
-        if all_sampled {
-            // Only deliveries left: no peer to wait for.
-            std::thread::sleep(max_wait.min(Duration::from_millis(5)));
-            session.check()?;
-        } else {
-            session.wait_at_most(Role::Plant, since, max_wait)?;
         }
     }
     for p in &in_flight {
@@ -272,6 +324,7 @@ fn run_in(
     summary.network = Some(NetworkFigures {
         link: link.stats(),
         delivery_error: Percentiles::of_ns(&delivery_error),
+        due_before_reception,
         ipc_sample_latency: Percentiles::of_ns(&sample_latency),
     });
     Ok(())

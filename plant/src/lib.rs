@@ -20,6 +20,7 @@ use transport::{Mode, ProcessArgs, Role, RunError, Session};
 /// Runs the plant of a run to its end; writes `plant.csv` and `plant.json`.
 pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
     let (scenario, spec) = args.load()?;
+    args.apply_priority()?;
     let out = args.out_dir();
     let mut summary = ProcessSummary::new(Role::Plant, &spec);
     let started = Instant::now();
@@ -106,11 +107,7 @@ fn run_in(
         if mode == Mode::Realtime {
             let deadline = clock.deadline_ns(t);
             let woke = clock.sleep_until(deadline);
-            jitter.push(woke as i64 - deadline as i64);
-            timing.cycles += 1;
-            if woke > deadline + period_ns {
-                timing.deadline_misses += 1;
-            }
+            jitter.push(timing.record(k, woke as i64 - deadline as i64, period_ns));
             session.check()?;
         }
         if k % sps == 0 && k / sps <= last_sample {

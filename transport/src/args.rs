@@ -30,6 +30,9 @@ pub struct ProcessArgs {
     /// Seconds to wait at the start barrier for the other two processes.
     #[arg(long, default_value_t = 120.0)]
     pub barrier_timeout: f64,
+    /// Realtime only: run under SCHED_FIFO with this priority (1–99) and locked memory.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub rt_priority: Option<u8>,
 }
 
 impl ProcessArgs {
@@ -42,6 +45,16 @@ impl ProcessArgs {
     /// Loads the scenario and derives the run spec. The stall timeout is three sampling
     /// periods of wall time (at least 0.5 s in realtime, 2 s in lock-step, where a
     /// period takes microseconds and only a hang is that slow).
+    /// Applies `--rt-priority` (realtime mode only).
+    pub fn apply_priority(&self) -> Result<(), RunError> {
+        match (self.mode, self.rt_priority) {
+            (Mode::Realtime, Some(p)) => {
+                crate::clock::realtime_priority(p).map_err(RunError::BadInput)
+            }
+            _ => Ok(()),
+        }
+    }
+
     pub fn load(&self) -> Result<(Scenario, RunSpec), RunError> {
         if !(self.speed.is_finite() && self.speed > 0.0) {
             return Err(RunError::BadInput(format!(

@@ -56,6 +56,31 @@ pub fn minimise_timer_slack() {
     }
 }
 
+/// Puts this process under SCHED_FIFO with `priority` (1–99) and locks its memory, so
+/// that other work on the machine and page faults do not delay its deadlines. Needs root
+/// or CAP_SYS_NICE; the error says so. Every wait of the emulator is bounded (spins last
+/// at most a few hundred µs), so a FIFO process cannot starve the machine.
+pub fn realtime_priority(priority: u8) -> Result<(), String> {
+    let param = libc::sched_param {
+        sched_priority: i32::from(priority),
+    };
+    // SAFETY: sched_setscheduler on this process with a valid parameter struct.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
+        return Err(format!(
+            "cannot run under SCHED_FIFO priority {priority}: {} (needs root or CAP_SYS_NICE)",
+            std::io::Error::last_os_error()
+        ));
+    }
+    // SAFETY: mlockall only changes how this process's pages are kept in memory.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+        return Err(format!(
+            "cannot lock memory: {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -35,8 +35,6 @@ type Ipc = ipc::Service;
 const SLICE: Duration = Duration::from_millis(5);
 /// The worst overshoot of iceoryx2's timed wait, with margin.
 const COARSE_TIMEOUT: Duration = Duration::from_millis(14);
-/// Polling period close to a deadline.
-const POLL: Duration = Duration::from_micros(100);
 
 pub struct Session {
     pub role: Role,
@@ -391,8 +389,8 @@ impl Session {
     ///
     /// iceoryx2's timed wait wakes at once on a notification but its timeout is coarse
     /// (measured here: a 100 µs timeout returns after 4–12 ms), so it is only used for the
-    /// part of a wait that lies more than [`COARSE_TIMEOUT`] ahead; closer deadlines are
-    /// met by polling with short precise sleeps.
+    /// part of a wait that lies more than [`COARSE_TIMEOUT`] ahead; a closer deadline is
+    /// met by a precise sleep (the caller expects nothing before it).
     pub fn wait_at_most(
         &mut self,
         waiting_for: Role,
@@ -409,7 +407,12 @@ impl Session {
             let r = self.listener.try_wait(|_| {});
             let n = self.woken(r)?;
             if n == 0 {
-                std::thread::sleep(max.min(POLL));
+                // A precise sleep: the caller knows nothing arrives before `max`.
+                let clock = crate::clock::RealClock {
+                    origin_ns: 0,
+                    speed: 1.0,
+                };
+                clock.sleep_until(monotonic_ns() + max.as_nanos() as u64);
             }
         }
         self.check()?;

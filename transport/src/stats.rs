@@ -37,6 +37,24 @@ pub struct CycleStats {
     pub deadline_misses: u64,
     /// Wake-up time minus deadline.
     pub jitter: Percentiles,
+    /// The first ticks that missed their deadline (at most 32), to see where they cluster.
+    #[serde(default)]
+    pub missed_ticks: Vec<u64>,
+}
+
+impl CycleStats {
+    /// Records one cycle that woke `late_ns` after its deadline; a miss is a wake-up more
+    /// than one period late.
+    pub fn record(&mut self, tick: u64, late_ns: i64, period_ns: u64) -> i64 {
+        self.cycles += 1;
+        if late_ns > period_ns as i64 {
+            self.deadline_misses += 1;
+            if self.missed_ticks.len() < 32 {
+                self.missed_ticks.push(tick);
+            }
+        }
+        late_ns
+    }
 }
 
 #[cfg(test)]

@@ -42,14 +42,17 @@ impl CsvWriter {
 
     /// Writes one row of numbers (shortest round-trip formatting).
     pub fn row(&mut self, values: &[f64]) -> Result<(), RunError> {
-        let mut s = String::with_capacity(values.len() * 20);
+        let mut buf = ryu::Buffer::new();
         for (i, v) in values.iter().enumerate() {
             if i > 0 {
-                s.push(',');
+                self.out.write_all(b",")
+            } else {
+                Ok(())
             }
-            s.push_str(&format!("{v:?}"));
+            .and_then(|_| self.out.write_all(buf.format(*v).as_bytes()))
+            .map_err(|e| RunError::Io(format!("{}: {e}", self.path.display())))?;
         }
-        self.line(&s)
+        self.line("")
     }
 
     /// Writes a row of already formatted fields.
@@ -84,8 +87,12 @@ pub struct PlantFigures {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NetworkFigures {
     pub link: LinkStats,
-    /// Realtime: actual − requested delivery time.
+    /// Realtime: actual − requested delivery time, over the packets whose requested time
+    /// was after the network received their sample.
     pub delivery_error: Percentiles,
+    /// Realtime: packets due before the network even had their sample (τ below the IPC
+    /// latency, e.g. the undelayed first packet); delivered at once, not in the statistic.
+    pub due_before_reception: u64,
     /// One-way IPC latency plant → network (publication to reception).
     pub ipc_sample_latency: Percentiles,
 }

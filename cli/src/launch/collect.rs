@@ -32,6 +32,7 @@ pub struct Timing {
     pub plant: Option<transport::stats::CycleStats>,
     pub controller: Option<transport::stats::CycleStats>,
     pub delivery_error: Option<transport::stats::Percentiles>,
+    pub deliveries_due_before_reception: Option<u64>,
     pub ipc_sample_latency: Option<transport::stats::Percentiles>,
     pub ipc_delivery_latency: Option<transport::stats::Percentiles>,
 }
@@ -233,6 +234,8 @@ pub fn collect(
         plant: plant_s.timing.clone(),
         controller: ctrl_s.timing.clone(),
         delivery_error: (mode == Mode::Realtime).then_some(nf.delivery_error),
+        deliveries_due_before_reception: (mode == Mode::Realtime)
+            .then_some(nf.due_before_reception),
         ipc_sample_latency: (mode == Mode::Realtime).then_some(nf.ipc_sample_latency),
         ipc_delivery_latency: (mode == Mode::Realtime).then_some(cf.ipc_delivery_latency),
     };
@@ -297,8 +300,12 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
     if let Some(d) = &c.timing.delivery_error {
         let _ = writeln!(
             s,
-            "delivery error    p50 {:.1} µs p99 {:.1} µs max {:.1} µs ({} packets)",
-            d.p50_us, d.p99_us, d.max_us, d.count
+            "delivery error    p50 {:.1} µs p99 {:.1} µs max {:.1} µs ({} packets; {} more were due before their sample reached the network)",
+            d.p50_us,
+            d.p99_us,
+            d.max_us,
+            d.count,
+            c.timing.deliveries_due_before_reception.unwrap_or(0)
         );
     }
     if let Some(d) = &c.timing.ipc_sample_latency {

@@ -44,6 +44,9 @@ pub struct LaunchArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Realtime: run the three processes under SCHED_FIFO with this priority (1–99).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub rt_priority: Option<u8>,
     /// Directory of the plant/network/controller binaries (default: next to `hamnet`,
     /// or $HAMNET_BIN_DIR).
     #[arg(long)]
@@ -164,6 +167,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         mode: args.mode,
         speed: args.speed,
         dir: dir.clone(),
+        rt_priority: args.rt_priority,
         timeout: match args.mode {
             Mode::Lockstep => {
                 std::time::Duration::from_secs_f64(60.0 + scenario.experiment.duration / 10.0)
@@ -173,19 +177,34 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
             }
         },
     };
-    let outcome = supervise::run(&plan);
+    let reference_sim = || {
+        simulate(
+            &scenario,
+            SimOptions {
+                trace: true,
+                ..SimOptions::with(Integrator::Grid)
+            },
+        )
+    };
+    // Lock-step: the reference runs on the other core while the processes run. Realtime:
+    // afterwards, so that it cannot disturb the processes' deadlines.
+    let (outcome, reference) = match args.mode {
+        Mode::Lockstep => std::thread::scope(|scope| {
+            let reference = scope.spawn(reference_sim);
+            let outcome = supervise::run(&plan);
+            (outcome, reference.join())
+        }),
+        Mode::Realtime => {
+            let outcome = supervise::run(&plan);
+            (outcome, Ok(reference_sim()))
+        }
+    };
     transport::names::remove_run_files(&run_id);
     outcome?;
     let wall = started.elapsed().as_secs_f64();
-
-    let reference = simulate(
-        &scenario,
-        SimOptions {
-            trace: true,
-            ..SimOptions::with(Integrator::Grid)
-        },
-    )
-    .map_err(|e| CliError::Failed(format!("reference simulation: {e}")))?;
+    let reference = reference
+        .map_err(|_| CliError::Failed("the reference simulation panicked".into()))?
+        .map_err(|e| CliError::Failed(format!("reference simulation: {e}")))?;
     let collected = collect(&dir, &scenario, &reference, args.mode)?;
     std::fs::write(dir.join("trace.csv"), collected.trace.to_csv())
         .map_err(|e| CliError::Failed(e.to_string()))?;

@@ -16,6 +16,7 @@ pub struct Plan {
     pub mode: Mode,
     pub speed: f64,
     pub dir: PathBuf,
+    pub rt_priority: Option<u8>,
     pub timeout: Duration,
 }
 
@@ -56,8 +57,11 @@ fn spawn(plan: &Plan, role: Role) -> Result<Child, CliError> {
     let log2 = log
         .try_clone()
         .map_err(|e| CliError::Failed(e.to_string()))?;
-    Command::new(plan.bin_dir.join(role.name()))
-        .arg("--scenario")
+    let mut cmd = Command::new(plan.bin_dir.join(role.name()));
+    if let Some(p) = plan.rt_priority {
+        cmd.args(["--rt-priority", &p.to_string()]);
+    }
+    cmd.arg("--scenario")
         .arg(&plan.scenario_file)
         .args(["--run", &plan.run_id, "--mode", plan.mode.name()])
         .args(["--speed", &plan.speed.to_string()])

@@ -16,13 +16,19 @@ impl Trace {
         Some(self.rows.iter().map(|r| r[i]).collect())
     }
 
-    /// CSV text with a header line.
+    /// CSV text with a header line; floats in shortest round-trip form (a value read
+    /// back is the identical f64).
     pub fn to_csv(&self) -> String {
         let mut out = self.columns.join(",");
         out.push('\n');
+        let mut buf = ryu::Buffer::new();
         for r in &self.rows {
-            let line: Vec<String> = r.iter().map(|v| format!("{v:e}")).collect();
-            out.push_str(&line.join(","));
+            for (i, v) in r.iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                out.push_str(buf.format(*v));
+            }
             out.push('\n');
         }
         out
