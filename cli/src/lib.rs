@@ -3,6 +3,8 @@
 //! input, 3 `launch` refused an uncertified configuration.
 
 pub mod launch;
+pub mod report_cmd;
+pub mod run_dir;
 mod sim_cmd;
 mod table_view;
 
@@ -34,6 +36,8 @@ pub enum Command {
     Sim(SimArgs),
     /// Certify, then run plant, network and controller as three processes over iceoryx2.
     Launch(launch::LaunchArgs),
+    /// Figures (PNG, SVG) and a markdown summary of a run directory.
+    Report(report_cmd::ReportArgs),
 }
 
 /// Why a command failed; the variant decides the exit status.
@@ -83,6 +87,7 @@ where
     let result = match cli.command {
         Command::Sim(a) => run_sim(&a, &mut std::io::stdout()),
         Command::Launch(a) => launch::run_launch(&a, &mut std::io::stdout()),
+        Command::Report(a) => report_cmd::run_report(&a, &mut std::io::stdout()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
