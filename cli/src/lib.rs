@@ -6,6 +6,7 @@ pub mod launch;
 pub mod report_cmd;
 pub mod run_dir;
 mod sim_cmd;
+pub mod sweep_cmd;
 mod table_view;
 
 pub use sim_cmd::{run_sim, SimArgs};
@@ -38,6 +39,8 @@ pub enum Command {
     Launch(launch::LaunchArgs),
     /// Figures (PNG, SVG) and a markdown summary of a run directory.
     Report(report_cmd::ReportArgs),
+    /// The reference simulator over a grid of scenario values and seeds.
+    Sweep(sweep_cmd::SweepArgs),
 }
 
 /// Why a command failed; the variant decides the exit status.
@@ -88,6 +91,7 @@ where
         Command::Sim(a) => run_sim(&a, &mut std::io::stdout()),
         Command::Launch(a) => launch::run_launch(&a, &mut std::io::stdout()),
         Command::Report(a) => report_cmd::run_report(&a, &mut std::io::stdout()),
+        Command::Sweep(a) => sweep_cmd::run_sweep(&a, &mut std::io::stdout()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,368 @@
+//! `hamnet sweep`: the reference simulator over a grid of scenario values (and seeds), in
+//! parallel; a table of mean [min, max] over seeds, CSV and JSON files, and one overlay
+//! figure per signal — the paper's Figures 2–4 and 5–7 come out of two commands.
+
+use crate::CliError;
+use hamnet::metrics::Metrics;
+use hamnet::sim::{simulate, Integrator, SimOptions, Trace};
+use hamnet::tables::Spread;
+use hamnet::Scenario;
+use hamnet_plot::{render, Figure, Series, SeriesKind};
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct SweepArgs {
+    /// Base scenario file (TOML).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Override a base scenario key (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// A swept key and its values: --vary trigger.sigma=0.1,0.2,0.3 (repeatable: the grid is
+    /// the product).
+    #[arg(long, value_name = "KEY=V1,V2,...", required = true)]
+    pub vary: Vec<String>,
+    /// Seeds per grid point (network.seed = 1..=N); 1 keeps the scenario's seed.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub seeds: u64,
+    #[arg(long, default_value = "exact")]
+    pub integrator: Integrator,
+    /// Output directory for sweep.csv, runs.csv, sweep.json and the figures.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Worker threads (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// One grid point over its seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct PointResult {
+    /// (key, value as written) of the swept keys.
+    pub values: Vec<(String, String)>,
+    pub seeds: u64,
+    pub transmissions: Spread,
+    pub inter_event_time: Spread,
+    pub ise: Spread,
+    pub iae: Spread,
+    pub itae: Spread,
+    pub dropped: Spread,
+    /// The individual runs, in seed order.
+    pub runs: Vec<Metrics>,
+}
+
+fn parse_vary(v: &str) -> Result<(String, Vec<String>), CliError> {
+    let Some((key, list)) = v.split_once('=') else {
+        return Err(CliError::BadInput(format!("--vary `{v}`: expected KEY=V1,V2,...")));
+    };
+    let values: Vec<String> = list.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
+    if key.trim().is_empty() || values.is_empty() {
+        return Err(CliError::BadInput(format!("--vary `{v}`: expected KEY=V1,V2,...")));
+    }
+    Ok((key.trim().to_string(), values))
+}
+
+/// A short label for a swept key.
+pub fn key_label(key: &str) -> &str {
+    match key {
+        "trigger.sigma" => "σ",
+        "trigger.h" => "h",
+        "network.delay.max" => "τM",
+        "network.delay.min" => "τm",
+        "network.seed" => "seed",
+        other => other,
+    }
+}
+
+/// The grid: every combination of the swept values.
+fn grid(vary: &[(String, Vec<String>)]) -> Vec<Vec<(String, String)>> {
+    let mut out: Vec<Vec<(String, String)>> = vec![Vec::new()];
+    for (k, vals) in vary {
+        out = out
+            .into_iter()
+            .flat_map(|prefix| {
+                vals.iter().map(move |v| {
+                    let mut p = prefix.clone();
+                    p.push((k.clone(), v.clone()));
+                    p
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+pub struct SweepOutput {
+    pub points: Vec<PointResult>,
+    /// Trace of the first seed of every point (for the overlays).
+    pub traces: Vec<Trace>,
+}
+
+/// Runs the sweep (no IO but reading the base scenario file).
+pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
+    let base = std::fs::read_to_string(&args.scenario)
+        .map_err(|e| CliError::BadInput(format!("cannot read scenario `{}`: {e}", args.scenario.display())))?;
+    let vary: Vec<(String, Vec<String>)> = args.vary.iter().map(|v| parse_vary(v)).collect::<Result<_, _>>()?;
+    let points = grid(&vary);
+    // Validate every point before running any.
+    let mut jobs: Vec<(usize, u64, Scenario)> = Vec::new();
+    for (i, p) in points.iter().enumerate() {
+        for seed in 1..=args.seeds {
+            let mut o = args.set.clone();
+            o.extend(p.iter().map(|(k, v)| format!("{k}={v}")));
+            if args.seeds > 1 {
+                o.push(format!("network.seed={seed}"));
+            }
+            let dir = args.scenario.parent().map(Path::to_path_buf).unwrap_or_default();
+            let s = Scenario::from_toml_str_with_files(&base, &o, &|f| {
+                std::fs::read_to_string(dir.join(f)).map_err(|e| e.to_string())
+            })
+            .map_err(|e| {
+                CliError::BadInput(format!(
+                    "scenario error at {}: {e}",
+                    p.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ")
+                ))
+            })?;
+            jobs.push((i, seed, s));
+        }
+    }
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(jobs.len() as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("sweep {bar:40} {pos}/{len} runs ({eta} left)")
+                .expect("static template"),
+        );
+        b
+    };
+    let results: Mutex<Vec<Option<(Metrics, Option<Trace>)>>> = Mutex::new(vec![None; jobs.len()]);
+    let next = AtomicUsize::new(0);
+    let failure: Mutex<Option<String>> = Mutex::new(None);
+    let workers = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| loop {
+                let j = next.fetch_add(1, Ordering::Relaxed);
+                if j >= jobs.len() || failure.lock().expect("lock").is_some() {
+                    break;
+                }
+                let (i, seed, s) = &jobs[j];
+                let opts = SimOptions {
+                    trace: *seed == 1,
+                    ..SimOptions::with(args.integrator)
+                };
+                match simulate(s, opts) {
+                    Ok(r) => results.lock().expect("lock")[j] = Some((r.metrics, r.trace)),
+                    Err(e) => {
+                        *failure.lock().expect("lock") = Some(format!(
+                            "{} (seed {seed}): {e}",
+                            points[*i].iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ")
+                        ))
+                    }
+                }
+                bar.inc(1);
+            });
+        }
+    });
+    bar.finish_and_clear();
+    if let Some(f) = failure.into_inner().expect("lock") {
+        return Err(CliError::Failed(format!("sweep run failed: {f}")));
+    }
+    let results = results.into_inner().expect("lock");
+    let mut out = Vec::new();
+    let mut traces = Vec::new();
+    for (i, p) in points.iter().enumerate() {
+        let mine: Vec<&(Metrics, Option<Trace>)> = jobs
+            .iter()
+            .zip(&results)
+            .filter(|((pi, _, _), _)| *pi == i)
+            .map(|(_, r)| r.as_ref().expect("every job ran"))
+            .collect();
+        let runs: Vec<Metrics> = mine.iter().map(|(m, _)| m.clone()).collect();
+        traces.push(mine[0].1.clone().expect("seed 1 is traced"));
+        let col = |f: fn(&Metrics) -> f64| Spread::of(&runs.iter().map(f).collect::<Vec<_>>());
+        out.push(PointResult {
+            values: p.clone(),
+            seeds: args.seeds,
+            transmissions: col(|m| m.transmissions as f64),
+            inter_event_time: col(|m| m.inter_event_time),
+            ise: col(|m| m.ise),
+            iae: col(|m| m.iae),
+            itae: col(|m| m.itae),
+            dropped: col(|m| m.dropped as f64),
+            runs,
+        });
+    }
+    Ok(SweepOutput { points: out, traces })
+}
+
+fn point_label(p: &PointResult) -> String {
+    p.values
+        .iter()
+        .map(|(k, v)| format!("{} = {v}", key_label(k)))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The printed table: one row per grid point.
+pub fn table_text(points: &[PointResult]) -> String {
+    let mut s = String::new();
+    let seeds = points.first().map_or(1, |p| p.seeds);
+    let fmt = |sp: &Spread| {
+        if seeds > 1 {
+            format!("{:.3} [{:.3}, {:.3}]", sp.mean, sp.min, sp.max)
+        } else {
+            format!("{:.3}", sp.mean)
+        }
+    };
+    let w = if seeds > 1 { 24 } else { 9 };
+    let _ = writeln!(
+        s,
+        "{:<28}{:>w$}{:>w$}{:>w$}{:>w$}{:>w$}",
+        if seeds > 1 { format!("point ({seeds} seeds)") } else { "point".to_string() },
+        "N",
+        "T/N [s]",
+        "ISE",
+        "IAE",
+        "ITAE"
+    );
+    for p in points {
+        let n = if seeds > 1 {
+            format!("{:.1} [{}, {}]", p.transmissions.mean, p.transmissions.min, p.transmissions.max)
+        } else {
+            format!("{}", p.transmissions.mean)
+        };
+        let _ = writeln!(
+            s,
+            "{:<28}{:>w$}{:>w$}{:>w$}{:>w$}{:>w$}",
+            point_label(p),
+            n,
+            fmt(&p.inter_event_time),
+            fmt(&p.ise),
+            fmt(&p.iae),
+            fmt(&p.itae)
+        );
+    }
+    s
+}
+
+fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> {
+    let io = |e: std::io::Error| CliError::Failed(format!("cannot write into `{}`: {e}", dir.display()));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let keys: Vec<String> = out.points.first().map_or(Vec::new(), |p| p.values.iter().map(|(k, _)| k.clone()).collect());
+    let mut csv = keys.join(",");
+    for q in ["transmissions", "inter_event_time", "ise", "iae", "itae", "dropped"] {
+        let _ = write!(csv, ",{q}_mean,{q}_min,{q}_max");
+    }
+    csv.push_str(",seeds\n");
+    let mut runs = keys.join(",");
+    runs.push_str(",seed_index,transmissions,inter_event_time,ise,iae,itae,delivered,dropped,final_h1\n");
+    for p in &out.points {
+        let vals: Vec<&str> = p.values.iter().map(|(_, v)| v.as_str()).collect();
+        csv.push_str(&vals.join(","));
+        for sp in [&p.transmissions, &p.inter_event_time, &p.ise, &p.iae, &p.itae, &p.dropped] {
+            let _ = write!(csv, ",{},{},{}", sp.mean, sp.min, sp.max);
+        }
+        let _ = writeln!(csv, ",{}", p.seeds);
+        for (i, m) in p.runs.iter().enumerate() {
+            let _ = writeln!(
+                runs,
+                "{},{},{},{},{},{},{},{},{},{}",
+                vals.join(","),
+                i + 1,
+                m.transmissions,
+                m.inter_event_time,
+                m.ise,
+                m.iae,
+                m.itae,
+                m.delivered,
+                m.dropped,
+                m.final_h1
+            );
+        }
+    }
+    let mut written = Vec::new();
+    for (name, text) in [
+        ("sweep.csv", csv),
+        ("runs.csv", runs),
+        ("sweep.json", serde_json::to_string_pretty(&out.points).expect("json")),
+    ] {
+        std::fs::write(dir.join(name), text).map_err(io)?;
+        written.push(dir.join(name));
+    }
+    // Overlays: one figure per signal, one curve per grid point (its first seed).
+    let title_of = |col: &str| -> String {
+        match col {
+            "q" => "Pendulum position q".into(),
+            "p" => "Pendulum velocity p".into(),
+            "u2" => "Controller input u2".into(),
+            "H1" => "Plant energy H1".into(),
+            other => other.into(),
+        }
+    };
+    let unit = |col: &str| match col {
+        "q" => "q [rad]".to_string(),
+        "p" => "p [rad/s]".to_string(),
+        "u2" => "u2 [rad/s]".to_string(),
+        other => other.to_string(),
+    };
+    let Some(first) = out.traces.first() else {
+        return Ok(written);
+    };
+    let fixed = if out.points[0].seeds > 1 { " (seed 1 of each point)" } else { "" };
+    for col in first.columns.iter().filter(|c| *c != "t" && !c.starts_with("u1")) {
+        let series = out
+            .points
+            .iter()
+            .zip(&out.traces)
+            .map(|(p, tr)| {
+                let i = tr.columns.iter().position(|c| c == col).expect("same columns");
+                let kind = if col.starts_with("u2") { SeriesKind::Steps } else { SeriesKind::Line };
+                Series::new(point_label(p), kind, tr.rows.iter().map(|r| (r[0], r[i])).collect())
+            })
+            .collect();
+        let fig = Figure {
+            title: format!("{}{fixed}", title_of(col)),
+            x_label: "time t [s]".into(),
+            y_label: unit(col),
+            series,
+        };
+        let stem = dir.join(col);
+        render(&fig, &stem).map_err(|e| CliError::Failed(e.to_string()))?;
+        written.push(stem.with_extension("png"));
+        written.push(stem.with_extension("svg"));
+    }
+    Ok(written)
+}
+
+pub fn run_sweep(args: &SweepArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let result = sweep(args)?;
+    let io = |e: std::io::Error| CliError::Failed(e.to_string());
+    let files = match &args.out {
+        Some(dir) => write_files(dir, &result)?,
+        None => Vec::new(),
+    };
+    if args.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&result.points).expect("json")).map_err(io)?;
+    } else {
+        write!(out, "{}", table_text(&result.points)).map_err(io)?;
+        for f in files {
+            writeln!(out, "wrote {}", f.display()).map_err(io)?;
+        }
+    }
+    Ok(())
+}
