@@ -8,6 +8,7 @@ pub mod run_dir;
 mod sim_cmd;
 pub mod sweep_cmd;
 mod table_view;
+pub mod tradeoff_cmd;
 
 pub use sim_cmd::{run_sim, SimArgs};
 
@@ -41,6 +42,8 @@ pub enum Command {
     Report(report_cmd::ReportArgs),
     /// The reference simulator over a grid of scenario values and seeds.
     Sweep(sweep_cmd::SweepArgs),
+    /// Certified σ_max versus δ_M next to the paper and to the simulated stable region.
+    Tradeoff(tradeoff_cmd::TradeoffArgs),
 }
 
 /// Why a command failed; the variant decides the exit status.
@@ -92,6 +95,7 @@ where
         Command::Launch(a) => launch::run_launch(&a, &mut std::io::stdout()),
         Command::Report(a) => report_cmd::run_report(&a, &mut std::io::stdout()),
         Command::Sweep(a) => sweep_cmd::run_sweep(&a, &mut std::io::stdout()),
+        Command::Tradeoff(a) => tradeoff_cmd::run_tradeoff(&a, &mut std::io::stdout()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

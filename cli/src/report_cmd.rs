@@ -19,16 +19,22 @@ fn label(col: &str) -> (String, String) {
     match col {
         "q" => ("Pendulum position q".into(), "q [rad]".into()),
         "p" => ("Pendulum velocity p".into(), "p [rad/s]".into()),
-        "u2" => ("Controller input u2 = ŷ1 (held)".into(), "u2 [rad/s]".into()),
+        "u2" => (
+            "Controller input u2 = ŷ1 (held)".into(),
+            "u2 [rad/s]".into(),
+        ),
         "H1" => ("Plant energy H1".into(), "H1 [J, normalised]".into()),
         "x2" => ("Controller state x2".into(), "x2".into()),
-        other => (format!("{other}"), other.to_string()),
+        other => (other.to_string(), other.to_string()),
     }
 }
 
 /// Value of column `i` at time `t` (the last row at or before t).
 fn at(trace: &hamnet::sim::Trace, i: usize, t: f64) -> f64 {
-    let k = trace.rows.partition_point(|r| r[0] <= t + 1e-12).saturating_sub(1);
+    let k = trace
+        .rows
+        .partition_point(|r| r[0] <= t + 1e-12)
+        .saturating_sub(1);
     trace.rows.get(k).map_or(f64::NAN, |r| r[i])
 }
 
@@ -57,8 +63,16 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
     for col in cols {
         let i = tr.columns.iter().position(|c| c == col).expect("listed");
         let (title, ylab) = label(col);
-        let kind = if col.starts_with("u2") { SeriesKind::Steps } else { SeriesKind::Line };
-        let mut series = vec![Series::new(col, kind, tr.rows.iter().map(|r| (r[ti], r[i])).collect())];
+        let kind = if col.starts_with("u2") {
+            SeriesKind::Steps
+        } else {
+            SeriesKind::Line
+        };
+        let mut series = vec![Series::new(
+            col,
+            kind,
+            tr.rows.iter().map(|r| (r[ti], r[i])).collect(),
+        )];
         if col.starts_with("u2") {
             let arrivals: Vec<(f64, f64)> = run
                 .packets
@@ -66,7 +80,11 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
                 .filter(|p| p.applied)
                 .map(|p| (p.t_arrival, at(tr, i, p.t_arrival)))
                 .collect();
-            series.push(Series::new("arrival of a transmitted sample", SeriesKind::Markers, arrivals));
+            series.push(Series::new(
+                "arrival of a transmitted sample",
+                SeriesKind::Markers,
+                arrivals,
+            ));
         } else if !sent.is_empty() && col != "H1" {
             series.push(Series::new(
                 "transmission instant",
@@ -94,12 +112,20 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
                 Series::new(
                     "applied",
                     SeriesKind::Stems,
-                    run.packets.iter().filter(|p| p.applied).map(|p| (p.t_sample, p.delay)).collect(),
+                    run.packets
+                        .iter()
+                        .filter(|p| p.applied)
+                        .map(|p| (p.t_sample, p.delay))
+                        .collect(),
                 ),
                 Series::new(
                     "dropped (stale) or in flight at the end",
                     SeriesKind::Markers,
-                    run.packets.iter().filter(|p| !p.applied).map(|p| (p.t_sample, p.delay)).collect(),
+                    run.packets
+                        .iter()
+                        .filter(|p| !p.applied)
+                        .map(|p| (p.t_sample, p.delay))
+                        .collect(),
                 ),
             ],
         };
@@ -110,7 +136,8 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
     }
     let md = summary(&run);
     let path = dir.join("report.md");
-    std::fs::write(&path, md).map_err(|e| CliError::Failed(format!("cannot write `{}`: {e}", path.display())))?;
+    std::fs::write(&path, md)
+        .map_err(|e| CliError::Failed(format!("cannot write `{}`: {e}", path.display())))?;
     written.push(path);
     Ok(written)
 }
@@ -128,7 +155,11 @@ fn summary(run: &RunDir) -> String {
             man["seed"],
             man["certificate"]["verdict"].as_str().unwrap_or("?"),
             man["certificate"]["condition"].as_str().unwrap_or("?"),
-            if man["certificate"]["uncertified_launch"] == true { ", **UNCERTIFIED launch**" } else { "" }
+            if man["certificate"]["uncertified_launch"] == true {
+                ", **UNCERTIFIED launch**"
+            } else {
+                ""
+            }
         );
     }
     let _ = writeln!(s, "| metric | value |\n|---|---|");
@@ -168,13 +199,16 @@ fn summary(run: &RunDir) -> String {
             let _ = writeln!(s, "\n| process | cycles | deadline misses | jitter p50 / p99 / max [µs] | wall [s] |\n|---|---|---|---|---|");
             for p in procs {
                 let t = &p["timing"];
-                let f = |v: &serde_json::Value| v.as_f64().map_or("-".into(), |x| format!("{x:.1}"));
+                let f =
+                    |v: &serde_json::Value| v.as_f64().map_or("-".into(), |x| format!("{x:.1}"));
                 let _ = writeln!(
                     s,
                     "| {} | {} | {} | {} / {} / {} | {:.3} |",
                     p["role"].as_str().unwrap_or("?"),
                     t["cycles"].as_u64().map_or("-".into(), |x| x.to_string()),
-                    t["deadline_misses"].as_u64().map_or("-".into(), |x| x.to_string()),
+                    t["deadline_misses"]
+                        .as_u64()
+                        .map_or("-".into(), |x| x.to_string()),
                     f(&t["jitter"]["p50_us"]),
                     f(&t["jitter"]["p99_us"]),
                     f(&t["jitter"]["max_us"]),
@@ -196,7 +230,15 @@ fn summary(run: &RunDir) -> String {
             }
         }
     }
-    let _ = writeln!(s, "\nFigures: q.png, p.png, u2.png, H1.png (and .svg){}.", if run.packets.iter().any(|p| p.delay > 0.0) { ", delay.png" } else { "" });
+    let _ = writeln!(
+        s,
+        "\nFigures: q.png, p.png, u2.png, H1.png (and .svg){}.",
+        if run.packets.iter().any(|p| p.delay > 0.0) {
+            ", delay.png"
+        } else {
+            ""
+        }
+    );
     s
 }
 

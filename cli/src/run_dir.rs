@@ -24,14 +24,20 @@ pub struct RunDir {
 }
 
 fn read(path: &Path) -> Result<String, CliError> {
-    std::fs::read_to_string(path).map_err(|e| CliError::BadInput(format!("cannot read `{}`: {e}", path.display())))
+    std::fs::read_to_string(path)
+        .map_err(|e| CliError::BadInput(format!("cannot read `{}`: {e}", path.display())))
 }
 
 /// Parses a numeric CSV with a header line.
 pub fn read_trace(path: &Path) -> Result<Trace, CliError> {
     let text = read(path)?;
     let mut lines = text.lines();
-    let columns: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
+    let columns: Vec<String> = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(str::to_string)
+        .collect();
     let mut rows = Vec::new();
     for (i, l) in lines.enumerate() {
         let row = l
@@ -58,10 +64,9 @@ fn read_packets(path: &Path) -> Result<Vec<PacketRow>, CliError> {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .ok_or_else(|| CliError::BadInput(format!("`{}` has no `{name}` column", path.display())))
+        header.iter().position(|h| *h == name).ok_or_else(|| {
+            CliError::BadInput(format!("`{}` has no `{name}` column", path.display()))
+        })
     };
     let (ts, d, ta) = (col("t_sample")?, col("delay")?, col("t_arrival")?);
     let fate = header.iter().position(|h| *h == "fate");
@@ -92,12 +97,18 @@ fn read_packets(path: &Path) -> Result<Vec<PacketRow>, CliError> {
 impl RunDir {
     pub fn open(dir: &Path) -> Result<Self, CliError> {
         if !dir.is_dir() {
-            return Err(CliError::BadInput(format!("`{}` is not a run directory", dir.display())));
+            return Err(CliError::BadInput(format!(
+                "`{}` is not a run directory",
+                dir.display()
+            )));
         }
         let trace = read_trace(&dir.join("trace.csv"))?;
         for needed in ["t", "u2"] {
             if !trace.columns.iter().any(|c| c == needed) {
-                return Err(CliError::BadInput(format!("`{}/trace.csv` has no `{needed}` column", dir.display())));
+                return Err(CliError::BadInput(format!(
+                    "`{}/trace.csv` has no `{needed}` column",
+                    dir.display()
+                )));
             }
         }
         let packets = if dir.join("network.csv").exists() {

@@ -63,11 +63,19 @@ pub struct PointResult {
 
 fn parse_vary(v: &str) -> Result<(String, Vec<String>), CliError> {
     let Some((key, list)) = v.split_once('=') else {
-        return Err(CliError::BadInput(format!("--vary `{v}`: expected KEY=V1,V2,...")));
+        return Err(CliError::BadInput(format!(
+            "--vary `{v}`: expected KEY=V1,V2,..."
+        )));
     };
-    let values: Vec<String> = list.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
+    let values: Vec<String> = list
+        .split(',')
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .collect();
     if key.trim().is_empty() || values.is_empty() {
-        return Err(CliError::BadInput(format!("--vary `{v}`: expected KEY=V1,V2,...")));
+        return Err(CliError::BadInput(format!(
+            "--vary `{v}`: expected KEY=V1,V2,..."
+        )));
     }
     Ok((key.trim().to_string(), values))
 }
@@ -102,6 +110,9 @@ fn grid(vary: &[(String, Vec<String>)]) -> Vec<Vec<(String, String)>> {
     out
 }
 
+/// What one run of a sweep keeps: its metrics and, for the first seed, its trace.
+type RunOutcome = (Metrics, Option<Trace>);
+
 pub struct SweepOutput {
     pub points: Vec<PointResult>,
     /// Trace of the first seed of every point (for the overlays).
@@ -110,9 +121,17 @@ pub struct SweepOutput {
 
 /// Runs the sweep (no IO but reading the base scenario file).
 pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
-    let base = std::fs::read_to_string(&args.scenario)
-        .map_err(|e| CliError::BadInput(format!("cannot read scenario `{}`: {e}", args.scenario.display())))?;
-    let vary: Vec<(String, Vec<String>)> = args.vary.iter().map(|v| parse_vary(v)).collect::<Result<_, _>>()?;
+    let base = std::fs::read_to_string(&args.scenario).map_err(|e| {
+        CliError::BadInput(format!(
+            "cannot read scenario `{}`: {e}",
+            args.scenario.display()
+        ))
+    })?;
+    let vary: Vec<(String, Vec<String>)> = args
+        .vary
+        .iter()
+        .map(|v| parse_vary(v))
+        .collect::<Result<_, _>>()?;
     let points = grid(&vary);
     // Validate every point before running any.
     let mut jobs: Vec<(usize, u64, Scenario)> = Vec::new();
@@ -123,14 +142,21 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
             if args.seeds > 1 {
                 o.push(format!("network.seed={seed}"));
             }
-            let dir = args.scenario.parent().map(Path::to_path_buf).unwrap_or_default();
+            let dir = args
+                .scenario
+                .parent()
+                .map(Path::to_path_buf)
+                .unwrap_or_default();
             let s = Scenario::from_toml_str_with_files(&base, &o, &|f| {
                 std::fs::read_to_string(dir.join(f)).map_err(|e| e.to_string())
             })
             .map_err(|e| {
                 CliError::BadInput(format!(
                     "scenario error at {}: {e}",
-                    p.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ")
+                    p.iter()
+                        .map(|(k, v)| format!("{k}={v}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ))
             })?;
             jobs.push((i, seed, s));
@@ -146,7 +172,7 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
         );
         b
     };
-    let results: Mutex<Vec<Option<(Metrics, Option<Trace>)>>> = Mutex::new(vec![None; jobs.len()]);
+    let results: Mutex<Vec<Option<RunOutcome>>> = Mutex::new(vec![None; jobs.len()]);
     let next = AtomicUsize::new(0);
     let failure: Mutex<Option<String>> = Mutex::new(None);
     let workers = args
@@ -170,7 +196,11 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
                     Err(e) => {
                         *failure.lock().expect("lock") = Some(format!(
                             "{} (seed {seed}): {e}",
-                            points[*i].iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ")
+                            points[*i]
+                                .iter()
+                                .map(|(k, v)| format!("{k}={v}"))
+                                .collect::<Vec<_>>()
+                                .join(", ")
                         ))
                     }
                 }
@@ -186,7 +216,7 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
     let mut out = Vec::new();
     let mut traces = Vec::new();
     for (i, p) in points.iter().enumerate() {
-        let mine: Vec<&(Metrics, Option<Trace>)> = jobs
+        let mine: Vec<&RunOutcome> = jobs
             .iter()
             .zip(&results)
             .filter(|((pi, _, _), _)| *pi == i)
@@ -207,7 +237,10 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
             runs,
         });
     }
-    Ok(SweepOutput { points: out, traces })
+    Ok(SweepOutput {
+        points: out,
+        traces,
+    })
 }
 
 fn point_label(p: &PointResult) -> String {
@@ -233,7 +266,11 @@ pub fn table_text(points: &[PointResult]) -> String {
     let _ = writeln!(
         s,
         "{:<28}{:>w$}{:>w$}{:>w$}{:>w$}{:>w$}",
-        if seeds > 1 { format!("point ({seeds} seeds)") } else { "point".to_string() },
+        if seeds > 1 {
+            format!("point ({seeds} seeds)")
+        } else {
+            "point".to_string()
+        },
         "N",
         "T/N [s]",
         "ISE",
@@ -242,7 +279,10 @@ pub fn table_text(points: &[PointResult]) -> String {
     );
     for p in points {
         let n = if seeds > 1 {
-            format!("{:.1} [{}, {}]", p.transmissions.mean, p.transmissions.min, p.transmissions.max)
+            format!(
+                "{:.1} [{}, {}]",
+                p.transmissions.mean, p.transmissions.min, p.transmissions.max
+            )
         } else {
             format!("{}", p.transmissions.mean)
         };
@@ -261,20 +301,39 @@ pub fn table_text(points: &[PointResult]) -> String {
 }
 
 fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> {
-    let io = |e: std::io::Error| CliError::Failed(format!("cannot write into `{}`: {e}", dir.display()));
+    let io =
+        |e: std::io::Error| CliError::Failed(format!("cannot write into `{}`: {e}", dir.display()));
     std::fs::create_dir_all(dir).map_err(io)?;
-    let keys: Vec<String> = out.points.first().map_or(Vec::new(), |p| p.values.iter().map(|(k, _)| k.clone()).collect());
+    let keys: Vec<String> = out.points.first().map_or(Vec::new(), |p| {
+        p.values.iter().map(|(k, _)| k.clone()).collect()
+    });
     let mut csv = keys.join(",");
-    for q in ["transmissions", "inter_event_time", "ise", "iae", "itae", "dropped"] {
+    for q in [
+        "transmissions",
+        "inter_event_time",
+        "ise",
+        "iae",
+        "itae",
+        "dropped",
+    ] {
         let _ = write!(csv, ",{q}_mean,{q}_min,{q}_max");
     }
     csv.push_str(",seeds\n");
     let mut runs = keys.join(",");
-    runs.push_str(",seed_index,transmissions,inter_event_time,ise,iae,itae,delivered,dropped,final_h1\n");
+    runs.push_str(
+        ",seed_index,transmissions,inter_event_time,ise,iae,itae,delivered,dropped,final_h1\n",
+    );
     for p in &out.points {
         let vals: Vec<&str> = p.values.iter().map(|(_, v)| v.as_str()).collect();
         csv.push_str(&vals.join(","));
-        for sp in [&p.transmissions, &p.inter_event_time, &p.ise, &p.iae, &p.itae, &p.dropped] {
+        for sp in [
+            &p.transmissions,
+            &p.inter_event_time,
+            &p.ise,
+            &p.iae,
+            &p.itae,
+            &p.dropped,
+        ] {
             let _ = write!(csv, ",{},{},{}", sp.mean, sp.min, sp.max);
         }
         let _ = writeln!(csv, ",{}", p.seeds);
@@ -299,7 +358,10 @@ fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> 
     for (name, text) in [
         ("sweep.csv", csv),
         ("runs.csv", runs),
-        ("sweep.json", serde_json::to_string_pretty(&out.points).expect("json")),
+        (
+            "sweep.json",
+            serde_json::to_string_pretty(&out.points).expect("json"),
+        ),
     ] {
         std::fs::write(dir.join(name), text).map_err(io)?;
         written.push(dir.join(name));
@@ -323,16 +385,36 @@ fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> 
     let Some(first) = out.traces.first() else {
         return Ok(written);
     };
-    let fixed = if out.points[0].seeds > 1 { " (seed 1 of each point)" } else { "" };
-    for col in first.columns.iter().filter(|c| *c != "t" && !c.starts_with("u1")) {
+    let fixed = if out.points[0].seeds > 1 {
+        " (seed 1 of each point)"
+    } else {
+        ""
+    };
+    for col in first
+        .columns
+        .iter()
+        .filter(|c| *c != "t" && !c.starts_with("u1"))
+    {
         let series = out
             .points
             .iter()
             .zip(&out.traces)
             .map(|(p, tr)| {
-                let i = tr.columns.iter().position(|c| c == col).expect("same columns");
-                let kind = if col.starts_with("u2") { SeriesKind::Steps } else { SeriesKind::Line };
-                Series::new(point_label(p), kind, tr.rows.iter().map(|r| (r[0], r[i])).collect())
+                let i = tr
+                    .columns
+                    .iter()
+                    .position(|c| c == col)
+                    .expect("same columns");
+                let kind = if col.starts_with("u2") {
+                    SeriesKind::Steps
+                } else {
+                    SeriesKind::Line
+                };
+                Series::new(
+                    point_label(p),
+                    kind,
+                    tr.rows.iter().map(|r| (r[0], r[i])).collect(),
+                )
             })
             .collect();
         let fig = Figure {
@@ -357,7 +439,12 @@ pub fn run_sweep(args: &SweepArgs, out: &mut dyn Write) -> Result<(), CliError> 
         None => Vec::new(),
     };
     if args.json {
-        writeln!(out, "{}", serde_json::to_string_pretty(&result.points).expect("json")).map_err(io)?;
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string_pretty(&result.points).expect("json")
+        )
+        .map_err(io)?;
     } else {
         write!(out, "{}", table_text(&result.points)).map_err(io)?;
         for f in files {

@@ -491,7 +491,16 @@ fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
     let dir = scratch(&run);
     let start_rt = |role: &str| {
         Command::new(bin(role))
-            .args(["--scenario", &paper(), "--run", &run, "--barrier-timeout", "20", "--mode", "realtime"])
+            .args([
+                "--scenario",
+                &paper(),
+                "--run",
+                &run,
+                "--barrier-timeout",
+                "20",
+                "--mode",
+                "realtime",
+            ])
             .args(["--set", "experiment.duration=60"])
             .arg("--out")
             .arg(&dir)
@@ -500,7 +509,11 @@ fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
             .spawn()
             .unwrap()
     };
-    let mut all = [start_rt("plant"), start_rt("network"), start_rt("controller")];
+    let mut all = [
+        start_rt("plant"),
+        start_rt("network"),
+        start_rt("controller"),
+    ];
     wait_until_running(&dir);
     for c in &mut all {
         c.kill().unwrap();
@@ -508,10 +521,18 @@ fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
     for c in &mut all {
         let _ = c.wait();
     }
-    assert!(!transport::names::leftover_files(&run).is_empty(), "SIGKILL should leave stale shared memory");
+    assert!(
+        !transport::names::leftover_files(&run).is_empty(),
+        "SIGKILL should leave stale shared memory"
+    );
     // A new run with the same id starts, cleans the dead nodes' resources and completes.
     let o = launch(&run, &dir, &["--set", "experiment.duration=2"]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert_no_leftovers(&run);
     let _ = std::fs::remove_dir_all(dir);
 }

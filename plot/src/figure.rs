@@ -59,8 +59,17 @@ const PALETTE: [RGBColor; 9] = [
 ];
 
 fn bounds(fig: &Figure) -> ((f64, f64), (f64, f64)) {
-    let pts = fig.series.iter().flat_map(|s| s.points.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let pts = fig
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .filter(|(x, y)| x.is_finite() && y.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for (x, y) in pts {
         x0 = x0.min(*x);
         x1 = x1.max(*x);
@@ -76,7 +85,11 @@ fn bounds(fig: &Figure) -> ((f64, f64), (f64, f64)) {
     if x1 <= x0 {
         x1 = x0 + 1.0;
     }
-    let pad = if y1 > y0 { 0.06 * (y1 - y0) } else { 0.5_f64.max(y0.abs() * 0.1) };
+    let pad = if y1 > y0 {
+        0.06 * (y1 - y0)
+    } else {
+        0.5_f64.max(y0.abs() * 0.1)
+    };
     ((x0, x1), (y0 - pad, y1 + pad))
 }
 
@@ -104,31 +117,39 @@ where
         .map_err(|e| e.to_string())?;
     for (i, s) in fig.series.iter().enumerate() {
         let color = PALETTE[i % PALETTE.len()];
-        let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite()).collect();
-        let anno = match s.kind {
-            SeriesKind::Line => chart
-                .draw_series(LineSeries::new(pts, color.stroke_width(2)))
-                .map_err(|e| e.to_string())?,
-            SeriesKind::Steps => {
-                let mut stair = Vec::with_capacity(pts.len() * 2);
-                for w in pts.windows(2) {
-                    stair.push(w[0]);
-                    stair.push((w[1].0, w[0].1));
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .collect();
+        let anno =
+            match s.kind {
+                SeriesKind::Line => chart
+                    .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                    .map_err(|e| e.to_string())?,
+                SeriesKind::Steps => {
+                    let mut stair = Vec::with_capacity(pts.len() * 2);
+                    for w in pts.windows(2) {
+                        stair.push(w[0]);
+                        stair.push((w[1].0, w[0].1));
+                    }
+                    if let Some(last) = pts.last() {
+                        stair.push(*last);
+                    }
+                    chart
+                        .draw_series(LineSeries::new(stair, color.stroke_width(2)))
+                        .map_err(|e| e.to_string())?
                 }
-                if let Some(last) = pts.last() {
-                    stair.push(*last);
-                }
-                chart
-                    .draw_series(LineSeries::new(stair, color.stroke_width(2)))
-                    .map_err(|e| e.to_string())?
-            }
-            SeriesKind::Markers => chart
-                .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, color.filled())))
-                .map_err(|e| e.to_string())?,
-            SeriesKind::Stems => chart
-                .draw_series(pts.into_iter().map(|(x, y)| PathElement::new(vec![(x, 0.0), (x, y)], color.stroke_width(2))))
-                .map_err(|e| e.to_string())?,
-        };
+                SeriesKind::Markers => chart
+                    .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, color.filled())))
+                    .map_err(|e| e.to_string())?,
+                SeriesKind::Stems => chart
+                    .draw_series(pts.into_iter().map(|(x, y)| {
+                        PathElement::new(vec![(x, 0.0), (x, y)], color.stroke_width(2))
+                    }))
+                    .map_err(|e| e.to_string())?,
+            };
         if !s.label.is_empty() {
             anno.label(&s.label).legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3))
@@ -159,7 +180,11 @@ pub fn render(fig: &Figure, stem: &Path) -> Result<(), PlotError> {
         std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
     }
     let png = stem.with_extension("png");
-    draw(BitMapBackend::new(&png, (1000, 560)).into_drawing_area(), fig).map_err(|e| err(&png, e))?;
+    draw(
+        BitMapBackend::new(&png, (1000, 560)).into_drawing_area(),
+        fig,
+    )
+    .map_err(|e| err(&png, e))?;
     let svg = stem.with_extension("svg");
     draw(SVGBackend::new(&svg, (1000, 560)).into_drawing_area(), fig).map_err(|e| err(&svg, e))?;
     Ok(())
@@ -177,8 +202,18 @@ mod tests {
             x_label: "time t [s]".into(),
             y_label: "q [rad]".into(),
             series: vec![
-                Series::new("sin", SeriesKind::Line, (0..200).map(|k| (k as f64 * 0.05, (k as f64 * 0.05).sin())).collect()),
-                Series::new("held", SeriesKind::Steps, vec![(0.0, 0.5), (3.0, -0.2), (6.0, 0.1)]),
+                Series::new(
+                    "sin",
+                    SeriesKind::Line,
+                    (0..200)
+                        .map(|k| (k as f64 * 0.05, (k as f64 * 0.05).sin()))
+                        .collect(),
+                ),
+                Series::new(
+                    "held",
+                    SeriesKind::Steps,
+                    vec![(0.0, 0.5), (3.0, -0.2), (6.0, 0.1)],
+                ),
                 Series::new("events", SeriesKind::Markers, vec![(1.0, 0.0), (2.0, 0.5)]),
                 Series::new("", SeriesKind::Stems, vec![(4.0, 0.3)]),
             ],

@@ -1,0 +1,253 @@
+//! `hamnet tradeoff`: the certified σ_max versus δ_M (local and global, from certify)
+//! next to the paper's Table I, and the empirically stable region from simulation — the
+//! largest σ for which every one of N delay seeds still converges — so the conservatism
+//! of the LMI shows in one figure.
+
+use crate::CliError;
+use certify::certificate::problem_of;
+use certify::search::max_sigma;
+use certify::table1::{TABLE1_DELTA, TABLE1_PAPER};
+use certify::Form;
+use hamnet::sim::{simulate, Integrator, SimOptions};
+use hamnet::{Condition, Scenario};
+use hamnet_plot::{render, Figure, Series, SeriesKind};
+use serde::Serialize;
+use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct TradeoffArgs {
+    /// Scenario giving the loop (default: the paper's pendulum).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// δ_M values (default: Table I's 0.1 … 0.7).
+    #[arg(long, value_delimiter = ',')]
+    pub delta_max: Option<Vec<f64>>,
+    /// Delay seeds per simulated point.
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
+    pub seeds: u64,
+    /// Horizon of the convergence runs [s].
+    #[arg(long, default_value_t = 60.0)]
+    pub duration: f64,
+    /// Converged means H1(T) below this.
+    #[arg(long, default_value_t = 1e-4)]
+    pub threshold: f64,
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Tradeoff {
+    pub delta_max: Vec<f64>,
+    pub paper: Vec<Option<f64>>,
+    pub sigma_max_local: Vec<Option<f64>>,
+    pub sigma_max_global: Vec<Option<f64>>,
+    /// Largest σ with every seed converging (h = δ_M/2, τ uniform on (0, δ_M/2]).
+    pub sigma_stable_empirical: Vec<Option<f64>>,
+    pub seeds: u64,
+    pub duration: f64,
+    pub threshold: f64,
+}
+
+fn all_converge(
+    base: &Scenario,
+    sigma: f64,
+    delta: f64,
+    args: &TradeoffArgs,
+) -> Result<bool, CliError> {
+    for seed in 1..=args.seeds {
+        let o = vec![
+            format!("trigger.sigma={sigma}"),
+            format!("trigger.h={}", delta / 2.0),
+            format!(
+                "network.delay={{kind=\"uniform\",min=0.0,max={}}}",
+                delta / 2.0
+            ),
+            format!("network.seed={seed}"),
+            format!("experiment.duration={}", args.duration),
+        ];
+        let mut t: toml::Table =
+            toml::from_str(&base.to_canonical_toml()).expect("canonical toml parses");
+        for ov in &o {
+            let (k, v) = hamnet::scenario::parse_override(ov)?;
+            hamnet::scenario::apply_override(&mut t, &k, v)?;
+        }
+        // dt must divide h: use h/100.
+        let h = delta / 2.0;
+        let (k, v) = hamnet::scenario::parse_override(&format!("experiment.dt={}", h / 100.0))?;
+        hamnet::scenario::apply_override(&mut t, &k, v)?;
+        let s = Scenario::from_table(t)?;
+        match simulate(&s, SimOptions::with(Integrator::Exact)) {
+            Ok(r) if r.metrics.final_h1 < args.threshold => {}
+            _ => return Ok(false),
+        }
+    }
+    Ok(true)
+}
+
+/// Largest σ with every seed converging: doubling from 0.05, then 8 bisection steps.
+fn empirical(base: &Scenario, delta: f64, args: &TradeoffArgs) -> Result<Option<f64>, CliError> {
+    if !all_converge(base, 0.0, delta, args)? {
+        return Ok(None);
+    }
+    let (mut lo, mut hi) = (0.0, 0.05);
+    while all_converge(base, hi, delta, args)? {
+        lo = hi;
+        hi *= 2.0;
+        if hi > 100.0 {
+            return Ok(Some(lo));
+        }
+    }
+    for _ in 0..8 {
+        let mid = 0.5 * (lo + hi);
+        if all_converge(base, mid, delta, args)? {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Ok(Some(lo))
+}
+
+pub fn tradeoff(args: &TradeoffArgs) -> Result<Tradeoff, CliError> {
+    let base = match &args.scenario {
+        Some(p) => hamnet_io::load_scenario(p, &args.set)?,
+        None => Scenario::from_toml_str(hamnet::PAPER_SCENARIO, &args.set)?,
+    };
+    if !(args.duration.is_finite() && args.duration > 0.0) {
+        return Err(CliError::BadInput("--duration must be > 0".into()));
+    }
+    let deltas = args
+        .delta_max
+        .clone()
+        .unwrap_or_else(|| TABLE1_DELTA.to_vec());
+    if let Some(d) = deltas.iter().find(|d| !(d.is_finite() && **d > 0.0)) {
+        return Err(CliError::BadInput(format!(
+            "--delta-max values must be > 0, got {d}"
+        )));
+    }
+    let col = |c: Condition| -> Result<Vec<Option<f64>>, CliError> {
+        let (pb, _) = problem_of(&base, c).map_err(|e| CliError::BadInput(e.to_string()))?;
+        Ok(max_sigma(&pb, &deltas, Form::Xi, 1e-3)
+            .map_err(|e| CliError::BadInput(e.to_string()))?
+            .into_iter()
+            .map(|s| s.sigma_max)
+            .collect())
+    };
+    let local = col(Condition::Local)?;
+    let global = col(Condition::Global)?;
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(deltas.len() as u64)
+    };
+    let mut emp = Vec::new();
+    for d in &deltas {
+        emp.push(empirical(&base, *d, args)?);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let paper = deltas
+        .iter()
+        .map(|d| {
+            TABLE1_DELTA
+                .iter()
+                .position(|t| (t - d).abs() < 1e-9)
+                .map(|i| TABLE1_PAPER[i])
+        })
+        .collect();
+    Ok(Tradeoff {
+        delta_max: deltas,
+        paper,
+        sigma_max_local: local,
+        sigma_max_global: global,
+        sigma_stable_empirical: emp,
+        seeds: args.seeds,
+        duration: args.duration,
+        threshold: args.threshold,
+    })
+}
+
+pub fn run_tradeoff(args: &TradeoffArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let t = tradeoff(args)?;
+    let io = |e: std::io::Error| CliError::Failed(e.to_string());
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).map_err(io)?;
+        let pts = |v: &[Option<f64>]| -> Vec<(f64, f64)> {
+            t.delta_max
+                .iter()
+                .zip(v)
+                .filter_map(|(d, s)| s.map(|s| (*d, s)))
+                .collect()
+        };
+        let fig = Figure {
+            title: "Trade-off: threshold σ versus δ_M = h + τM".into(),
+            x_label: "δ_M = h + τM [s]".into(),
+            y_label: "σ".into(),
+            series: vec![
+                Series::new(
+                    "certified, global (Thm 2)",
+                    SeriesKind::Line,
+                    pts(&t.sigma_max_global),
+                ),
+                Series::new(
+                    "certified, local (Thm 1)",
+                    SeriesKind::Line,
+                    pts(&t.sigma_max_local),
+                ),
+                Series::new(
+                    "paper Table I (printed)",
+                    SeriesKind::Markers,
+                    pts(&t.paper),
+                ),
+                Series::new(
+                    format!("simulated: all {} seeds converge (h = τM = δ_M/2)", t.seeds),
+                    SeriesKind::Line,
+                    pts(&t.sigma_stable_empirical),
+                ),
+            ],
+        };
+        render(&fig, &dir.join("tradeoff")).map_err(|e| CliError::Failed(e.to_string()))?;
+        std::fs::write(
+            dir.join("tradeoff.json"),
+            serde_json::to_string_pretty(&t).expect("json"),
+        )
+        .map_err(io)?;
+    }
+    if args.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&t).expect("json")).map_err(io)?;
+    } else {
+        let f = |v: &Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
+        writeln!(
+            out,
+            "{:<10}{:>10}{:>12}{:>12}{:>14}",
+            "delta_max", "paper", "cert local", "cert global", "simulated"
+        )
+        .map_err(io)?;
+        for i in 0..t.delta_max.len() {
+            writeln!(
+                out,
+                "{:<10}{:>10}{:>12}{:>12}{:>14}",
+                t.delta_max[i],
+                f(&t.paper[i]),
+                f(&t.sigma_max_local[i]),
+                f(&t.sigma_max_global[i]),
+                f(&t.sigma_stable_empirical[i])
+            )
+            .map_err(io)?;
+        }
+        writeln!(
+            out,
+            "simulated: largest σ (doubling, then bisection) for which all {} seeds reach H1 < {:e} by T = {} s, with h = τM = δ_M/2",
+            t.seeds, t.threshold, t.duration
+        )
+        .map_err(io)?;
+    }
+    Ok(())
+}
