@@ -280,10 +280,7 @@ fn child(role: &str) {
             let s = session(Role::Plant);
             let f = s.pubsub::<SampleMsg>(&s.names.samples(), 64).unwrap();
             let p = f.publisher_builder().create().unwrap();
-            let clock = RealClock {
-                origin_ns: monotonic_ns() + 50_000_000,
-                speed: 1.0,
-            };
+            let clock = RealClock::new(monotonic_ns() + 50_000_000, 1.0, PERIOD.as_nanos() as u64);
             for i in 0..n {
                 clock.sleep_until(clock.deadline_ns(i as f64 * PERIOD.as_secs_f64()));
                 p.send_copy(sample(i)).unwrap();
@@ -374,10 +371,7 @@ fn child(role: &str) {
         "udp-plant" => {
             let next: u16 = std::env::var("HAMNET_BENCH_NEXT").unwrap().parse().unwrap();
             let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-            let clock = RealClock {
-                origin_ns: monotonic_ns() + 50_000_000,
-                speed: 1.0,
-            };
+            let clock = RealClock::new(monotonic_ns() + 50_000_000, 1.0, PERIOD.as_nanos() as u64);
             for i in 0..n {
                 clock.sleep_until(clock.deadline_ns(i as f64 * PERIOD.as_secs_f64()));
                 sock.send_to(&as_bytes(&sample(i)), ("127.0.0.1", next))

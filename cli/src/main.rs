@@ -2,5 +2,6 @@
 //! failed (e.g. the loop diverged), 2 bad input (scenario, flags).
 
 fn main() -> std::process::ExitCode {
+    transport::logging::init();
     hamnet_cli::main_with(std::env::args_os())
 }

@@ -447,8 +447,10 @@ pub fn run_sweep(args: &SweepArgs, out: &mut dyn Write) -> Result<(), CliError> 
         .map_err(io)?;
     } else {
         write!(out, "{}", table_text(&result.points)).map_err(io)?;
-        for f in files {
-            writeln!(out, "wrote {}", f.display()).map_err(io)?;
+        if !args.quiet {
+            for f in files {
+                writeln!(out, "wrote {}", f.display()).map_err(io)?;
+            }
         }
     }
     Ok(())

@@ -82,10 +82,11 @@ fn run_in(
 
     session.barrier()?;
     let mode = session.spec.mode;
-    let clock = RealClock {
-        origin_ns: session.origin_ns,
-        speed: session.spec.speed,
-    };
+    let clock = RealClock::new(
+        session.origin_ns,
+        session.spec.speed,
+        (s.experiment.dt / session.spec.speed * 1e9) as u64,
+    );
     if mode == Mode::Realtime {
         minimise_timer_slack();
     }
@@ -112,7 +113,11 @@ fn run_in(
             publisher
                 .send_copy(*batch)
                 .map_err(ipc("cannot publish outputs"))?;
-            session.notify(Role::Plant)?;
+            // Lock-step: the plant waits for this batch. Realtime: it polls every tick,
+            // and a wake-up per tick would only cost both processes a syscall.
+            if session.spec.mode == Mode::Lockstep {
+                session.notify(Role::Plant)?;
+            }
             *batch = OutputBatch::empty(batch.first_tick + batch.count as u64, batch.m as usize);
         }
         Ok(())
@@ -197,7 +202,7 @@ fn run_in(
             )));
         }
     }
-    csv.flush()?;
+    csv.close()?;
     summary.controller = Some(ControllerFigures {
         final_x2: stepper.x2().to_vec(),
         ipc_delivery_latency: Percentiles::of_ns(&ipc_latency),

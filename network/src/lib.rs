@@ -46,11 +46,6 @@ pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
 /// events (whose timed wait is not precise to the microsecond) and sleeps precisely.
 const PRECISE_NS: u64 = 1_500_000;
 
-/// How long before an expected sample the realtime network is awake for it.
-const SAMPLE_LEAD_NS: u64 = 50_000;
-/// How long after its expected time the network spins for a sample before it blocks.
-const SAMPLE_SPIN_NS: u64 = 300_000;
-
 /// A transmitted packet waiting for its delivery.
 struct InFlight {
     /// Lock-step: grid tick of application. Realtime: unused.
@@ -113,10 +108,13 @@ fn run_in(
 
     session.barrier()?;
     let mode = session.spec.mode;
-    let clock = RealClock {
-        origin_ns: session.origin_ns,
-        speed: session.spec.speed,
-    };
+    // Deliveries are rare (a few per second), so the network can afford the longest spin
+    // before each one: that is what makes them punctual.
+    let clock = RealClock::new(
+        session.origin_ns,
+        session.spec.speed,
+        transport::clock::MAX_SPIN_NS * 8,
+    );
     if mode == Mode::Realtime {
         minimise_timer_slack();
     }
@@ -272,47 +270,23 @@ fn run_in(
         match mode {
             Mode::Lockstep => session.wait(Role::Plant, since)?,
             Mode::Realtime => {
-                // The next thing to do: a delivery, or the next sample, which the plant
-                // publishes at a known time. Sleep precisely until just before it, then
-                // spin briefly for the sample so that its reception does not wait for a
-                // scheduler wake-up.
+                // Sleep until the next delivery is close (then sleep precisely to it in
+                // the delivery loop above), waking at once when the plant notifies a
+                // sample. No spinning for samples: on two cores it would take the plant's
+                // and the controller's time right at their sampling deadlines.
                 let now = monotonic_ns();
                 let due = in_flight
                     .first()
                     .filter(|p| p.packet.t_arrival <= t_end)
                     .map(|p| p.due_ns);
-                let expected =
-                    (!all_sampled).then(|| clock.deadline_ns((next_sample * sps) as f64 * dt));
-                let next = [due, expected.map(|e| e.saturating_sub(SAMPLE_LEAD_NS))]
-                    .into_iter()
-                    .flatten()
-                    .min()
-                    .unwrap_or(now + 5_000_000);
-                if next > now + PRECISE_NS {
-                    session.wait_at_most(
-                        Role::Plant,
-                        since,
-                        Duration::from_nanos(next - now - PRECISE_NS),
-                    )?;
-                } else {
-                    clock.sleep_until(next);
-                    if let Some(e) = expected {
-                        if due.is_none_or(|d| d > e + SAMPLE_SPIN_NS) {
-                            let until = monotonic_ns().max(e) + SAMPLE_SPIN_NS;
-                            while !subscriber.has_samples().map_err(ipc("samples"))?
-                                && monotonic_ns() < until
-                            {
-                                std::hint::spin_loop();
-                            }
-                        }
-                    }
+                let max_wait = due.map_or(Duration::from_secs(1), |d| {
+                    Duration::from_nanos(d.saturating_sub(now + PRECISE_NS))
+                });
+                if all_sampled {
+                    std::thread::sleep(max_wait.min(Duration::from_millis(5)));
                     session.check()?;
-                    if since.elapsed() > session.spec.stall_timeout {
-                        return Err(RunError::PeerHung {
-                            role: Role::Plant,
-                            waited_s: since.elapsed().as_secs_f64(),
-                        });
-                    }
+                } else {
+                    session.wait_at_most(Role::Plant, since, max_wait)?;
                 }
             }
         }
@@ -320,7 +294,7 @@ fn run_in(
     for p in &in_flight {
         csv.raw(&row(p, "in-flight-at-end", None))?;
     }
-    csv.flush()?;
+    csv.close()?;
     summary.network = Some(NetworkFigures {
         link: link.stats(),
         delivery_error: Percentiles::of_ns(&delivery_error),

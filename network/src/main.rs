@@ -16,6 +16,7 @@ struct Cli {
 }
 
 fn main() -> std::process::ExitCode {
+    transport::logging::init();
     let cli = Cli::parse();
     match hamnet_network::run(&cli.args) {
         Ok(_) => std::process::ExitCode::SUCCESS,

@@ -84,10 +84,11 @@ fn run_in(
 
     session.barrier()?;
     let mode = session.spec.mode;
-    let clock = RealClock {
-        origin_ns: session.origin_ns,
-        speed: session.spec.speed,
-    };
+    let clock = RealClock::new(
+        session.origin_ns,
+        session.spec.speed,
+        (s.experiment.dt / session.spec.speed * 1e9) as u64,
+    );
     if mode == Mode::Realtime {
         minimise_timer_slack();
     }
@@ -101,6 +102,7 @@ fn run_in(
     let mut jitter: Vec<i64> = Vec::new();
     let period_ns = (dt / session.spec.speed * 1e9) as u64;
     let mut row = Vec::with_capacity(header.len());
+    let status_path = out.join("plant.status");
 
     for k in 0..=ticks {
         let t = k as f64 * dt;
@@ -125,6 +127,10 @@ fn run_in(
                 .map_err(ipc("cannot publish a sample"))?;
             session.notify(Role::Network)?;
             csv.flush()?;
+            if mode == Mode::Realtime {
+                // For the launcher's live status line: simulated time and misses so far.
+                csv.side_file(&status_path, format!("{t} {}\n", timing.deadline_misses))?;
+            }
         }
         // y2 for this tick.
         let drain = |pending: &mut VecDeque<(u64, [f64; MAX_PORT], f64)>| -> Result<(), RunError> {
@@ -194,7 +200,7 @@ fn run_in(
             )));
         }
     }
-    csv.flush()?;
+    csv.close()?;
     let [ise, iae, itae] = stepper.indices();
     summary.plant = Some(PlantFigures {
         ise,

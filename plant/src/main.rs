@@ -12,6 +12,7 @@ struct Cli {
 }
 
 fn main() -> std::process::ExitCode {
+    transport::logging::init();
     let cli = Cli::parse();
     match hamnet_plant::run(&cli.args) {
         Ok(_) => std::process::ExitCode::SUCCESS,

@@ -116,6 +116,10 @@ where
         .draw()
         .map_err(|e| e.to_string())?;
     for (i, s) in fig.series.iter().enumerate() {
+        if s.points.is_empty() {
+            // Nothing to draw, and no legend entry for it.
+            continue;
+        }
         let color = PALETTE[i % PALETTE.len()];
         let pts: Vec<(f64, f64)> = s
             .points

@@ -20,12 +20,25 @@ pub fn monotonic_ns() -> u64 {
 pub struct RealClock {
     pub origin_ns: u64,
     pub speed: f64,
+    /// How long before a deadline sleeping stops and spinning starts.
+    pub spin_ns: u64,
 }
 
-/// How long before a deadline sleeping stops and spinning starts.
-const SPIN_NS: u64 = 150_000;
+/// The longest spin before a deadline.
+pub const MAX_SPIN_NS: u64 = 100_000;
 
 impl RealClock {
+    /// A clock whose spin is at most an eighth of `period_ns`: three processes spinning
+    /// on two cores would otherwise take each other's time (measured: at speed 4 with a
+    /// fixed 150 µs spin the plant missed several percent of its deadlines).
+    pub fn new(origin_ns: u64, speed: f64, period_ns: u64) -> Self {
+        Self {
+            origin_ns,
+            speed,
+            spin_ns: (period_ns / 8).min(MAX_SPIN_NS),
+        }
+    }
+
     /// Wall time (ns) of virtual time `t` seconds.
     pub fn deadline_ns(&self, t: f64) -> u64 {
         self.origin_ns + (t / self.speed * 1e9).round() as u64
@@ -39,8 +52,8 @@ impl RealClock {
                 return now;
             }
             let left = deadline_ns - now;
-            if left > SPIN_NS {
-                std::thread::sleep(std::time::Duration::from_nanos(left - SPIN_NS));
+            if left > self.spin_ns {
+                std::thread::sleep(std::time::Duration::from_nanos(left - self.spin_ns));
             } else {
                 std::hint::spin_loop();
             }
@@ -94,20 +107,14 @@ mod tests {
 
     #[test]
     fn deadlines_scale_with_speed() {
-        let c = RealClock {
-            origin_ns: 1_000,
-            speed: 2.0,
-        };
+        let c = RealClock::new(1_000, 2.0, 1_000_000);
         assert_eq!(c.deadline_ns(1.0), 1_000 + 500_000_000);
     }
 
     #[test]
     fn sleeping_until_a_deadline_never_wakes_early() {
         minimise_timer_slack();
-        let c = RealClock {
-            origin_ns: monotonic_ns(),
-            speed: 1.0,
-        };
+        let c = RealClock::new(monotonic_ns(), 1.0, 1_000_000);
         let d = c.deadline_ns(0.002);
         assert!(c.sleep_until(d) >= d);
     }

@@ -7,6 +7,7 @@
 pub mod args;
 pub mod clock;
 pub mod error;
+pub mod logging;
 pub mod names;
 pub mod payloads;
 pub mod role;

@@ -33,6 +33,8 @@ type Ipc = ipc::Service;
 
 /// How often a wait wakes up to check signals, stop messages and peer liveness.
 const SLICE: Duration = Duration::from_millis(5);
+/// Polling period for notifications close to a deadline.
+const POLL_NS: u64 = 200_000;
 /// The worst overshoot of iceoryx2's timed wait, with margin.
 const COARSE_TIMEOUT: Duration = Duration::from_millis(14);
 
@@ -253,6 +255,12 @@ impl Session {
         let _ = self.hello_pub.update_connections();
         let latest = self.peers.values().map(|h| h.ready_ns).max().unwrap_or(0);
         self.origin_ns = latest + 200_000_000;
+        tracing::info!(
+            role = self.role.name(),
+            run = %self.spec.run_id,
+            waited_ms = started.elapsed().as_millis() as u64,
+            "all three processes at the barrier"
+        );
         Ok(())
     }
 
@@ -404,15 +412,21 @@ impl Session {
             let r = self.listener.timed_wait(|_| {}, max - COARSE_TIMEOUT);
             self.woken(r)?;
         } else {
-            let r = self.listener.try_wait(|_| {});
-            let n = self.woken(r)?;
-            if n == 0 {
-                // A precise sleep: the caller knows nothing arrives before `max`.
-                let clock = crate::clock::RealClock {
-                    origin_ns: 0,
-                    speed: 1.0,
-                };
-                clock.sleep_until(monotonic_ns() + max.as_nanos() as u64);
+            // Close to the deadline: poll for notifications with short sleeps, then sleep
+            // precisely for the rest.
+            let deadline = monotonic_ns() + max.as_nanos() as u64;
+            let clock = crate::clock::RealClock::new(0, 1.0, crate::clock::MAX_SPIN_NS * 8);
+            loop {
+                let r = self.listener.try_wait(|_| {});
+                if self.woken(r)? > 0 {
+                    break;
+                }
+                let now = monotonic_ns();
+                if now + 2 * POLL_NS >= deadline {
+                    clock.sleep_until(deadline);
+                    break;
+                }
+                std::thread::sleep(Duration::from_nanos(POLL_NS));
             }
         }
         self.check()?;
@@ -427,6 +441,7 @@ impl Session {
             RunError::PeerInterrupted { .. } | RunError::PeerFailed { .. } => return e,
             _ => control_kind::FAILED,
         };
+        tracing::warn!(role = self.role.name(), error = %e, "stopping the run");
         let _ = self.broadcast_stop(kind, &e.to_string());
         e
     }

@@ -14,10 +14,52 @@ use serde::{Deserialize, Serialize};
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
-/// A CSV file written row by row.
+/// Rows per batch handed to the writer thread.
+pub const BATCH_ROWS: usize = 256;
+
+/// What the realtime loop hands to the writer thread.
+enum WriterMsg {
+    /// Rows of equal width, flattened.
+    Rows(Vec<f64>, usize),
+    Raw(String),
+    Flush,
+    /// Replace a small side file (e.g. the plant's live status).
+    SideFile(std::path::PathBuf, String),
+}
+
+/// A CSV file written row by row. Formatting and file IO happen on a writer thread, so a
+/// realtime loop only hands over its numbers (measured: synchronous flushes at every
+/// sampling instant stalled the plant for ~1 ms, several periods at speed 4). The file
+/// is complete once [`CsvWriter::close`] returns (or the writer is dropped).
 pub struct CsvWriter {
-    out: BufWriter<std::fs::File>,
+    /// Rows collected here and handed over in batches: one wake-up of the writer thread
+    /// per batch, not per tick.
+    pending: Vec<f64>,
+    width: usize,
+    tx: Option<std::sync::mpsc::Sender<WriterMsg>>,
+    thread: Option<std::thread::JoinHandle<Result<(), RunError>>>,
     path: std::path::PathBuf,
+}
+
+/// The writer thread must never take a core from a realtime loop: it runs under
+/// SCHED_IDLE (also when the process itself runs under SCHED_FIFO, which threads inherit).
+fn background_priority() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: changes the scheduling policy of the calling thread only (pid 0).
+    unsafe {
+        libc::sched_setscheduler(0, libc::SCHED_IDLE, &param);
+    }
+}
+
+fn write_row(out: &mut BufWriter<std::fs::File>, values: &[f64]) -> std::io::Result<()> {
+    let mut buf = ryu::Buffer::new();
+    for (i, v) in values.iter().enumerate() {
+        if i > 0 {
+            out.write_all(b",")?;
+        }
+        out.write_all(buf.format(*v).as_bytes())?;
+    }
+    out.write_all(b"\n")
 }
 
 impl CsvWriter {
@@ -28,48 +70,118 @@ impl CsvWriter {
         }
         let f = std::fs::File::create(path)
             .map_err(|e| RunError::Io(format!("cannot create `{}`: {e}", path.display())))?;
-        let mut w = Self {
-            out: BufWriter::with_capacity(1 << 16, f),
+        let mut out = BufWriter::with_capacity(1 << 16, f);
+        writeln!(out, "{}", header.join(","))
+            .map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
+        let (tx, rx) = std::sync::mpsc::channel::<WriterMsg>();
+        let p = path.to_path_buf();
+        let thread = std::thread::Builder::new()
+            .name("csv-writer".into())
+            .spawn(move || {
+                background_priority();
+                let err = |e: std::io::Error| RunError::Io(format!("{}: {e}", p.display()));
+                for msg in rx {
+                    match msg {
+                        WriterMsg::Rows(v, width) => {
+                            for r in v.chunks(width.max(1)) {
+                                write_row(&mut out, r).map_err(err)?;
+                            }
+                        }
+                        WriterMsg::Raw(s) => writeln!(out, "{s}").map_err(err)?,
+                        WriterMsg::Flush => out.flush().map_err(err)?,
+                        WriterMsg::SideFile(path, text) => {
+                            let _ = std::fs::write(path, text);
+                        }
+                    }
+                }
+                out.flush().map_err(err)
+            })
+            .map_err(|e| RunError::Io(format!("cannot start the trace writer: {e}")))?;
+        Ok(Self {
+            pending: Vec::new(),
+            width: header.len(),
+            tx: Some(tx),
+            thread: Some(thread),
             path: path.to_path_buf(),
-        };
-        w.line(&header.join(","))?;
-        Ok(w)
+        })
     }
 
-    fn line(&mut self, s: &str) -> Result<(), RunError> {
-        writeln!(self.out, "{s}").map_err(|e| RunError::Io(format!("{}: {e}", self.path.display())))
+    fn send(&self, m: WriterMsg) -> Result<(), RunError> {
+        self.tx
+            .as_ref()
+            .and_then(|tx| tx.send(m).ok())
+            .ok_or_else(|| {
+                RunError::Io(format!("{}: the trace writer stopped", self.path.display()))
+            })
     }
 
-    /// Writes one row of numbers (shortest round-trip formatting).
+    /// Queues one row of numbers (shortest round-trip formatting); rows are handed to
+    /// the writer thread in batches of [`BATCH_ROWS`].
     pub fn row(&mut self, values: &[f64]) -> Result<(), RunError> {
-        let mut buf = ryu::Buffer::new();
-        for (i, v) in values.iter().enumerate() {
-            if i > 0 {
-                self.out.write_all(b",")
-            } else {
-                Ok(())
-            }
-            .and_then(|_| self.out.write_all(buf.format(*v).as_bytes()))
-            .map_err(|e| RunError::Io(format!("{}: {e}", self.path.display())))?;
+        if values.len() != self.width {
+            return Err(RunError::Io(format!(
+                "{}: a row of {} values for {} columns",
+                self.path.display(),
+                values.len(),
+                self.width
+            )));
         }
-        self.line("")
+        self.pending.extend_from_slice(values);
+        if self.pending.len() >= BATCH_ROWS * self.width {
+            self.ship()?;
+        }
+        Ok(())
     }
 
-    /// Writes a row of already formatted fields.
+    fn ship(&mut self) -> Result<(), RunError> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let rows = std::mem::replace(
+            &mut self.pending,
+            Vec::with_capacity(BATCH_ROWS * self.width),
+        );
+        self.send(WriterMsg::Rows(rows, self.width))
+    }
+
+    /// Queues a row of already formatted fields.
     pub fn raw(&mut self, fields: &[String]) -> Result<(), RunError> {
-        self.line(&fields.join(","))
+        self.ship()?;
+        self.send(WriterMsg::Raw(fields.join(",")))
     }
 
+    /// Hands over what is pending and asks the writer thread to flush (does not wait).
     pub fn flush(&mut self) -> Result<(), RunError> {
-        self.out
-            .flush()
-            .map_err(|e| RunError::Io(format!("{}: {e}", self.path.display())))
+        self.ship()?;
+        self.send(WriterMsg::Flush)
+    }
+
+    /// Has the writer thread replace a small side file.
+    pub fn side_file(&mut self, path: &Path, text: String) -> Result<(), RunError> {
+        self.send(WriterMsg::SideFile(path.to_path_buf(), text))
+    }
+
+    /// Writes everything queued and closes the file.
+    pub fn close(&mut self) -> Result<(), RunError> {
+        if self.tx.is_some() {
+            self.ship()?;
+        }
+        self.tx = None;
+        match self.thread.take() {
+            Some(t) => t.join().map_err(|_| {
+                RunError::Io(format!(
+                    "{}: the trace writer panicked",
+                    self.path.display()
+                ))
+            })?,
+            None => Ok(()),
+        }
     }
 }
 
 impl Drop for CsvWriter {
     fn drop(&mut self) {
-        let _ = self.out.flush();
+        let _ = self.close();
     }
 }
 

@@ -44,6 +44,9 @@ pub struct LaunchArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// No live status line.
+    #[arg(long)]
+    pub quiet: bool,
     /// Realtime: run the three processes under SCHED_FIFO with this priority (1–99).
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
     pub rt_priority: Option<u8>,
@@ -168,6 +171,9 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         speed: args.speed,
         dir: dir.clone(),
         rt_priority: args.rt_priority,
+        status_line: args.mode == Mode::Realtime
+            && !args.quiet
+            && std::io::IsTerminal::is_terminal(&std::io::stderr()),
         timeout: match args.mode {
             Mode::Lockstep => {
                 std::time::Duration::from_secs_f64(60.0 + scenario.experiment.duration / 10.0)

@@ -18,6 +18,38 @@ pub struct Plan {
     pub dir: PathBuf,
     pub rt_priority: Option<u8>,
     pub timeout: Duration,
+    /// Show a live status line (realtime, on a terminal).
+    pub status_line: bool,
+}
+
+/// The last complete line of a growing text file.
+fn last_line_of(path: &std::path::Path) -> Option<String> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).ok()?;
+    let len = f.metadata().ok()?.len();
+    f.seek(SeekFrom::Start(len.saturating_sub(512))).ok()?;
+    let mut s = String::new();
+    f.read_to_string(&mut s).ok()?;
+    let body = s.strip_suffix('\n')?;
+    body.rsplit('\n').next().map(str::to_string)
+}
+
+/// "t = 12.4 s | N = 31 | last τ = 42.0 ms | misses 3" from the run directory.
+fn status(dir: &std::path::Path) -> String {
+    let plant = std::fs::read_to_string(dir.join("plant.status")).unwrap_or_default();
+    let mut it = plant.split_whitespace();
+    let t = it.next().unwrap_or("0");
+    let misses = it.next().unwrap_or("0");
+    let net = last_line_of(&dir.join("network.csv")).unwrap_or_default();
+    let f: Vec<&str> = net.split(',').collect();
+    let (n, tau) = match (
+        f.first().and_then(|s| s.parse::<u64>().ok()),
+        f.get(3).and_then(|s| s.parse::<f64>().ok()),
+    ) {
+        (Some(seq), Some(d)) => ((seq + 1).to_string(), format!("{:.1} ms", d * 1e3)),
+        _ => ("0".into(), "-".into()),
+    };
+    format!("t = {t} s | transmissions {n} | last τ = {tau} | deadline misses {misses}")
 }
 
 fn describe(role: Role, status: std::process::ExitStatus) -> String {
@@ -113,9 +145,16 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
         .collect::<serde_json::Map<_, _>>()
         .into();
     let _ = std::fs::write(plan.dir.join("pids.json"), pids.to_string());
+    tracing::info!(run = %plan.run_id, %pids, "started plant, network and controller");
 
     let pid_of: Vec<(Role, Option<u32>)> = children.iter().map(|(r, c)| (*r, c.id())).collect();
     let deadline = tokio::time::Instant::now() + plan.timeout;
+    let bar = if plan.status_line {
+        indicatif::ProgressBar::new_spinner()
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut ticker = tokio::time::interval(Duration::from_millis(250));
     let mut done: Vec<Role> = Vec::new();
     let mut failure: Option<String> = None;
     let mut interrupted = false;
@@ -142,6 +181,10 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
                     }
                 }
             }
+            _ = ticker.tick(), if plan.status_line => {
+                bar.set_message(status(&plan.dir));
+                bar.tick();
+            }
             _ = tokio::time::sleep_until(deadline) => {
                 failure = Some(format!("the run did not finish within {:.0} s; stopped", plan.timeout.as_secs_f64()));
             }
@@ -156,6 +199,7 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
             }
         }
     }
+    bar.finish_and_clear();
     if failure.is_none() {
         return Ok(());
     }
