@@ -18,25 +18,7 @@ use transport::{Mode, ProcessArgs, Role, RunError, Session};
 
 /// Runs the controller of a run to its end; writes `controller.csv` and `controller.json`.
 pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
-    let (scenario, spec) = args.load()?;
-    args.apply_priority()?;
-    let out = args.out_dir();
-    let mut summary = ProcessSummary::new(Role::Controller, &spec);
-    let started = Instant::now();
-    let mut session = Session::open(Role::Controller, spec)?;
-    let result = run_in(&mut session, &scenario, &out, &mut summary);
-    summary.wall_time_s = started.elapsed().as_secs_f64();
-    match result {
-        Ok(()) => summary.completed = true,
-        Err(e) => {
-            let e = session.fail(e);
-            summary.error = Some(e.to_string());
-            summary.write(&out)?;
-            return Err(e);
-        }
-    }
-    summary.write(&out)?;
-    Ok(summary)
+    transport::run_role(Role::Controller, args, run_in)
 }
 
 fn run_in(

@@ -21,25 +21,7 @@ use transport::{Mode, ProcessArgs, Role, RunError, Session};
 
 /// Runs the network of a run to its end; writes `network.csv` and `network.json`.
 pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
-    let (scenario, spec) = args.load()?;
-    args.apply_priority()?;
-    let out = args.out_dir();
-    let mut summary = ProcessSummary::new(Role::Network, &spec);
-    let started = Instant::now();
-    let mut session = Session::open(Role::Network, spec)?;
-    let result = run_in(&mut session, &scenario, &out, &mut summary);
-    summary.wall_time_s = started.elapsed().as_secs_f64();
-    match result {
-        Ok(()) => summary.completed = true,
-        Err(e) => {
-            let e = session.fail(e);
-            summary.error = Some(e.to_string());
-            summary.write(&out)?;
-            return Err(e);
-        }
-    }
-    summary.write(&out)?;
-    Ok(summary)
+    transport::run_role(Role::Network, args, run_in)
 }
 
 /// Within this much of a delivery's due time the network stops waiting on iceoryx2

@@ -6,6 +6,7 @@
 
 pub mod args;
 pub mod clock;
+pub mod driver;
 pub mod error;
 pub mod logging;
 pub mod names;
@@ -16,6 +17,7 @@ pub mod stats;
 pub mod summary;
 
 pub use args::ProcessArgs;
+pub use driver::run_role;
 pub use error::RunError;
 pub use role::{Mode, Role};
 pub use session::{clean_stale_resources, RunSpec, Session};

@@ -51,27 +51,10 @@ pub struct Collected {
 /// the threshold, which changes one held value for a sampling period.
 pub const REALTIME_TOLERANCE: f64 = 0.05;
 
+/// A process CSV as (header, rows): the same reader `hamnet report` uses.
 fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), CliError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| CliError::Failed(format!("cannot read `{}`: {e}", path.display())))?;
-    let mut lines = text.lines();
-    let header: Vec<String> = lines
-        .next()
-        .unwrap_or("")
-        .split(',')
-        .map(str::to_string)
-        .collect();
-    let rows = lines
-        .map(|l| {
-            l.split(',')
-                .map(|v| v.parse::<f64>())
-                .collect::<Result<Vec<f64>, _>>()
-                .map_err(|e| {
-                    CliError::Failed(format!("`{}`: bad number ({e}) in `{l}`", path.display()))
-                })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok((header, rows))
+    let t = crate::run_dir::read_trace(path).map_err(|e| CliError::Failed(e.to_string()))?;
+    Ok((t.columns, t.rows))
 }
 
 fn summary(dir: &Path, role: &str) -> Result<ProcessSummary, CliError> {

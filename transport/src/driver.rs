@@ -1,0 +1,44 @@
+//! The frame every process runs in: load the scenario, join the run, run the role's loop,
+//! and leave a summary behind whatever happens (completed, failed or interrupted).
+
+use crate::args::ProcessArgs;
+use crate::error::RunError;
+use crate::role::Role;
+use crate::session::Session;
+use crate::summary::ProcessSummary;
+use std::path::Path;
+use std::time::Instant;
+
+/// A role's loop: runs the process's part of the run, filling in its figures.
+pub type RoleLoop =
+    fn(&mut Session, &hamnet::Scenario, &Path, &mut ProcessSummary) -> Result<(), RunError>;
+
+/// Runs `role` to the end of the run; writes `<role>.json` (also on failure, with the
+/// error) and tells the peers when this process stops early.
+pub fn run_role(
+    role: Role,
+    args: &ProcessArgs,
+    body: RoleLoop,
+) -> Result<ProcessSummary, RunError> {
+    let (scenario, spec) = args.load()?;
+    args.apply_priority()?;
+    let out = args.out_dir();
+    let mut summary = ProcessSummary::new(role, &spec);
+    let started = Instant::now();
+    let mut session = Session::open(role, spec)?;
+    let result = body(&mut session, &scenario, &out, &mut summary);
+    summary.wall_time_s = started.elapsed().as_secs_f64();
+    match result {
+        Ok(()) => {
+            summary.completed = true;
+            summary.write(&out)?;
+            Ok(summary)
+        }
+        Err(e) => {
+            let e = session.fail(e);
+            summary.error = Some(e.to_string());
+            summary.write(&out)?;
+            Err(e)
+        }
+    }
+}
