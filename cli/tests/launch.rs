@@ -320,7 +320,7 @@ fn start(role: &str, run: &str, dir: &Path, extra: &[&str]) -> Child {
             "--mode",
             "lockstep",
             "--barrier-timeout",
-            "20",
+            "5",
         ])
         .arg("--out")
         .arg(dir)

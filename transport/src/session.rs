@@ -247,7 +247,8 @@ impl Session {
                     timeout_s: self.spec.barrier_timeout.as_secs_f64(),
                 });
             }
-            self.check_signals()?;
+            // A peer that refused the run (mismatch) or died stops this one too.
+            self.check()?;
             std::thread::sleep(Duration::from_millis(2));
         }
         // A late joiner's subscriber exists (it announced after creating it): make sure it
