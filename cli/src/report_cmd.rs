@@ -178,6 +178,7 @@ fn summary(run: &RunDir) -> String {
     ] {
         let v = &m[k];
         let text = match v.as_f64() {
+            Some(x) if v.is_f64() && x != 0.0 && x.abs() < 1e-3 => format!("{x:.3e}"),
             Some(x) if v.is_f64() => format!("{x:.6}"),
             _ => v.to_string().trim_matches('"').to_string(),
         };
