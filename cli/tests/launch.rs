@@ -536,3 +536,53 @@ fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
     assert_no_leftovers(&run);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn a_hung_network_is_noticed_within_three_sampling_periods() {
+    let run = run_id("hung");
+    let dir = scratch(&run);
+    let start_rt = |role: &str| {
+        Command::new(bin(role))
+            .args([
+                "--scenario",
+                &paper(),
+                "--run",
+                &run,
+                "--barrier-timeout",
+                "20",
+                "--mode",
+                "realtime",
+            ])
+            .args(["--set", "experiment.duration=60"])
+            .arg("--out")
+            .arg(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut plant = start_rt("plant");
+    let mut network = start_rt("network");
+    let mut controller = start_rt("controller");
+    wait_until_running(&dir);
+    // SAFETY: stopping (not killing) the network process this test started.
+    unsafe { libc::kill(network.id() as i32, libc::SIGSTOP) };
+    let stopped = Instant::now();
+    let st = wait_or_kill(&mut controller, Duration::from_secs(10), "controller");
+    let took = stopped.elapsed();
+    let e = stderr_of(&mut controller);
+    assert_eq!(st.code(), Some(1), "{e}");
+    assert!(e.contains("network") && e.contains("hung"), "{e}");
+    // Three sampling periods of the paper scenario are 0.6 s; allow for a loaded machine.
+    assert!(
+        took >= Duration::from_millis(550) && took < Duration::from_millis(1500),
+        "took {took:?}"
+    );
+    let st = wait_or_kill(&mut plant, Duration::from_secs(10), "plant");
+    assert!(!st.success());
+    network.kill().unwrap();
+    let _ = network.wait();
+    transport::names::remove_run_files(&run);
+    assert_no_leftovers(&run);
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -88,6 +88,10 @@ fn run_in(
     let mut excess: Vec<i64> = Vec::new();
     let mut row = Vec::with_capacity(header.len());
     let mut last_seq: Option<u64> = None;
+    // The first heartbeat comes with the first sample, after the realtime origin.
+    let mut heard_from_network = Instant::now();
+    let mut heard_any = false;
+    let first_sample_grace = std::time::Duration::from_millis(300);
 
     let flush = |batch: &mut OutputBatch, session: &Session| -> Result<(), RunError> {
         if batch.count > 0 {
@@ -115,6 +119,8 @@ fn run_in(
             session.check()?;
             let now = monotonic_ns();
             while let Some(msg) = subscriber.receive().map_err(ipc("network"))? {
+                heard_from_network = Instant::now();
+                heard_any = true;
                 if msg.kind != net_kind::DELIVERY || last_seq.is_some_and(|l| msg.seq <= l) {
                     continue;
                 }
@@ -122,6 +128,20 @@ fn run_in(
                 ipc_latency.push(now as i64 - msg.sent_ns as i64);
                 excess.push(now as i64 - clock.deadline_ns(msg.t_arrival) as i64);
                 apply(&msg, &mut y_hat, m, t)?;
+            }
+            // The network sends at least a heartbeat per sample (the first one with the
+            // first sample, after the realtime origin: hence the grace before it).
+            let limit = session.spec.stall_timeout
+                + if !heard_any {
+                    first_sample_grace
+                } else {
+                    std::time::Duration::ZERO
+                };
+            if !session.finished(Role::Network) && heard_from_network.elapsed() > limit {
+                return Err(RunError::PeerHung {
+                    role: Role::Network,
+                    waited_s: heard_from_network.elapsed().as_secs_f64(),
+                });
             }
         }
         // y2(k) and H2(k) depend on x2(k) only: publish before waiting for deliveries.

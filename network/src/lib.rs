@@ -188,6 +188,11 @@ fn run_in(
                     .unwrap_or(in_flight.len());
                 in_flight.insert(at, f);
             }
+            if mode == Mode::Realtime {
+                // A heartbeat for the controller, which otherwise hears from the network
+                // only when a packet is delivered: a hung network is noticed by it.
+                horizon_msg(0)?;
+            }
             if mode == Mode::Lockstep {
                 // Everything arriving before the next sample is known now.
                 let horizon = if msg.sample_index < last_sample {
@@ -245,9 +250,6 @@ fn run_in(
         });
         if all_sampled && !deliverable {
             break;
-        }
-        if all_sampled && mode == Mode::Lockstep {
-            unreachable!("lock-step releases every deliverable packet with the last sample");
         }
         match mode {
             Mode::Lockstep => session.wait(Role::Plant, since)?,

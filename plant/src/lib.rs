@@ -85,6 +85,9 @@ fn run_in(
     let period_ns = (dt / session.spec.speed * 1e9) as u64;
     let mut row = Vec::with_capacity(header.len());
     let status_path = out.join("plant.status");
+    let mut heard_from_controller = Instant::now();
+    // Outputs start at the realtime origin, 200 ms after the barrier.
+    let first_output_grace = std::time::Duration::from_millis(300);
 
     for k in 0..=ticks {
         let t = k as f64 * dt;
@@ -150,8 +153,22 @@ fn run_in(
                 if let Some((_, v, e)) = pending.back() {
                     y2.copy_from_slice(&v[..m]);
                     h2 = *e;
+                    heard_from_controller = Instant::now();
                 }
                 pending.clear();
+                // The controller publishes every tick.
+                let limit = session.spec.stall_timeout
+                    + if k < sps {
+                        first_output_grace
+                    } else {
+                        std::time::Duration::ZERO
+                    };
+                if !session.finished(Role::Controller) && heard_from_controller.elapsed() > limit {
+                    return Err(RunError::PeerHung {
+                        role: Role::Controller,
+                        waited_s: heard_from_controller.elapsed().as_secs_f64(),
+                    });
+                }
             }
         }
         if y2.iter().any(|v| !v.is_finite()) || !h2.is_finite() {

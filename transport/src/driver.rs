@@ -30,6 +30,7 @@ pub fn run_role(
     summary.wall_time_s = started.elapsed().as_secs_f64();
     match result {
         Ok(()) => {
+            session.announce_done();
             summary.completed = true;
             summary.write(&out)?;
             Ok(summary)

@@ -99,6 +99,9 @@ pub mod control_kind {
     pub const INTERRUPTED: u32 = 1;
     /// Stop now: the sender failed (reason attached).
     pub const FAILED: u32 = 2;
+    /// Not a stop: the sender completed its part and is about to exit (its pid going away
+    /// is then no failure).
+    pub const DONE: u32 = 3;
 }
 
 /// Any process → all: stop the run.

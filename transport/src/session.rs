@@ -50,6 +50,8 @@ pub struct Session {
     listener: Listener<Ipc>,
     notifiers: BTreeMap<Role, Notifier<Ipc>>,
     peers: BTreeMap<Role, Hello>,
+    /// Peers that announced they completed their part.
+    finished: std::collections::BTreeSet<Role>,
     last_liveness_check: Instant,
     /// Realtime origin agreed at the barrier (CLOCK_MONOTONIC ns).
     pub origin_ns: u64,
@@ -177,6 +179,7 @@ impl Session {
             listener: listener.expect("own role is in Role::ALL"),
             notifiers,
             peers: BTreeMap::new(),
+            finished: std::collections::BTreeSet::new(),
             last_liveness_check: Instant::now(),
             origin_ns: 0,
         })
@@ -335,23 +338,30 @@ impl Session {
     /// Checks signals, stop messages and whether the peers are alive.
     pub fn check(&mut self) -> Result<(), RunError> {
         self.check_signals()?;
-        if let Some(c) = self.control_sub.receive().map_err(ipc("control"))? {
-            let role = Role::from_u32(c.role).unwrap_or(Role::Plant);
-            if role != self.role {
-                return Err(if c.kind == control_kind::INTERRUPTED {
-                    RunError::PeerInterrupted { role }
-                } else {
-                    RunError::PeerFailed {
+        while let Some(c) = self.control_sub.receive().map_err(ipc("control"))? {
+            let Some(role) = Role::from_u32(c.role) else {
+                continue;
+            };
+            if role == self.role {
+                continue;
+            }
+            match c.kind {
+                control_kind::DONE => {
+                    self.finished.insert(role);
+                }
+                control_kind::INTERRUPTED => return Err(RunError::PeerInterrupted { role }),
+                _ => {
+                    return Err(RunError::PeerFailed {
                         role,
                         reason: c.reason(),
-                    }
-                });
+                    })
+                }
             }
         }
         if self.last_liveness_check.elapsed() >= SLICE {
             self.last_liveness_check = Instant::now();
             for (role, h) in &self.peers {
-                if *role != self.role && !pid_alive(h.pid) {
+                if *role != self.role && !self.finished.contains(role) && !pid_alive(h.pid) {
                     return Err(RunError::PeerDied {
                         role: *role,
                         pid: h.pid,
@@ -432,6 +442,18 @@ impl Session {
         }
         self.check()?;
         self.check_stall(waiting_for, since)
+    }
+
+    /// Whether `role` announced that it completed its part.
+    pub fn finished(&self, role: Role) -> bool {
+        self.finished.contains(&role)
+    }
+
+    /// Announces that this process completed its part of the run.
+    pub fn announce_done(&self) {
+        let _ =
+            self.control_pub
+                .send_copy(Control::new(control_kind::DONE, self.role as u32, "done"));
     }
 
     /// Reports a failure of this process to the peers and returns it.
