@@ -21,6 +21,16 @@ fn run_id(name: &str) -> String {
     format!("t-{name}-{}", std::process::id())
 }
 
+/// Cleans up after a test even when it fails: kills what is left of the run and removes
+/// its files from /dev/shm.
+struct Guard(String);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        transport::names::kill_run(&self.0);
+    }
+}
+
 fn scratch(run: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("hamnet-{run}"));
     let _ = std::fs::remove_dir_all(&d);
@@ -100,6 +110,7 @@ fn json(o: &Output) -> serde_json::Value {
 #[test]
 fn a_lockstep_launch_of_the_paper_is_bit_identical_to_the_grid_simulation() {
     let run = run_id("lockstep");
+    let _guard = Guard(run.clone());
     let dir = scratch(&run);
     let o = launch(&run, &dir, &["--mode", "lockstep"]);
     assert_eq!(
@@ -159,6 +170,7 @@ fn a_lockstep_launch_of_the_paper_is_bit_identical_to_the_grid_simulation() {
 #[test]
 fn a_short_realtime_launch_at_speed_four_is_within_tolerance_of_the_reference() {
     let run = run_id("realtime");
+    let _guard = Guard(run.clone());
     let dir = scratch(&run);
     let started = Instant::now();
     let o = launch(
@@ -223,6 +235,7 @@ fn wait_until_running(dir: &Path) {
 #[test]
 fn killing_the_plant_mid_run_makes_the_launcher_fail_within_two_seconds_naming_it() {
     let run = run_id("sigkill");
+    let _guard = Guard(run.clone());
     let dir = scratch(&run);
     let mut child = Command::new(env!("CARGO_BIN_EXE_hamnet"))
         .args([
@@ -278,6 +291,7 @@ fn killing_the_plant_mid_run_makes_the_launcher_fail_within_two_seconds_naming_i
 #[test]
 fn an_uncertified_configuration_is_refused_unless_asked_for_loudly() {
     let run = run_id("uncertified");
+    let _guard = Guard(run.clone());
     let dir = scratch(&run);
     let o = launch(&run, &dir, &["--set", "trigger.sigma=5"]);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -341,6 +355,7 @@ fn stderr_of(child: &mut Child) -> String {
 #[test]
 fn processes_started_with_different_scenarios_refuse_to_run_together() {
     let run = run_id("mismatch");
+    let _guard = Guard(run.clone());
     let dir = scratch(&run);
     let mut plant = start("plant", &run, &dir, &[]);
     let mut network = start("network", &run, &dir, &["--set", "trigger.sigma=0.2"]);
@@ -365,6 +380,7 @@ fn processes_started_with_different_scenarios_refuse_to_run_together() {
 #[test]
 fn the_others_notice_a_dead_peer_within_three_sampling_periods() {
     let run = run_id("dead-peer");
+    let _guard = Guard(run.clone());
     let dir = scratch(&run);
     let args = ["--mode", "realtime", "--set", "experiment.duration=60"];
     let start_rt = |role: &str| {
@@ -409,6 +425,7 @@ fn the_others_notice_a_dead_peer_within_three_sampling_periods() {
 #[test]
 fn ctrl_c_in_one_process_stops_all_three_cleanly_with_their_traces() {
     let run = run_id("sigint");
+    let _guard = Guard(run.clone());
     let dir = scratch(&run);
     let start_rt = |role: &str| {
         Command::new(bin(role))
@@ -463,6 +480,7 @@ fn ctrl_c_in_one_process_stops_all_three_cleanly_with_their_traces() {
 #[test]
 fn bad_launch_input_exits_two() {
     let run = run_id("bad");
+    let _guard = Guard(run.clone());
     let dir = scratch(&run);
     for (extra, needle) in [
         (vec!["--speed", "0"], "--speed"),
@@ -488,6 +506,7 @@ fn bad_launch_input_exits_two() {
 #[test]
 fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
     let run = run_id("stale");
+    let _guard = Guard(run.clone());
     let dir = scratch(&run);
     let start_rt = |role: &str| {
         Command::new(bin(role))
@@ -540,6 +559,7 @@ fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
 #[test]
 fn a_hung_network_is_noticed_within_three_sampling_periods() {
     let run = run_id("hung");
+    let _guard = Guard(run.clone());
     let dir = scratch(&run);
     let start_rt = |role: &str| {
         Command::new(bin(role))

@@ -112,6 +112,13 @@ fn a_report_of_a_launch_includes_the_timing_and_the_comparison() {
     let dir = scratch("report-launch");
     let d = dir.to_str().unwrap();
     let run = format!("t-report-{}", std::process::id());
+    struct Guard(String);
+    impl Drop for Guard {
+        fn drop(&mut self) {
+            transport::names::kill_run(&self.0);
+        }
+    }
+    let _guard = Guard(run.clone());
     let o = hamnet(&[
         "launch",
         "--scenario",

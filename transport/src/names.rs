@@ -87,6 +87,32 @@ pub fn remove_run_files(run_id: &str) -> usize {
         .count()
 }
 
+/// Kills every process started with `--run <run_id>` (found in /proc) and removes the
+/// run's files from /dev/shm: the last resort of a supervisor or a test after a failure.
+pub fn kill_run(run_id: &str) {
+    let needle = format!("\0--run\0{run_id}\0");
+    let me = std::process::id();
+    if let Ok(entries) = std::fs::read_dir("/proc") {
+        for e in entries.flatten() {
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
+            let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
+                continue;
+            };
+            let cmd = format!("\0{}", String::from_utf8_lossy(&cmd));
+            if pid != me && cmd.contains(&needle) {
+                // SAFETY: SIGKILL to a process of this run.
+                unsafe {
+                    libc::kill(pid as libc::pid_t, libc::SIGKILL);
+                }
+            }
+        }
+    }
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    remove_run_files(run_id);
+}
+
 /// Files of a run still in /dev/shm (tests assert this is empty after a run).
 pub fn leftover_files(run_id: &str) -> Vec<String> {
     let prefix = file_prefix(run_id);
