@@ -345,6 +345,29 @@ fn start(role: &str, run: &str, dir: &Path, extra: &[&str]) -> Child {
         .unwrap()
 }
 
+/// Starts one process of a 60 s realtime run of the paper scenario (long enough to be
+/// interrupted, killed or stopped mid-run by the test).
+fn start_realtime(role: &str, run: &str, dir: &Path) -> Child {
+    Command::new(bin(role))
+        .args([
+            "--scenario",
+            &paper(),
+            "--run",
+            run,
+            "--barrier-timeout",
+            "20",
+            "--mode",
+            "realtime",
+        ])
+        .args(["--set", "experiment.duration=60"])
+        .arg("--out")
+        .arg(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 fn stderr_of(child: &mut Child) -> String {
     let mut s = String::new();
     use std::io::Read;
@@ -382,25 +405,7 @@ fn the_others_notice_a_dead_peer_within_three_sampling_periods() {
     let run = run_id("dead-peer");
     let _guard = Guard(run.clone());
     let dir = scratch(&run);
-    let args = ["--mode", "realtime", "--set", "experiment.duration=60"];
-    let start_rt = |role: &str| {
-        Command::new(bin(role))
-            .args([
-                "--scenario",
-                &paper(),
-                "--run",
-                &run,
-                "--barrier-timeout",
-                "20",
-            ])
-            .args(args)
-            .arg("--out")
-            .arg(&dir)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
+    let start_rt = |role: &str| start_realtime(role, &run, &dir);
     let mut plant = start_rt("plant");
     let mut network = start_rt("network");
     let mut controller = start_rt("controller");
@@ -427,26 +432,7 @@ fn ctrl_c_in_one_process_stops_all_three_cleanly_with_their_traces() {
     let run = run_id("sigint");
     let _guard = Guard(run.clone());
     let dir = scratch(&run);
-    let start_rt = |role: &str| {
-        Command::new(bin(role))
-            .args([
-                "--scenario",
-                &paper(),
-                "--run",
-                &run,
-                "--barrier-timeout",
-                "20",
-                "--mode",
-                "realtime",
-            ])
-            .args(["--set", "experiment.duration=60"])
-            .arg("--out")
-            .arg(&dir)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
+    let start_rt = |role: &str| start_realtime(role, &run, &dir);
     let mut plant = start_rt("plant");
     let mut network = start_rt("network");
     let mut controller = start_rt("controller");
@@ -508,26 +494,7 @@ fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
     let run = run_id("stale");
     let _guard = Guard(run.clone());
     let dir = scratch(&run);
-    let start_rt = |role: &str| {
-        Command::new(bin(role))
-            .args([
-                "--scenario",
-                &paper(),
-                "--run",
-                &run,
-                "--barrier-timeout",
-                "20",
-                "--mode",
-                "realtime",
-            ])
-            .args(["--set", "experiment.duration=60"])
-            .arg("--out")
-            .arg(&dir)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap()
-    };
+    let start_rt = |role: &str| start_realtime(role, &run, &dir);
     let mut all = [
         start_rt("plant"),
         start_rt("network"),
@@ -561,26 +528,7 @@ fn a_hung_network_is_noticed_within_three_sampling_periods() {
     let run = run_id("hung");
     let _guard = Guard(run.clone());
     let dir = scratch(&run);
-    let start_rt = |role: &str| {
-        Command::new(bin(role))
-            .args([
-                "--scenario",
-                &paper(),
-                "--run",
-                &run,
-                "--barrier-timeout",
-                "20",
-                "--mode",
-                "realtime",
-            ])
-            .args(["--set", "experiment.duration=60"])
-            .arg("--out")
-            .arg(&dir)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
+    let start_rt = |role: &str| start_realtime(role, &run, &dir);
     let mut plant = start_rt("plant");
     let mut network = start_rt("network");
     let mut controller = start_rt("controller");
