@@ -144,14 +144,26 @@ fn fmt_opt(v: Option<f64>) -> String {
     v.map_or("none".into(), |x| format!("{x:.4}"))
 }
 
+/// A parameter for people: at most 6 decimals, trailing zeros dropped (0.1 + 0.2 shows
+/// as 0.3; the JSON keeps the exact value).
+fn short(x: f64) -> String {
+    let s = format!("{x:.6}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s.is_empty() || s == "-" {
+        "0".into()
+    } else {
+        s.to_string()
+    }
+}
+
 pub fn report_text(r: &Report) -> String {
     let mut s = format!(
         "{}: sigma = {}, h = {}, tauM = {} (delta_max = {}), condition {} ({}), form {}\n",
         r.verdict.name(),
-        r.sigma,
-        r.h,
-        r.tau_max,
-        r.delta_max,
+        short(r.sigma),
+        short(r.h),
+        short(r.tau_max),
+        short(r.delta_max),
         r.condition.name(),
         r.proves,
         r.form.name()
