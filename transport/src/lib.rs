@@ -15,6 +15,8 @@ pub mod role;
 pub mod session;
 pub mod stats;
 pub mod summary;
+#[doc(hidden)]
+pub mod testing;
 
 pub use args::ProcessArgs;
 pub use driver::run_role;
