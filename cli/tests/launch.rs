@@ -88,6 +88,20 @@ fn assert_no_leftovers(run: &str) {
     assert!(left.is_empty(), "left in /dev/shm: {left:?}");
 }
 
+/// For processes started without the launcher: after the cleanup the next start would do
+/// (stale resources of dead nodes), only iceoryx2's per-prefix management segment may be
+/// left — every service of the run was removed by its processes. Then that goes too.
+fn assert_only_the_management_segment_left(run: &str) {
+    transport::clean_stale_resources(run);
+    let left: Vec<String> = transport::names::leftover_files(run)
+        .into_iter()
+        .filter(|f| !f.ends_with(".global_mgmt"))
+        .collect();
+    transport::names::remove_run_files(run);
+    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
+    assert!(transport::names::leftover_files(run).is_empty());
+}
+
 fn launch(run: &str, dir: &Path, extra: &[&str]) -> Output {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_hamnet"));
     cmd.args(["launch", "--scenario", &paper(), "--run", run, "--json"])
@@ -395,8 +409,7 @@ fn processes_started_with_different_scenarios_refuse_to_run_together() {
         errors.push_str(&e);
     }
     assert!(errors.contains("different scenario"), "{errors}");
-    transport::names::remove_run_files(&run);
-    assert_no_leftovers(&run);
+    assert_only_the_management_segment_left(&run);
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -422,8 +435,7 @@ fn the_others_notice_a_dead_peer_within_three_sampling_periods() {
         // Three sampling periods of the paper scenario: 0.6 s.
         assert!(took < Duration::from_millis(600), "{name} took {took:?}");
     }
-    transport::names::remove_run_files(&run);
-    assert_no_leftovers(&run);
+    assert_only_the_management_segment_left(&run);
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -458,8 +470,7 @@ fn ctrl_c_in_one_process_stops_all_three_cleanly_with_their_traces() {
         plant_csv.lines().skip(1).all(|l| l.split(',').count() == 6),
         "a torn line"
     );
-    transport::names::remove_run_files(&run);
-    assert_no_leftovers(&run);
+    assert_only_the_management_segment_left(&run);
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -550,7 +561,6 @@ fn a_hung_network_is_noticed_within_three_sampling_periods() {
     assert!(!st.success());
     network.kill().unwrap();
     let _ = network.wait();
-    transport::names::remove_run_files(&run);
-    assert_no_leftovers(&run);
+    assert_only_the_management_segment_left(&run);
     let _ = std::fs::remove_dir_all(dir);
 }
