@@ -12,11 +12,6 @@ pub mod tradeoff_cmd;
 
 pub use sim_cmd::{run_sim, SimArgs};
 
-/// The metrics block shared by `sim` and `launch` text output.
-pub(crate) fn table_view_metrics(m: &hamnet::metrics::Metrics) -> String {
-    table_view::metrics_text(m)
-}
-
 use clap::{Parser, Subcommand};
 use std::ffi::OsString;
 use std::process::ExitCode;

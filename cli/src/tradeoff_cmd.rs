@@ -56,32 +56,30 @@ pub struct Tradeoff {
 }
 
 fn all_converge(
-    base: &Scenario,
+    base: &toml::Table,
     sigma: f64,
     delta: f64,
     args: &TradeoffArgs,
 ) -> Result<bool, CliError> {
+    // The point (everything but the seed) once; h = τM = δ_M/2, dt = h/100 divides h.
+    let h = delta / 2.0;
+    let mut point = base.clone();
+    for ov in [
+        format!("trigger.sigma={sigma}"),
+        format!("trigger.h={h}"),
+        format!("network.delay={{kind=\"uniform\",min=0.0,max={h}}}"),
+        format!("experiment.duration={}", args.duration),
+        format!("experiment.dt={}", h / 100.0),
+    ] {
+        let (k, v) = hamnet::scenario::parse_override(&ov)?;
+        hamnet::scenario::apply_override(&mut point, &k, v)?;
+    }
     for seed in 1..=args.seeds {
-        let o = vec![
-            format!("trigger.sigma={sigma}"),
-            format!("trigger.h={}", delta / 2.0),
-            format!(
-                "network.delay={{kind=\"uniform\",min=0.0,max={}}}",
-                delta / 2.0
-            ),
-            format!("network.seed={seed}"),
-            format!("experiment.duration={}", args.duration),
-        ];
-        let mut t: toml::Table =
-            toml::from_str(&base.to_canonical_toml()).expect("canonical toml parses");
-        for ov in &o {
-            let (k, v) = hamnet::scenario::parse_override(ov)?;
-            hamnet::scenario::apply_override(&mut t, &k, v)?;
-        }
-        // dt must divide h: use h/100.
-        let h = delta / 2.0;
-        let (k, v) = hamnet::scenario::parse_override(&format!("experiment.dt={}", h / 100.0))?;
-        hamnet::scenario::apply_override(&mut t, &k, v)?;
+        let mut t = point.clone();
+        t.get_mut("network")
+            .and_then(toml::Value::as_table_mut)
+            .expect("a scenario has [network]")
+            .insert("seed".into(), toml::Value::Integer(seed as i64));
         let s = Scenario::from_table(t)?;
         match simulate(&s, SimOptions::with(Integrator::Exact)) {
             Ok(r) if r.metrics.final_h1 < args.threshold => {}
@@ -92,7 +90,7 @@ fn all_converge(
 }
 
 /// Largest σ with every seed converging: doubling from 0.05, then 8 bisection steps.
-fn empirical(base: &Scenario, delta: f64, args: &TradeoffArgs) -> Result<Option<f64>, CliError> {
+fn empirical(base: &toml::Table, delta: f64, args: &TradeoffArgs) -> Result<Option<f64>, CliError> {
     if !all_converge(base, 0.0, delta, args)? {
         return Ok(None);
     }
@@ -147,9 +145,12 @@ pub fn tradeoff(args: &TradeoffArgs) -> Result<Tradeoff, CliError> {
     } else {
         indicatif::ProgressBar::new(deltas.len() as u64)
     };
+    // The resolved base scenario as a TOML tree, once: every simulated point starts from it.
+    let base_table: toml::Table =
+        toml::from_str(&base.to_canonical_toml()).expect("a canonical scenario parses");
     let mut emp = Vec::new();
     for d in &deltas {
-        emp.push(empirical(&base, *d, args)?);
+        emp.push(empirical(&base_table, *d, args)?);
         bar.inc(1);
     }
     bar.finish_and_clear();

@@ -92,11 +92,7 @@ fn run_in(
     let mode = session.spec.mode;
     // Deliveries are rare (a few per second), so the network can afford the longest spin
     // before each one: that is what makes them punctual.
-    let clock = RealClock::new(
-        session.origin_ns,
-        session.spec.speed,
-        transport::clock::MAX_SPIN_NS * 8,
-    );
+    let clock = RealClock::punctual(session.origin_ns, session.spec.speed);
     if mode == Mode::Realtime {
         minimise_timer_slack();
     }

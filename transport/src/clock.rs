@@ -39,6 +39,16 @@ impl RealClock {
         }
     }
 
+    /// A clock that always spins the longest, for rare deadlines that must be met closely
+    /// (deliveries), where the spin's CPU time does not matter.
+    pub fn punctual(origin_ns: u64, speed: f64) -> Self {
+        Self {
+            origin_ns,
+            speed,
+            spin_ns: MAX_SPIN_NS,
+        }
+    }
+
     /// Wall time (ns) of virtual time `t` seconds.
     pub fn deadline_ns(&self, t: f64) -> u64 {
         self.origin_ns + (t / self.speed * 1e9).round() as u64

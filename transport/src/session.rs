@@ -426,7 +426,7 @@ impl Session {
             // Close to the deadline: poll for notifications with short sleeps, then sleep
             // precisely for the rest.
             let deadline = monotonic_ns() + max.as_nanos() as u64;
-            let clock = crate::clock::RealClock::new(0, 1.0, crate::clock::MAX_SPIN_NS * 8);
+            let clock = crate::clock::RealClock::punctual(0, 1.0);
             loop {
                 let r = self.listener.try_wait(|_| {});
                 if self.woken(r)? > 0 {

@@ -252,7 +252,7 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
             format!("certified ({} condition: {})", g.condition.name(), g.proves)
         }
     );
-    s.push_str(&crate::table_view_metrics(&m.metrics));
+    s.push_str(&crate::table_view::metrics_text(&m.metrics));
     let cmp = &c.comparison;
     let _ = writeln!(
         s,

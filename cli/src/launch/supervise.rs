@@ -167,7 +167,7 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
                 Box::pin(async move { (r, c.wait().await) })
             });
         tokio::select! {
-            ((role, status), _, _) = futures_select_all(waits.collect()) => {
+            (role, status) = first_of(waits.collect()) => {
                 match status {
                     Ok(st) if st.success() => done.push(role),
                     Ok(st) => {
@@ -222,15 +222,16 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
     Err(CliError::Failed(failure.expect("set above")))
 }
 
-/// Waits for the first of several futures (a small `select_all`, to avoid a dependency).
-async fn futures_select_all<F, T>(mut futs: Vec<std::pin::Pin<Box<F>>>) -> (T, usize, ())
+/// The output of whichever of several futures finishes first (a small `select_all`,
+/// to avoid a dependency).
+async fn first_of<F, T>(mut futs: Vec<std::pin::Pin<Box<F>>>) -> T
 where
     F: std::future::Future<Output = T>,
 {
     std::future::poll_fn(move |cx| {
-        for (i, f) in futs.iter_mut().enumerate() {
+        for f in futs.iter_mut() {
             if let std::task::Poll::Ready(v) = f.as_mut().poll(cx) {
-                return std::task::Poll::Ready((v, i, ()));
+                return std::task::Poll::Ready(v);
             }
         }
         std::task::Poll::Pending

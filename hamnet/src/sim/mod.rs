@@ -302,6 +302,8 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
                 let mut fb = vec![0.0; y.len()];
                 let mut xi = vec![0.0; nx];
                 let mut seg = 0;
+                // The segment whose end-point derivatives are in fa, fb.
+                let mut evaluated = None;
                 while next_out <= out_ticks {
                     let to = next_out as f64 * s.experiment.dt;
                     if to >= t_next {
@@ -312,8 +314,11 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
                     }
                     let (ta, ya) = (&steps[seg].0, &steps[seg].1);
                     let (tb, yb) = (&steps[seg + 1].0, &steps[seg + 1].1);
-                    cl.rhs(*ta, ya, &y_hat, &mut fa);
-                    cl.rhs(*tb, yb, &y_hat, &mut fb);
+                    if evaluated != Some(seg) {
+                        cl.rhs(*ta, ya, &y_hat, &mut fa);
+                        cl.rhs(*tb, yb, &y_hat, &mut fb);
+                        evaluated = Some(seg);
+                    }
                     let hh = tb - ta;
                     let u = (to - ta) / hh;
                     let (h00, h10, h01, h11) = (
