@@ -2,24 +2,29 @@
 //!
 //! 1. lock-step speed: a whole `hamnet launch` (certify, start-up, run, collection) of the
 //!    paper pendulum for 100 simulated seconds at dt = 1 ms: simulated seconds per wall
-//!    second (target ≥ 200×);
+//!    second (target ≥ 200×), with and without the CPU wake-up latency request;
 //! 2. one-way IPC latency sample → network → controller without injected delay, over
 //!    iceoryx2 (the emulator's own session, payloads and wake-up events) and, as the
 //!    baseline in the same run, over UDP loopback with the same payload bytes (p50/p99;
-//!    target p99 ≤ 50 µs);
-//! 3. a realtime launch at speed 1 (dt = 1 ms, 20 s): delivery error p50/p99/max (target
-//!    p99 < 200 µs) and deadline misses (target < 0.1 % of cycles).
+//!    target p99 ≤ 50 µs): receivers blocking on wake-ups or spin-polling, with and
+//!    without the CPU wake-up latency request, every 500 µs, and sparse (every 20 ms);
+//! 3. realtime timing at speed 1 (dt = 1 ms, 20 s): first the machine's floor (two bare
+//!    periodic processes with the emulator's clock and nothing else), then launches with
+//!    the defaults, with `--allow-cpu-idle` and with `--rt-priority 10`: delivery error
+//!    p50/p99/max (target p99 < 200 µs) and deadline misses (target < 0.1 % of cycles).
 //!
 //! Run: `cargo bench -p hamnet-cli --bench launch_bench` (after `cargo build --release`).
-//! `HAMNET_BENCH_QUICK=1` shortens parts 2 and 3.
+//! `HAMNET_BENCH_QUICK=1` shortens parts 2 and 3; `HAMNET_BENCH_ONLY=lockstep|ipc|realtime`
+//! runs one part.
 
 use std::net::UdpSocket;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use transport::clock::{minimise_timer_slack, monotonic_ns, RealClock};
+use transport::cpu_latency::CpuLatencyRequest;
 use transport::payloads::{net_kind, NetMsg, SampleMsg, MAX_PORT};
-use transport::stats::Percentiles;
+use transport::stats::{CycleStats, Percentiles};
 use transport::{Mode, Role, RunSpec, Session};
 
 const ROLE_VAR: &str = "HAMNET_BENCH_ROLE";
@@ -49,9 +54,18 @@ fn main() {
     if std::env::args().any(|a| a == "--list") {
         return;
     }
-    lockstep_speed();
-    ipc_latency();
-    realtime_timing();
+    // HAMNET_BENCH_ONLY=lockstep|ipc|realtime runs one part.
+    let only = std::env::var("HAMNET_BENCH_ONLY").ok();
+    let part = |name: &str| only.as_deref().is_none_or(|o| o == name);
+    if part("lockstep") {
+        lockstep_speed();
+    }
+    if part("ipc") {
+        ipc_latency();
+    }
+    if part("realtime") {
+        realtime_timing();
+    }
 }
 
 fn launch(extra: &[&str]) -> (serde_json::Value, f64) {
@@ -79,33 +93,83 @@ fn launch(extra: &[&str]) -> (serde_json::Value, f64) {
 }
 
 fn lockstep_speed() {
-    let mut best = 0.0f64;
-    let mut walls = Vec::new();
-    for _ in 0..3 {
-        let (v, wall) = launch(&["--mode", "lockstep", "--set", "experiment.duration=100"]);
-        assert_eq!(v["comparison"]["bit_identical"], true);
-        walls.push(wall);
-        best = best.max(100.0 / wall);
+    for allow_idle in [false, true] {
+        let mut best = 0.0f64;
+        let mut walls = Vec::new();
+        let mut args = vec!["--mode", "lockstep", "--set", "experiment.duration=100"];
+        if allow_idle {
+            args.push("--allow-cpu-idle");
+        }
+        for _ in 0..3 {
+            let (v, wall) = launch(&args);
+            assert_eq!(v["comparison"]["bit_identical"], true);
+            walls.push(wall);
+            best = best.max(100.0 / wall);
+        }
+        println!(
+            "lock-step launch{}, paper pendulum, 100 simulated s at dt = 1 ms: wall {:.3} / {:.3} / {:.3} s (whole command) → best {:.0}× real time",
+            if allow_idle { " --allow-cpu-idle" } else { "" },
+            walls[0], walls[1], walls[2], best
+        );
     }
-    println!(
-        "lock-step launch, paper pendulum, 100 simulated s at dt = 1 ms: wall {:.3} / {:.3} / {:.3} s (whole command) → best {:.0}× real time",
-        walls[0], walls[1], walls[2], best
-    );
+}
+
+fn realtime_duration() -> &'static str {
+    if quick() {
+        "5"
+    } else {
+        "20"
+    }
 }
 
 fn realtime_timing() {
-    for prio in [None, Some("10")] {
-        realtime_timing_with(prio);
+    bare_periodic_floor();
+    for extra in [
+        &[][..],
+        &["--allow-cpu-idle"][..],
+        &["--rt-priority", "10"][..],
+    ] {
+        realtime_timing_with(extra);
     }
 }
 
-fn realtime_timing_with(prio: Option<&str>) {
-    let duration = if quick() { "5" } else { "20" };
+/// The machine's own floor: two processes that do nothing but keep a 1 ms period with
+/// the emulator's clock (sleep, then spin; 0 µs CPU wake-up latency requested), no IPC,
+/// no model, no traces. Deadline misses counted as the emulator counts them.
+fn bare_periodic_floor() {
+    let me = std::env::current_exe().expect("bench exe");
+    let children: Vec<_> = (0..2)
+        .map(|_| {
+            Command::new(&me)
+                .env(ROLE_VAR, "bare-periodic")
+                .env("HAMNET_BENCH_SECONDS", realtime_duration())
+                .stdout(Stdio::piped())
+                .spawn()
+                .expect("bench child")
+        })
+        .collect();
+    let (mut cycles, mut misses) = (0, 0);
+    let mut p99 = Vec::new();
+    for c in children {
+        let out = c.wait_with_output().expect("bare periodic child");
+        let st: CycleStats = serde_json::from_slice(&out.stdout).expect("cycle stats");
+        cycles += st.cycles;
+        misses += st.deadline_misses;
+        p99.push(format!("{:.1}", st.jitter.p99_us));
+    }
+    println!(
+        "machine floor: two bare 1 ms periodic processes, {} s: deadline misses {misses} of {cycles} cycles ({:.3} %); jitter p99 {} µs",
+        realtime_duration(),
+        100.0 * misses as f64 / cycles.max(1) as f64,
+        p99.join(" / ")
+    );
+}
+
+fn realtime_timing_with(extra: &[&str]) {
+    let duration = realtime_duration();
     let set = format!("experiment.duration={duration}");
     let mut args = vec!["--mode", "realtime", "--speed", "1", "--set", &set];
-    if let Some(p) = prio {
-        args.extend(["--rt-priority", p]);
-    }
+    args.extend(extra);
     let (v, _) = launch(&args);
     let t = &v["timing"];
     let cycles = t["plant"]["cycles"].as_u64().unwrap_or(0)
@@ -113,9 +177,10 @@ fn realtime_timing_with(prio: Option<&str>) {
     let misses = t["plant"]["deadline_misses"].as_u64().unwrap_or(0)
         + t["controller"]["deadline_misses"].as_u64().unwrap_or(0);
     let d = &t["delivery_error"];
+    let ipc = &t["ipc_sample_latency"];
     println!(
-        "realtime launch{}, speed 1, dt = 1 ms, {duration} s: delivery error p50 {:.1} µs p99 {:.1} µs max {:.1} µs ({} packets); deadline misses {misses} of {cycles} cycles ({:.3} %); jitter p99 plant {:.1} µs controller {:.1} µs; ISE vs reference {:.2e}",
-        prio.map_or(String::new(), |p| format!(" (SCHED_FIFO {p})")),
+        "realtime launch {}, speed 1, dt = 1 ms, {duration} s: delivery error p50 {:.1} µs p99 {:.1} µs max {:.1} µs ({} packets); deadline misses {misses} of {cycles} cycles ({:.3} %); jitter p99 plant {:.1} µs controller {:.1} µs; IPC plant→network p50 {:.1} µs p99 {:.1} µs; ISE vs reference {:.2e}",
+        if extra.is_empty() { "(defaults)".to_string() } else { extra.join(" ") },
         d["p50_us"].as_f64().unwrap_or(f64::NAN),
         d["p99_us"].as_f64().unwrap_or(f64::NAN),
         d["max_us"].as_f64().unwrap_or(f64::NAN),
@@ -123,30 +188,58 @@ fn realtime_timing_with(prio: Option<&str>) {
         100.0 * misses as f64 / cycles.max(1) as f64,
         t["plant"]["jitter"]["p99_us"].as_f64().unwrap_or(f64::NAN),
         t["controller"]["jitter"]["p99_us"].as_f64().unwrap_or(f64::NAN),
+        ipc["p50_us"].as_f64().unwrap_or(f64::NAN),
+        ipc["p99_us"].as_f64().unwrap_or(f64::NAN),
         v["comparison"]["ise_relative_difference"].as_f64().unwrap_or(f64::NAN),
     );
 }
 
-fn messages() -> u64 {
-    if quick() {
-        500
-    } else {
-        3000
-    }
+/// One configuration of the latency runs.
+#[derive(Clone, Copy)]
+struct LatencyRun {
+    /// Receivers spin-poll instead of blocking on wake-ups.
+    spin: bool,
+    /// No CPU wake-up latency request (`--allow-cpu-idle`).
+    allow_idle: bool,
+    /// Time between samples.
+    period_us: u64,
+    messages: u64,
 }
-
-/// Period between samples of the latency runs.
-const PERIOD: Duration = Duration::from_micros(500);
 
 fn ipc_latency() {
-    for spin in [false, true] {
-        ipc_latency_with(spin);
+    let n = if quick() { 500 } else { 3000 };
+    for allow_idle in [true, false] {
+        for spin in [false, true] {
+            ipc_latency_with(LatencyRun {
+                spin,
+                allow_idle,
+                period_us: 500,
+                messages: n,
+            });
+        }
     }
+    // Sparse samples, as in the emulator (the paper samples every 200 ms): caches and
+    // branch predictors are cold at every message.
+    ipc_latency_with(LatencyRun {
+        spin: false,
+        allow_idle: false,
+        period_us: 20_000,
+        messages: if quick() { 100 } else { 300 },
+    });
 }
 
-fn ipc_latency_with(spin: bool) {
+fn ipc_latency_with(cfg: LatencyRun) {
+    let LatencyRun {
+        spin, allow_idle, ..
+    } = cfg;
     let me = std::env::current_exe().expect("bench exe");
-    let run = format!("bench-ipc-{}-{}", std::process::id(), spin as u8);
+    let run = format!(
+        "bench-ipc-{}-{}{}-{}",
+        std::process::id(),
+        spin as u8,
+        allow_idle as u8,
+        cfg.period_us
+    );
     // iceoryx2: three processes through the emulator's own session.
     let spawn = |role: &str, extra: &[(&str, String)]| {
         let mut c = Command::new(&me);
@@ -157,6 +250,11 @@ fn ipc_latency_with(spin: bool) {
         if spin {
             c.env("HAMNET_BENCH_SPIN", "1");
         }
+        if allow_idle {
+            c.env("HAMNET_BENCH_ALLOW_IDLE", "1");
+        }
+        c.env("HAMNET_BENCH_PERIOD_US", cfg.period_us.to_string())
+            .env("HAMNET_BENCH_MESSAGES", cfg.messages.to_string());
         for (k, v) in extra {
             c.env(k, v);
         }
@@ -183,8 +281,14 @@ fn ipc_latency_with(spin: bool) {
     let _ = p.wait_with_output();
     let udp: Percentiles = serde_json::from_slice(&udp.stdout).expect("udp latency");
     println!(
-        "one-way latency sample → network → controller, no injected delay, {} messages, receivers {}: iceoryx2 p50 {:.1} µs p99 {:.1} µs max {:.1} µs | UDP loopback p50 {:.1} µs p99 {:.1} µs max {:.1} µs",
+        "one-way latency sample → network → controller, no injected delay, {} messages every {} µs, CPU wake-up latency {}, receivers {}: iceoryx2 p50 {:.1} µs p99 {:.1} µs max {:.1} µs | UDP loopback p50 {:.1} µs p99 {:.1} µs max {:.1} µs",
         iox.count,
+        cfg.period_us,
+        if allow_idle {
+            "not requested (--allow-cpu-idle)"
+        } else {
+            "0 µs requested"
+        },
         if spin { "spin-polling" } else { "blocking on wake-ups (iceoryx2 events / recv)" },
         iox.p50_us, iox.p99_us, iox.max_us, udp.p50_us, udp.p99_us, udp.max_us
     );
@@ -272,17 +376,45 @@ fn recv(sock: &UdpSocket, buf: &mut [u8]) -> Option<usize> {
     }
 }
 
+/// Period between samples of a latency run.
+fn period() -> Duration {
+    Duration::from_micros(env_number("HAMNET_BENCH_PERIOD_US"))
+}
+
+/// Messages left out of the statistics while the processes settle.
+fn warm_up(n: u64) -> usize {
+    (n / 10).min(50) as usize
+}
+
+fn env_number(key: &str) -> u64 {
+    std::env::var(key)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{key} is set by the bench"))
+}
+
 fn child(role: &str) {
     minimise_timer_slack();
-    let n = messages();
+    // What the emulator's processes do unless --allow-cpu-idle is given.
+    let _cpu_latency = if std::env::var_os("HAMNET_BENCH_ALLOW_IDLE").is_some() {
+        CpuLatencyRequest::declined()
+    } else {
+        CpuLatencyRequest::hold(0)
+    };
+    let n = if role.starts_with("bare") {
+        0
+    } else {
+        env_number("HAMNET_BENCH_MESSAGES")
+    };
     match role {
         "iox-plant" => {
             let s = session(Role::Plant);
             let f = s.pubsub::<SampleMsg>(&s.names.samples(), 64).unwrap();
             let p = f.publisher_builder().create().unwrap();
-            let clock = RealClock::new(monotonic_ns() + 50_000_000, 1.0, PERIOD.as_nanos() as u64);
+            let clock =
+                RealClock::new(monotonic_ns() + 50_000_000, 1.0, period().as_nanos() as u64);
             for i in 0..n {
-                clock.sleep_until(clock.deadline_ns(i as f64 * PERIOD.as_secs_f64()));
+                clock.sleep_until(clock.deadline_ns(i as f64 * period().as_secs_f64()));
                 p.send_copy(sample(i)).unwrap();
                 s.notify(Role::Network).unwrap();
             }
@@ -330,7 +462,7 @@ fn child(role: &str) {
             }
             println!(
                 "{}",
-                serde_json::to_string(&Percentiles::of_ns(&lat[50..])).unwrap()
+                serde_json::to_string(&Percentiles::of_ns(&lat[warm_up(n)..])).unwrap()
             );
         }
         "udp-controller" => {
@@ -348,7 +480,7 @@ fn child(role: &str) {
             }
             println!(
                 "{}",
-                serde_json::to_string(&Percentiles::of_ns(&lat[50..])).unwrap()
+                serde_json::to_string(&Percentiles::of_ns(&lat[warm_up(n)..])).unwrap()
             );
         }
         "udp-network" => {
@@ -371,12 +503,30 @@ fn child(role: &str) {
         "udp-plant" => {
             let next: u16 = std::env::var("HAMNET_BENCH_NEXT").unwrap().parse().unwrap();
             let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-            let clock = RealClock::new(monotonic_ns() + 50_000_000, 1.0, PERIOD.as_nanos() as u64);
+            let clock =
+                RealClock::new(monotonic_ns() + 50_000_000, 1.0, period().as_nanos() as u64);
             for i in 0..n {
-                clock.sleep_until(clock.deadline_ns(i as f64 * PERIOD.as_secs_f64()));
+                clock.sleep_until(clock.deadline_ns(i as f64 * period().as_secs_f64()));
                 sock.send_to(&as_bytes(&sample(i)), ("127.0.0.1", next))
                     .unwrap();
             }
+        }
+        "bare-periodic" => {
+            let seconds: f64 = std::env::var("HAMNET_BENCH_SECONDS")
+                .unwrap()
+                .parse()
+                .unwrap();
+            let period = 1_000_000u64;
+            let clock = RealClock::new(monotonic_ns() + 50_000_000, 1.0, period);
+            let mut stats = CycleStats::default();
+            let mut late = Vec::new();
+            for k in 0..(seconds * 1e3) as u64 {
+                let deadline = clock.deadline_ns(k as f64 * 1e-3);
+                let woke = clock.sleep_until(deadline);
+                late.push(stats.record(k, woke as i64 - deadline as i64, period));
+            }
+            stats.jitter = Percentiles::of_ns(&late);
+            println!("{}", serde_json::to_string(&stats).unwrap());
         }
         other => panic!("unknown bench role {other}"),
     }

@@ -126,7 +126,7 @@ fn a_lockstep_launch_of_the_paper_is_bit_identical_to_the_grid_simulation() {
     let run = run_id("lockstep");
     let _guard = Guard(run.clone());
     let dir = scratch(&run);
-    let o = launch(&run, &dir, &["--mode", "lockstep"]);
+    let o = launch(&run, &dir, &["--mode", "lockstep", "--allow-cpu-idle"]);
     assert_eq!(
         o.status.code(),
         Some(0),
@@ -135,6 +135,9 @@ fn a_lockstep_launch_of_the_paper_is_bit_identical_to_the_grid_simulation() {
     );
     let v = json(&o);
     assert_eq!(v["comparison"]["bit_identical"], true, "{v}");
+    for role in ["plant", "network", "controller"] {
+        assert_eq!(v["cpu_latency"][role], "declined", "{}", v["cpu_latency"]);
+    }
     assert_eq!(v["certificate"]["verdict"], "certified");
     // The same keys as `hamnet sim --json`, and the same values to the last bit.
     let sim = Command::new(env!("CARGO_BIN_EXE_hamnet"))
@@ -217,6 +220,15 @@ fn a_short_realtime_launch_at_speed_four_is_within_tolerance_of_the_reference() 
     assert!(v["transmissions"].as_u64().unwrap() >= 5);
     assert!(v["timing"]["plant"]["cycles"].as_u64().unwrap() == 4001);
     assert!(v["timing"]["delivery_error"]["count"].as_u64().unwrap() >= 5);
+    // By default every process asks for a low CPU wake-up latency; whether the machine
+    // grants it (root) or not, the run goes on and says which.
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    for p in manifest["processes"].as_array().unwrap() {
+        let state = p["cpu_latency"].as_str().unwrap();
+        assert!(state == "held" || state == "unavailable", "{p}");
+        assert_eq!(v["cpu_latency"][p["role"].as_str().unwrap()], state);
+    }
     assert_no_leftovers(&run);
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -1,5 +1,6 @@
 //! Command-line arguments shared by `plant`, `controller` and `network`.
 
+use crate::cpu_latency::CpuLatencyRequest;
 use crate::error::RunError;
 use crate::role::Mode;
 use crate::session::RunSpec;
@@ -33,6 +34,11 @@ pub struct ProcessArgs {
     /// Realtime only: run under SCHED_FIFO with this priority (1–99) and locked memory.
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
     pub rt_priority: Option<u8>,
+    /// Let idle CPUs enter deep idle states (saves power; wake-ups get slower). By
+    /// default the process asks the kernel for a 0 µs CPU wake-up latency for the run
+    /// (`/dev/cpu_dma_latency`, needs root).
+    #[arg(long)]
+    pub allow_cpu_idle: bool,
 }
 
 impl ProcessArgs {
@@ -53,6 +59,20 @@ impl ProcessArgs {
             }
             _ => Ok(()),
         }
+    }
+
+    /// The CPU wake-up latency request for the run (held until dropped).
+    pub fn cpu_latency_request(&self) -> CpuLatencyRequest {
+        if self.allow_cpu_idle {
+            return CpuLatencyRequest::declined();
+        }
+        let r = CpuLatencyRequest::hold(0);
+        if let Some(why) = &r.reason {
+            tracing::warn!(
+                "cannot request a low CPU wake-up latency ({why}); wake-ups will be slower"
+            );
+        }
+        r
     }
 
     pub fn load(&self) -> Result<(Scenario, RunSpec), RunError> {

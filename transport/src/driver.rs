@@ -22,8 +22,10 @@ pub fn run_role(
 ) -> Result<ProcessSummary, RunError> {
     let (scenario, spec) = args.load()?;
     args.apply_priority()?;
+    let cpu_latency = args.cpu_latency_request();
     let out = args.out_dir();
     let mut summary = ProcessSummary::new(role, &spec);
+    summary.cpu_latency = cpu_latency.state;
     let started = Instant::now();
     let mut session = Session::open(role, spec)?;
     let result = body(&mut session, &scenario, &out, &mut summary);

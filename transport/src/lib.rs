@@ -6,6 +6,7 @@
 
 pub mod args;
 pub mod clock;
+pub mod cpu_latency;
 pub mod driver;
 pub mod error;
 pub mod logging;

@@ -12,6 +12,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use iceoryx2_bb_posix::signal::SignalHandler;
 use std::collections::BTreeMap;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
@@ -33,10 +34,6 @@ type Ipc = ipc::Service;
 
 /// How often a wait wakes up to check signals, stop messages and peer liveness.
 const SLICE: Duration = Duration::from_millis(5);
-/// Polling period for notifications close to a deadline.
-const POLL_NS: u64 = 200_000;
-/// The worst overshoot of iceoryx2's timed wait, with margin.
-const COARSE_TIMEOUT: Duration = Duration::from_millis(14);
 
 pub struct Session {
     pub role: Role,
@@ -48,6 +45,8 @@ pub struct Session {
     control_pub: Publisher<Ipc, Control, ()>,
     control_sub: Subscriber<Ipc, Control, ()>,
     listener: Listener<Ipc>,
+    /// The listener's file descriptor (owned by `listener`), for precise timed waits.
+    listener_fd: libc::c_int,
     notifiers: BTreeMap<Role, Notifier<Ipc>>,
     peers: BTreeMap<Role, Hello>,
     /// Peers that announced they completed their part.
@@ -167,6 +166,10 @@ impl Session {
             }
             notifiers.insert(r, ev.notifier_builder().create().map_err(ipc("notifier"))?);
         }
+        let listener = listener.expect("own role is in Role::ALL");
+        // SAFETY: the descriptor stays owned by the listener, which lives as long as the
+        // session; it is only polled, never closed or read from here.
+        let listener_fd = unsafe { listener.file_descriptor().native_handle() };
         Ok(Self {
             role,
             spec,
@@ -176,7 +179,8 @@ impl Session {
             hello_sub,
             control_pub,
             control_sub,
-            listener: listener.expect("own role is in Role::ALL"),
+            listener,
+            listener_fd,
             notifiers,
             peers: BTreeMap::new(),
             finished: std::collections::BTreeSet::new(),
@@ -314,8 +318,11 @@ impl Session {
         Ok(())
     }
 
+    /// Reads the flag iceoryx2's signal handler sets on SIGINT/SIGTERM. Not
+    /// `Node::wait(0)`: that is a `nanosleep(0)` syscall, which may hand the CPU away on
+    /// every tick.
     fn check_signals(&self) -> Result<(), RunError> {
-        if self.node.wait(Duration::ZERO).is_err() {
+        if SignalHandler::termination_requested() {
             let _ = self.broadcast_stop(control_kind::INTERRUPTED, "interrupted");
             return Err(RunError::Interrupted);
         }
@@ -375,15 +382,33 @@ impl Session {
     /// Blocks until woken (or a short slice passes), then runs [`Session::check`].
     /// `waiting_for` and `since` turn a silent peer into [`RunError::PeerHung`].
     pub fn wait(&mut self, waiting_for: Role, since: Instant) -> Result<(), RunError> {
-        let r = self.listener.timed_wait(|_| {}, SLICE);
-        self.woken(r)?;
-        self.check()?;
-        self.check_stall(waiting_for, since)
+        self.wait_at_most(waiting_for, since, SLICE)
     }
 
-    /// A wait that a signal interrupted is how a Ctrl-C shows up first: report it as one.
-    fn woken(&self, r: Result<u64, ListenerWaitError>) -> Result<u64, RunError> {
-        match r {
+    /// Like [`Session::wait`] but never (much) past `max`, for realtime deadlines.
+    ///
+    /// The supervision (signals, stop messages, peers' liveness, stall) runs before
+    /// blocking, so a wake-up returns to the caller's `receive` with nothing in between:
+    /// that is the latency path. Notifications are consumed before blocking too; when
+    /// there were any, it returns at once, since their data may have arrived after the
+    /// caller last looked.
+    pub fn wait_at_most(
+        &mut self,
+        waiting_for: Role,
+        since: Instant,
+        max: Duration,
+    ) -> Result<(), RunError> {
+        let pending = self.consume_notifications()?;
+        self.check()?;
+        self.check_stall(waiting_for, since)?;
+        if pending == 0 {
+            self.block_until_notified(max.min(SLICE))?;
+        }
+        Ok(())
+    }
+
+    fn consume_notifications(&self) -> Result<u64, RunError> {
+        match self.listener.try_wait(|_| {}) {
             Ok(n) => Ok(n),
             Err(ListenerWaitError::InterruptSignal) => {
                 self.check_signals()?;
@@ -391,6 +416,35 @@ impl Session {
             }
             Err(e) => Err(RunError::Ipc(format!("wait: {e:?}"))),
         }
+    }
+
+    /// Blocks until a peer notifies this process or `timeout` passes, leaving the
+    /// notification to be consumed by the next wait. It polls the listener's file
+    /// descriptor with `ppoll`, whose timeout is an hrtimer: iceoryx2's own
+    /// `Listener::timed_wait` wakes at once on a notification but its timeout is the
+    /// socket's, counted in jiffies (measured here: a 100 µs timeout returned after
+    /// 4–12 ms), too coarse for realtime deadlines.
+    fn block_until_notified(&self, timeout: Duration) -> Result<(), RunError> {
+        let mut fds = libc::pollfd {
+            fd: self.listener_fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs() as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, and no signal mask change.
+        let rc = unsafe { libc::ppoll(&mut fds, 1, &ts, std::ptr::null()) };
+        if rc < 0 {
+            let e = std::io::Error::last_os_error();
+            if e.raw_os_error() == Some(libc::EINTR) {
+                // A signal: how a Ctrl-C shows up first.
+                return self.check_signals();
+            }
+            return Err(RunError::Ipc(format!("wait for a notification: {e}")));
+        }
+        Ok(())
     }
 
     fn check_stall(&self, waiting_for: Role, since: Instant) -> Result<(), RunError> {
@@ -402,46 +456,6 @@ impl Session {
             });
         }
         Ok(())
-    }
-
-    /// Like [`Session::wait`] but never (much) past `max`, for realtime deadlines.
-    ///
-    /// iceoryx2's timed wait wakes at once on a notification but its timeout is coarse
-    /// (measured here: a 100 µs timeout returns after 4–12 ms), so it is only used for the
-    /// part of a wait that lies more than [`COARSE_TIMEOUT`] ahead; a closer deadline is
-    /// met by a precise sleep (the caller expects nothing before it).
-    pub fn wait_at_most(
-        &mut self,
-        waiting_for: Role,
-        since: Instant,
-        max: Duration,
-    ) -> Result<(), RunError> {
-        if max > COARSE_TIMEOUT + SLICE {
-            let r = self.listener.timed_wait(|_| {}, SLICE);
-            self.woken(r)?;
-        } else if max > COARSE_TIMEOUT {
-            let r = self.listener.timed_wait(|_| {}, max - COARSE_TIMEOUT);
-            self.woken(r)?;
-        } else {
-            // Close to the deadline: poll for notifications with short sleeps, then sleep
-            // precisely for the rest.
-            let deadline = monotonic_ns() + max.as_nanos() as u64;
-            let clock = crate::clock::RealClock::punctual(0, 1.0);
-            loop {
-                let r = self.listener.try_wait(|_| {});
-                if self.woken(r)? > 0 {
-                    break;
-                }
-                let now = monotonic_ns();
-                if now + 2 * POLL_NS >= deadline {
-                    clock.sleep_until(deadline);
-                    break;
-                }
-                std::thread::sleep(Duration::from_nanos(POLL_NS));
-            }
-        }
-        self.check()?;
-        self.check_stall(waiting_for, since)
     }
 
     /// Whether `role` announced that it completed its part.

@@ -6,6 +6,7 @@
 //! `<role>.json` ([`ProcessSummary`]). Floats are written with Rust's shortest
 //! round-trip formatting, so a CSV value parses back to the identical f64.
 
+use crate::cpu_latency::CpuLatencyState;
 use crate::error::RunError;
 use crate::role::{Mode, Role};
 use crate::stats::{CycleStats, Percentiles};
@@ -232,6 +233,8 @@ pub struct ProcessSummary {
     pub ticks: u64,
     pub error: Option<String>,
     pub timing: Option<CycleStats>,
+    /// Whether the CPU wake-up latency request was in force (see `cpu_latency`).
+    pub cpu_latency: CpuLatencyState,
     pub wall_time_s: f64,
     pub plant: Option<PlantFigures>,
     pub network: Option<NetworkFigures>,
@@ -250,6 +253,7 @@ impl ProcessSummary {
             ticks: 0,
             error: None,
             timing: None,
+            cpu_latency: CpuLatencyState::Declined,
             wall_time_s: 0.0,
             plant: None,
             network: None,

@@ -291,6 +291,16 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
             c.timing.deliveries_due_before_reception.unwrap_or(0)
         );
     }
+    let latency: Vec<String> = c
+        .summaries
+        .iter()
+        .map(|p| format!("{} {}", p.role, cpu_latency_word(p.cpu_latency)))
+        .collect();
+    let _ = writeln!(
+        s,
+        "CPU wake-up       0 µs latency request: {}",
+        latency.join(", ")
+    );
     if let Some(d) = &c.timing.ipc_sample_latency {
         let _ = writeln!(
             s,
@@ -304,4 +314,13 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
         m.wall_time_s, m.simulated_per_wall
     );
     s
+}
+
+fn cpu_latency_word(state: transport::cpu_latency::CpuLatencyState) -> &'static str {
+    use transport::cpu_latency::CpuLatencyState::*;
+    match state {
+        Held => "held",
+        Declined => "declined (--allow-cpu-idle)",
+        Unavailable => "refused (see its log)",
+    }
 }

@@ -50,6 +50,10 @@ pub struct LaunchArgs {
     /// Realtime: run the three processes under SCHED_FIFO with this priority (1–99).
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
     pub rt_priority: Option<u8>,
+    /// Let idle CPUs enter deep idle states during the run (saves power, slows
+    /// wake-ups). By default each process requests a 0 µs CPU wake-up latency.
+    #[arg(long)]
+    pub allow_cpu_idle: bool,
     /// Directory of the plant/network/controller binaries (default: next to `hamnet`,
     /// or $HAMNET_BIN_DIR).
     #[arg(long)]
@@ -171,6 +175,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         speed: args.speed,
         dir: dir.clone(),
         rt_priority: args.rt_priority,
+        allow_cpu_idle: args.allow_cpu_idle,
         status_line: args.mode == Mode::Realtime
             && !args.quiet
             && std::io::IsTerminal::is_terminal(&std::io::stderr()),
@@ -248,6 +253,17 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         v["comparison"] = serde_json::to_value(&manifest.comparison).expect("json");
         v["reference"] = serde_json::to_value(&manifest.reference).expect("json");
         v["timing"] = serde_json::to_value(&collected.timing).expect("json");
+        v["cpu_latency"] = manifest
+            .processes
+            .iter()
+            .map(|p| {
+                (
+                    p.role.clone(),
+                    serde_json::to_value(p.cpu_latency).expect("json"),
+                )
+            })
+            .collect::<serde_json::Map<_, _>>()
+            .into();
         v["wall_time_s"] = wall.into();
         v["simulated_per_wall"] = manifest.simulated_per_wall.into();
         writeln!(out, "{}", serde_json::to_string_pretty(&v).expect("json")).map_err(io)?;

@@ -17,6 +17,7 @@ pub struct Plan {
     pub speed: f64,
     pub dir: PathBuf,
     pub rt_priority: Option<u8>,
+    pub allow_cpu_idle: bool,
     pub timeout: Duration,
     /// Show a live status line (realtime, on a terminal).
     pub status_line: bool,
@@ -92,6 +93,9 @@ fn spawn(plan: &Plan, role: Role) -> Result<Child, CliError> {
     let mut cmd = Command::new(plan.bin_dir.join(role.name()));
     if let Some(p) = plan.rt_priority {
         cmd.args(["--rt-priority", &p.to_string()]);
+    }
+    if plan.allow_cpu_idle {
+        cmd.arg("--allow-cpu-idle");
     }
     cmd.arg("--scenario")
         .arg(&plan.scenario_file)
