@@ -267,7 +267,10 @@ fn ipc_latency_with(cfg: LatencyRun) {
     let _ = n.wait_with_output();
     let _ = p.wait_with_output();
     transport::names::remove_run_files(&run);
-    let iox: Percentiles = serde_json::from_slice(&iox.stdout).expect("iceoryx2 latency");
+    // Sample → controller, and its two hops (the second hop includes nothing of the
+    // network's work: its timestamp is taken just before publishing).
+    let [iox, hop1, hop2]: [Percentiles; 3] =
+        serde_json::from_slice(&iox.stdout).expect("iceoryx2 latency");
 
     // UDP loopback with the same payload bytes.
     let c = spawn("udp-controller", &[]);
@@ -281,7 +284,7 @@ fn ipc_latency_with(cfg: LatencyRun) {
     let _ = p.wait_with_output();
     let udp: Percentiles = serde_json::from_slice(&udp.stdout).expect("udp latency");
     println!(
-        "one-way latency sample → network → controller, no injected delay, {} messages every {} µs, CPU wake-up latency {}, receivers {}: iceoryx2 p50 {:.1} µs p99 {:.1} µs max {:.1} µs | UDP loopback p50 {:.1} µs p99 {:.1} µs max {:.1} µs",
+        "one-way latency sample → network → controller, no injected delay, {} messages every {} µs, CPU wake-up latency {}, receivers {}: iceoryx2 p50 {:.1} µs p99 {:.1} µs max {:.1} µs (hops p50/p99: sample→network {:.1}/{:.1} µs, network→controller {:.1}/{:.1} µs) | UDP loopback p50 {:.1} µs p99 {:.1} µs max {:.1} µs",
         iox.count,
         cfg.period_us,
         if allow_idle {
@@ -290,7 +293,7 @@ fn ipc_latency_with(cfg: LatencyRun) {
             "0 µs requested"
         },
         if spin { "spin-polling" } else { "blocking on wake-ups (iceoryx2 events / recv)" },
-        iox.p50_us, iox.p99_us, iox.max_us, udp.p50_us, udp.p99_us, udp.max_us
+        iox.p50_us, iox.p99_us, iox.max_us, hop1.p50_us, hop1.p99_us, hop2.p50_us, hop2.p99_us, udp.p50_us, udp.p99_us, udp.max_us
     );
 }
 
@@ -448,9 +451,13 @@ fn child(role: &str) {
             let g = s.pubsub::<NetMsg>(&s.names.net(), 64).unwrap();
             let sub = g.subscriber_builder().create().unwrap();
             let mut lat = Vec::new();
+            let (mut h1, mut h2) = (Vec::new(), Vec::new());
             while (lat.len() as u64) < n {
                 while let Some(m) = sub.receive().unwrap() {
-                    lat.push(monotonic_ns() as i64 - m.sample_sent_ns as i64);
+                    let now = monotonic_ns() as i64;
+                    lat.push(now - m.sample_sent_ns as i64);
+                    h1.push(m.sent_ns as i64 - m.sample_sent_ns as i64);
+                    h2.push(now - m.sent_ns as i64);
                 }
                 if (lat.len() as u64) < n {
                     if spin() {
@@ -460,9 +467,15 @@ fn child(role: &str) {
                     }
                 }
             }
+            let w = warm_up(n);
             println!(
                 "{}",
-                serde_json::to_string(&Percentiles::of_ns(&lat[warm_up(n)..])).unwrap()
+                serde_json::to_string(&[
+                    Percentiles::of_ns(&lat[w..]),
+                    Percentiles::of_ns(&h1[w..]),
+                    Percentiles::of_ns(&h2[w..]),
+                ])
+                .unwrap()
             );
         }
         "udp-controller" => {

@@ -315,6 +315,25 @@ fn killing_the_plant_mid_run_makes_the_launcher_fail_within_two_seconds_naming_i
 }
 
 #[test]
+fn a_non_finite_value_stops_the_run_with_an_error_naming_it() {
+    let run = run_id("nonfinite");
+    let _guard = Guard(run.clone());
+    let dir = scratch(&run);
+    // p(0) = 1e200: the controller's output overflows on the first tick.
+    let o = launch(&run, &dir, &["--set", "experiment.x0=[0.0,1e200,0.0]"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("non-finite value"), "{err}");
+    // Every process left its summary behind, the failing one with the error.
+    let plant: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap()).unwrap();
+    assert_eq!(plant["completed"], false);
+    assert!(plant["error"].as_str().unwrap().contains("non-finite"));
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
 fn an_uncertified_configuration_is_refused_unless_asked_for_loudly() {
     let run = run_id("uncertified");
     let _guard = Guard(run.clone());
