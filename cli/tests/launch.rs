@@ -111,6 +111,11 @@ fn launch(run: &str, dir: &Path, extra: &[&str]) -> Output {
     output_with_watchdog(&mut cmd, Duration::from_secs(120))
 }
 
+fn json_file(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
 fn json(o: &Output) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
         panic!(
@@ -165,8 +170,7 @@ fn a_lockstep_launch_of_the_paper_is_bit_identical_to_the_grid_simulation() {
     ] {
         assert_eq!(v[key], s[key], "{key}");
     }
-    let manifest: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    let manifest = json_file(&dir.join("run.json"));
     for key in [
         "scenario",
         "seed",
@@ -222,8 +226,7 @@ fn a_short_realtime_launch_at_speed_four_is_within_tolerance_of_the_reference() 
     assert!(v["timing"]["delivery_error"]["count"].as_u64().unwrap() >= 5);
     // By default every process asks for a low CPU wake-up latency; whether the machine
     // grants it (root) or not, the run goes on and says which.
-    let manifest: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    let manifest = json_file(&dir.join("run.json"));
     for p in manifest["processes"].as_array().unwrap() {
         let state = p["cpu_latency"].as_str().unwrap();
         assert!(state == "held" || state == "unavailable", "{p}");
@@ -325,8 +328,7 @@ fn a_non_finite_value_stops_the_run_with_an_error_naming_it() {
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("non-finite value"), "{err}");
     // Every process left its summary behind, the failing one with the error.
-    let plant: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("plant.json")).unwrap()).unwrap();
+    let plant = json_file(&dir.join("plant.json"));
     assert_eq!(plant["completed"], false);
     assert!(plant["error"].as_str().unwrap().contains("non-finite"));
     assert_no_leftovers(&run);
@@ -361,8 +363,7 @@ fn an_uncertified_configuration_is_refused_unless_asked_for_loudly() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(0), "{err}");
     assert!(err.contains("UNCERTIFIED"), "{err}");
-    let manifest: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    let manifest = json_file(&dir.join("run.json"));
     assert_eq!(manifest["certificate"]["uncertified_launch"], true);
     assert_eq!(manifest["certificate"]["verdict"], "infeasible");
     assert_no_leftovers(&run);

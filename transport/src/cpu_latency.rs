@@ -1,14 +1,15 @@
 //! A PM QoS request for the CPUs' wake-up latency, held for the length of a run.
 //!
 //! Why: a CPU with nothing to run enters an idle state, and leaving it costs a wake-up
-//! latency. On this project's 2-core KVM guest (cpuidle driver `haltpoll`) a halted vCPU
-//! needs the host to reschedule it: measured with the IPC bench, a wake-up hop costs
-//! p50 ~50 µs and p99 ~110 µs that way, against p50 ~19 µs and p99 ~30 µs when the
-//! idle CPUs poll instead. Writing a latency bound to `/dev/cpu_dma_latency` and keeping
-//! the file open is the kernel's interface for this (cyclictest does the same); the
-//! request ends when the file is closed, also when the process is killed, so nothing is
-//! left behind. Idle polling costs power, not run time: it only runs when nothing else
-//! wants the CPU. It needs write access to the device (root, by default).
+//! latency; on a KVM guest (cpuidle driver `haltpoll`) a halted vCPU needs the host to
+//! run it again. With the request, idle CPUs poll instead. Measured on this project's
+//! 2-core VM (`cargo bench -p hamnet-cli --bench launch_bench`): lock-step launches ~15 %
+//! faster, slightly shorter IPC tails, deadline misses unchanged within the spread.
+//! Writing a bound to `/dev/cpu_dma_latency` and keeping the file open is the kernel's
+//! interface for this (cyclictest does the same); the request ends when the file is
+//! closed, also when the process is killed, so nothing is left behind. Polling costs
+//! power, not run time: it only runs when nothing else wants the CPU. It needs write
+//! access to the device (root, by default).
 
 use std::fs::File;
 use std::io::Write;
