@@ -379,7 +379,7 @@ impl Session {
         Ok(())
     }
 
-    /// Blocks until woken (or a short slice passes), then runs [`Session::check`].
+    /// Runs [`Session::check`], then blocks until woken or a short slice passes.
     /// `waiting_for` and `since` turn a silent peer into [`RunError::PeerHung`].
     pub fn wait(&mut self, waiting_for: Role, since: Instant) -> Result<(), RunError> {
         self.wait_at_most(waiting_for, since, SLICE)
