@@ -69,7 +69,8 @@ impl ProcessArgs {
         let r = CpuLatencyRequest::hold(0);
         if let Some(why) = &r.reason {
             tracing::warn!(
-                "cannot request a low CPU wake-up latency ({why}); wake-ups will be slower"
+                "cannot request a low CPU wake-up latency ({why}); wake-ups will be slower \
+                 (--allow-cpu-idle does without it)"
             );
         }
         r
