@@ -210,12 +210,17 @@ fn ipc_latency() {
     let n = if quick() { 500 } else { 3000 };
     for allow_idle in [true, false] {
         for spin in [false, true] {
-            ipc_latency_with(LatencyRun {
-                spin,
-                allow_idle,
-                period_us: 500,
-                messages: n,
-            });
+            // The blocking runs are the emulator's way: repeated, since their tails vary
+            // from run to run on a VM.
+            let repeats = if spin || quick() { 1 } else { 3 };
+            for _ in 0..repeats {
+                ipc_latency_with(LatencyRun {
+                    spin,
+                    allow_idle,
+                    period_us: 500,
+                    messages: n,
+                });
+            }
         }
     }
     // Sparse samples, as in the emulator (the paper samples every 200 ms): caches and
@@ -228,17 +233,18 @@ fn ipc_latency() {
     });
 }
 
+/// Latency runs so far: each gets its own run id.
+static RUNS: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+
 fn ipc_latency_with(cfg: LatencyRun) {
     let LatencyRun {
         spin, allow_idle, ..
     } = cfg;
     let me = std::env::current_exe().expect("bench exe");
     let run = format!(
-        "bench-ipc-{}-{}{}-{}",
+        "bench-ipc-{}-{}",
         std::process::id(),
-        spin as u8,
-        allow_idle as u8,
-        cfg.period_us
+        RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
     );
     // iceoryx2: three processes through the emulator's own session.
     let spawn = |role: &str, extra: &[(&str, String)]| {
