@@ -483,3 +483,124 @@ impl Session {
         e
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two members of one run in this process, removed with their files afterwards.
+    struct Pair {
+        run_id: String,
+        plant: Option<Session>,
+        network: Option<Session>,
+    }
+
+    impl Pair {
+        fn new(name: &str) -> Self {
+            let run_id = format!("ut-{}-{name}", std::process::id());
+            let spec = RunSpec {
+                run_id: run_id.clone(),
+                mode: Mode::Realtime,
+                speed: 1.0,
+                scenario_hash: "0".repeat(64),
+                stall_timeout: Duration::from_secs(30),
+                barrier_timeout: Duration::from_secs(1),
+            };
+            let plant = Session::open(Role::Plant, spec.clone()).expect("plant session");
+            let network = Session::open(Role::Network, spec).expect("network session");
+            Self {
+                run_id,
+                plant: Some(plant),
+                network: Some(network),
+            }
+        }
+        fn plant(&mut self) -> &mut Session {
+            self.plant.as_mut().expect("open")
+        }
+        fn network(&mut self) -> &mut Session {
+            self.network.as_mut().expect("open")
+        }
+    }
+
+    impl Drop for Pair {
+        fn drop(&mut self) {
+            self.plant.take();
+            self.network.take();
+            crate::names::remove_run_files(&self.run_id);
+        }
+    }
+
+    #[test]
+    fn a_wait_nobody_interrupts_lasts_at_least_its_timeout() {
+        let mut p = Pair::new("timeout");
+        for max_us in [300, 2_000] {
+            let max = Duration::from_micros(max_us);
+            let started = Instant::now();
+            p.network()
+                .wait_at_most(Role::Plant, Instant::now(), max)
+                .unwrap();
+            assert!(
+                started.elapsed() >= max,
+                "{:?} < {max:?}",
+                started.elapsed()
+            );
+        }
+    }
+
+    #[test]
+    fn a_notification_is_consumed_by_the_wait_it_ends() {
+        let mut p = Pair::new("notify");
+        // Sent while the network was not waiting: the next wait ends on it...
+        p.plant().notify(Role::Network).unwrap();
+        p.network()
+            .wait_at_most(Role::Plant, Instant::now(), Duration::from_secs(30))
+            .unwrap();
+        // ...and takes it, so that the one after blocks for its whole timeout again
+        // instead of returning at once forever.
+        let max = Duration::from_millis(2);
+        let started = Instant::now();
+        p.network()
+            .wait_at_most(Role::Plant, Instant::now(), max)
+            .unwrap();
+        assert!(started.elapsed() >= max, "{:?}", started.elapsed());
+    }
+
+    #[test]
+    fn a_peer_stop_message_ends_the_next_wait_naming_the_peer() {
+        let mut p = Pair::new("stop");
+        p.plant()
+            .broadcast_stop(control_kind::FAILED, "plant state is NaN")
+            .unwrap();
+        let e = p
+            .network()
+            .wait_at_most(Role::Plant, Instant::now(), Duration::from_millis(1))
+            .unwrap_err();
+        match e {
+            RunError::PeerFailed { role, reason } => {
+                assert_eq!(role, Role::Plant);
+                assert!(reason.contains("NaN"), "{reason}");
+            }
+            other => panic!("expected PeerFailed, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn no_progress_for_longer_than_the_stall_timeout_is_a_hung_peer() {
+        let mut p = Pair::new("stall");
+        let long_ago = Instant::now() - Duration::from_secs(31);
+        let e = p
+            .network()
+            .wait_at_most(Role::Plant, long_ago, Duration::from_millis(1))
+            .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                RunError::PeerHung {
+                    role: Role::Plant,
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
+    }
+}
