@@ -66,6 +66,12 @@ fn main() {
     if part("realtime") {
         realtime_timing();
     }
+    let _ = std::fs::remove_dir_all(run_dir());
+}
+
+/// Where the bench's launches put their run (one directory, reused, removed at the end).
+fn run_dir() -> PathBuf {
+    std::env::temp_dir().join(format!("hamnet-bench-{}", std::process::id()))
 }
 
 fn launch(extra: &[&str]) -> (serde_json::Value, f64) {
@@ -79,7 +85,7 @@ fn launch(extra: &[&str]) -> (serde_json::Value, f64) {
             "--json",
             "--out",
         ])
-        .arg(std::env::temp_dir().join(format!("hamnet-bench-{}", std::process::id())))
+        .arg(run_dir())
         .args(extra)
         .output()
         .expect("hamnet launch runs (cargo build --release first)");
