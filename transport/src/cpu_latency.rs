@@ -3,8 +3,8 @@
 //! Why: a CPU with nothing to run enters an idle state, and leaving it costs a wake-up
 //! latency; on a KVM guest (cpuidle driver `haltpoll`) a halted vCPU needs the host to
 //! run it again. With the request, idle CPUs poll instead. Measured on this project's
-//! 2-core VM (`cargo bench -p hamnet-cli --bench launch_bench`): lock-step launches ~15 %
-//! faster, slightly shorter IPC tails, deadline misses unchanged within the spread.
+//! 2-core VM (`cargo bench -p hamnet-cli --bench launch_bench`): lock-step launches ~10 %
+//! faster (medians), slightly shorter IPC tails, deadline misses unchanged within the spread.
 //! Writing a bound to `/dev/cpu_dma_latency` and keeping the file open is the kernel's
 //! interface for this (cyclictest does the same); the request ends when the file is
 //! closed, also when the process is killed, so nothing is left behind. Polling costs
