@@ -393,6 +393,14 @@ fn start(role: &str, run: &str, dir: &Path, extra: &[&str]) -> Child {
 
 /// Starts one process of a 60 s realtime run of the paper scenario (long enough to be
 /// interrupted, killed or stopped mid-run by the test).
+/// Plant, network and controller of one realtime run, started separately (as in three
+/// terminals), once all three are past the barrier and running.
+fn start_running_realtime(run: &str, dir: &Path) -> [Child; 3] {
+    let all = ["plant", "network", "controller"].map(|role| start_realtime(role, run, dir));
+    wait_until_running(dir);
+    all
+}
+
 fn start_realtime(role: &str, run: &str, dir: &Path) -> Child {
     Command::new(bin(role))
         .args([
@@ -450,11 +458,7 @@ fn the_others_notice_a_dead_peer_within_three_sampling_periods() {
     let run = run_id("dead-peer");
     let _guard = Guard(run.clone());
     let dir = scratch(&run);
-    let start_rt = |role: &str| start_realtime(role, &run, &dir);
-    let mut plant = start_rt("plant");
-    let mut network = start_rt("network");
-    let mut controller = start_rt("controller");
-    wait_until_running(&dir);
+    let [mut plant, mut network, mut controller] = start_running_realtime(&run, &dir);
     plant.kill().unwrap();
     let killed = Instant::now();
     let _ = plant.wait();
@@ -476,11 +480,7 @@ fn ctrl_c_in_one_process_stops_all_three_cleanly_with_their_traces() {
     let run = run_id("sigint");
     let _guard = Guard(run.clone());
     let dir = scratch(&run);
-    let start_rt = |role: &str| start_realtime(role, &run, &dir);
-    let mut plant = start_rt("plant");
-    let mut network = start_rt("network");
-    let mut controller = start_rt("controller");
-    wait_until_running(&dir);
+    let [mut plant, mut network, mut controller] = start_running_realtime(&run, &dir);
     // SAFETY: interrupting the network process this test started.
     unsafe { libc::kill(network.id() as i32, libc::SIGINT) };
     for (name, c) in [
@@ -537,13 +537,7 @@ fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
     let run = run_id("stale");
     let _guard = Guard(run.clone());
     let dir = scratch(&run);
-    let start_rt = |role: &str| start_realtime(role, &run, &dir);
-    let mut all = [
-        start_rt("plant"),
-        start_rt("network"),
-        start_rt("controller"),
-    ];
-    wait_until_running(&dir);
+    let mut all = start_running_realtime(&run, &dir);
     for c in &mut all {
         c.kill().unwrap();
     }
@@ -571,11 +565,7 @@ fn a_hung_network_is_noticed_within_three_sampling_periods() {
     let run = run_id("hung");
     let _guard = Guard(run.clone());
     let dir = scratch(&run);
-    let start_rt = |role: &str| start_realtime(role, &run, &dir);
-    let mut plant = start_rt("plant");
-    let mut network = start_rt("network");
-    let mut controller = start_rt("controller");
-    wait_until_running(&dir);
+    let [mut plant, mut network, mut controller] = start_running_realtime(&run, &dir);
     // SAFETY: stopping (not killing) the network process this test started.
     unsafe { libc::kill(network.id() as i32, libc::SIGSTOP) };
     let stopped = Instant::now();
