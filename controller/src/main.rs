@@ -18,11 +18,8 @@ struct Cli {
 fn main() -> std::process::ExitCode {
     transport::logging::init();
     let cli = Cli::parse();
-    match hamnet_controller::run(&cli.args) {
-        Ok(_) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("controller: {e}");
-            std::process::ExitCode::from(e.exit_code())
-        }
-    }
+    transport::driver::exit_code(
+        transport::Role::Controller,
+        hamnet_controller::run(&cli.args),
+    )
 }

@@ -18,11 +18,5 @@ struct Cli {
 fn main() -> std::process::ExitCode {
     transport::logging::init();
     let cli = Cli::parse();
-    match hamnet_network::run(&cli.args) {
-        Ok(_) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("network: {e}");
-            std::process::ExitCode::from(e.exit_code())
-        }
-    }
+    transport::driver::exit_code(transport::Role::Network, hamnet_network::run(&cli.args))
 }

@@ -14,11 +14,5 @@ struct Cli {
 fn main() -> std::process::ExitCode {
     transport::logging::init();
     let cli = Cli::parse();
-    match hamnet_plant::run(&cli.args) {
-        Ok(_) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("plant: {e}");
-            std::process::ExitCode::from(e.exit_code())
-        }
-    }
+    transport::driver::exit_code(transport::Role::Plant, hamnet_plant::run(&cli.args))
 }

@@ -45,3 +45,15 @@ pub fn run_role(
         }
     }
 }
+
+/// The exit status of a process's `main` for the outcome of its run (documented in each
+/// binary: 0 completed, 1 failed, 2 bad input, 130 interrupted); says why on stderr.
+pub fn exit_code(role: Role, outcome: Result<ProcessSummary, RunError>) -> std::process::ExitCode {
+    match outcome {
+        Ok(_) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{}: {e}", role.name());
+            std::process::ExitCode::from(e.exit_code())
+        }
+    }
+}
