@@ -27,13 +27,8 @@ fn run_in(
     out: &std::path::Path,
     summary: &mut ProcessSummary,
 ) -> Result<(), RunError> {
-    let controller = s
-        .build_controller()
-        .map_err(|e| RunError::BadInput(e.to_string()))?;
-    let n1 = s
-        .build_plant()
-        .map(|p| p.state_dim())
-        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let controller = s.build_controller()?;
+    let n1 = s.build_plant()?.state_dim();
     let (n2, m) = (controller.state_dim(), controller.port_dim());
     let mut stepper = ControllerStepper::new(controller, &s.experiment.x0[n1..]);
 

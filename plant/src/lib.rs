@@ -28,12 +28,8 @@ fn run_in(
     out: &std::path::Path,
     summary: &mut ProcessSummary,
 ) -> Result<(), RunError> {
-    let plant = s
-        .build_plant()
-        .map_err(|e| RunError::BadInput(e.to_string()))?;
-    let controller = s
-        .build_controller()
-        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let plant = s.build_plant()?;
+    let controller = s.build_controller()?;
     let (n1, n2, m) = (plant.state_dim(), controller.state_dim(), plant.port_dim());
     let x0 = &s.experiment.x0;
     // Before the controller's first output arrives (realtime) the plant uses y2(x2(0)).

@@ -86,7 +86,7 @@ impl ProcessArgs {
         if !(self.barrier_timeout.is_finite() && self.barrier_timeout > 0.0) {
             return Err(RunError::BadInput("--barrier-timeout must be > 0".into()));
         }
-        crate::names::validate_run_id(&self.run).map_err(|e| RunError::BadInput(e.to_string()))?;
+        crate::names::validate_run_id(&self.run)?;
         let s = hamnet_io::load_scenario(&self.scenario, &self.set)
             .map_err(|e| RunError::BadInput(format!("scenario error: {e}")))?;
         let m = s

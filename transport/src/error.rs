@@ -47,6 +47,20 @@ impl RunError {
     }
 }
 
+/// A scenario the models cannot be built from is bad input to a process.
+impl From<hamnet::scenario::ScenarioError> for RunError {
+    fn from(e: hamnet::scenario::ScenarioError) -> Self {
+        RunError::BadInput(e.to_string())
+    }
+}
+
+/// A run id that cannot name services and files is bad input.
+impl From<crate::names::BadRunId> for RunError {
+    fn from(e: crate::names::BadRunId) -> Self {
+        RunError::BadInput(e.to_string())
+    }
+}
+
 /// Maps any iceoryx2 error into [`RunError::Ipc`] with context.
 pub fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> RunError + '_ {
     move |e| RunError::Ipc(format!("{what}: {e:?}"))

@@ -102,8 +102,7 @@ pub fn clean_stale_resources(run_id: &str) -> usize {
 impl Session {
     /// Creates the node and the run's common services; cleans stale resources first.
     pub fn open(role: Role, spec: RunSpec) -> Result<Self, RunError> {
-        crate::names::validate_run_id(&spec.run_id)
-            .map_err(|e| RunError::BadInput(e.to_string()))?;
+        crate::names::validate_run_id(&spec.run_id)?;
         clean_stale_resources(&spec.run_id);
         let names = Names::new(&spec.run_id);
         let config = run_config(&spec.run_id);
