@@ -71,6 +71,18 @@ impl From<hamnet::ScenarioError> for CliError {
     }
 }
 
+/// Writes `value` as pretty JSON and a newline: what every `--json` flag prints.
+pub(crate) fn print_json<T: serde::Serialize>(
+    out: &mut dyn std::io::Write,
+    value: &T,
+) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "{}",
+        serde_json::to_string_pretty(value).expect("JSON of plain data")
+    )
+}
+
 /// Parses `args` and runs the command; prints errors as one line on stderr.
 pub fn main_with<I, T>(args: I) -> ExitCode
 where

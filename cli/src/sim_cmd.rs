@@ -54,12 +54,7 @@ pub fn run_sim(args: &SimArgs, out: &mut dyn Write) -> Result<(), CliError> {
             let base = scenario_text(args)?;
             let cols = tables::table2(&base, opts).map_err(table_error)?;
             if args.json {
-                writeln!(
-                    out,
-                    "{}",
-                    serde_json::to_string_pretty(&cols).expect("json")
-                )
-                .map_err(io)?;
+                crate::print_json(out, &cols).map_err(io)?;
             } else {
                 write!(out, "{}", table_view::table2_text(&cols, args.integrator)).map_err(io)?;
             }
@@ -69,12 +64,7 @@ pub fn run_sim(args: &SimArgs, out: &mut dyn Write) -> Result<(), CliError> {
             let base = scenario_text(args)?;
             let cols = tables::table3(&base, opts, args.seeds).map_err(table_error)?;
             if args.json {
-                writeln!(
-                    out,
-                    "{}",
-                    serde_json::to_string_pretty(&cols).expect("json")
-                )
-                .map_err(io)?;
+                crate::print_json(out, &cols).map_err(io)?;
             } else {
                 write!(out, "{}", table_view::table3_text(&cols, args.integrator)).map_err(io)?;
             }
@@ -94,7 +84,7 @@ pub fn run_sim(args: &SimArgs, out: &mut dyn Write) -> Result<(), CliError> {
             if args.json {
                 let mut v = serde_json::to_value(&result.metrics).expect("json");
                 v["scenario_hash"] = scenario.hash().into();
-                writeln!(out, "{}", serde_json::to_string_pretty(&v).expect("json")).map_err(io)?;
+                crate::print_json(out, &v).map_err(io)?;
             } else {
                 write!(out, "{}", table_view::metrics_text(&result.metrics)).map_err(io)?;
             }

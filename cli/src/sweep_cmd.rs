@@ -439,12 +439,7 @@ pub fn run_sweep(args: &SweepArgs, out: &mut dyn Write) -> Result<(), CliError> 
         None => Vec::new(),
     };
     if args.json {
-        writeln!(
-            out,
-            "{}",
-            serde_json::to_string_pretty(&result.points).expect("json")
-        )
-        .map_err(io)?;
+        crate::print_json(out, &result.points).map_err(io)?;
     } else {
         write!(out, "{}", table_text(&result.points)).map_err(io)?;
         if !args.quiet {

@@ -222,7 +222,7 @@ pub fn run_tradeoff(args: &TradeoffArgs, out: &mut dyn Write) -> Result<(), CliE
         .map_err(io)?;
     }
     if args.json {
-        writeln!(out, "{}", serde_json::to_string_pretty(&t).expect("json")).map_err(io)?;
+        crate::print_json(out, &t).map_err(io)?;
     } else {
         let f = |v: &Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
         writeln!(

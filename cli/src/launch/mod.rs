@@ -266,7 +266,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
             .into();
         v["wall_time_s"] = wall.into();
         v["simulated_per_wall"] = manifest.simulated_per_wall.into();
-        writeln!(out, "{}", serde_json::to_string_pretty(&v).expect("json")).map_err(io)?;
+        crate::print_json(out, &v).map_err(io)?;
     } else {
         write!(out, "{}", collect::text(&manifest, &collected)).map_err(io)?;
     }
