@@ -45,6 +45,16 @@ fn assert_svg(path: &Path) {
     );
 }
 
+/// The JSON a command printed, after checking that it exited with 0.
+fn succeeded_json(o: &std::process::Output) -> serde_json::Value {
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("the command prints JSON")
+}
 #[test]
 fn a_report_of_a_delayed_simulation_has_all_figures_and_a_summary() {
     let dir = scratch("report-sim");
@@ -166,13 +176,7 @@ fn a_sweep_table_equals_the_individual_simulations_it_is_made_of() {
         "--json",
         "--quiet",
     ]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let points: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let points = succeeded_json(&o);
     let points = points.as_array().unwrap();
     assert_eq!(points.len(), 4);
     for p in points {
@@ -274,13 +278,7 @@ fn the_tradeoff_figure_puts_the_certified_region_below_the_simulated_one() {
         "--json",
         "--quiet",
     ]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = succeeded_json(&o);
     for i in 0..2 {
         let local = v["sigma_max_local"][i].as_f64().unwrap();
         let global = v["sigma_max_global"][i].as_f64().unwrap();
