@@ -46,7 +46,7 @@ fn assert_svg(path: &Path) {
 }
 
 /// The JSON a command printed, after checking that it exited with 0.
-fn succeeded_json(o: &std::process::Output) -> serde_json::Value {
+fn succeeded_json(o: &Output) -> serde_json::Value {
     assert_eq!(
         o.status.code(),
         Some(0),
