@@ -1,24 +1,133 @@
-//! The controller process: integrates Σ2 with step dt, u2 = the last delivered ŷ1 (zero-
-//! order hold), publishes y2 (and its energy H2, for the plant's metric) every step.
-//!
-//! Lock-step: the network promises a horizon ("every delivery before tick X is known"),
-//! so the controller runs ahead to X and sends its outputs in batches: one message round
-//! per sampling period, not per tick. Realtime: a periodic loop that applies whatever
-//! the network has delivered by each deadline.
+//! The controller process: the core's [`ControllerRole`] (Σ2 stepped with dt, u2 = the
+//! last delivered ŷ1 held from its apply tick, y2 and H2 emitted every tick) behind
+//! iceoryx2 ports. In lock-step the network's horizon tells it how far it may run ahead,
+//! and its outputs go to the plant in batches: one message round per sampling period.
 
+use hamnet::link::Packet;
 use hamnet::ph::PortHamiltonian;
-use hamnet::sim::ControllerStepper;
-use std::time::Instant;
-use transport::clock::{minimise_timer_slack, monotonic_ns, RealClock};
+use hamnet::roles::{ControllerRole, Delivery, Output, TickRole};
+use hamnet::sim::TraceLayout;
+use transport::clock::{monotonic_ns, RealClock};
 use transport::error::ipc;
-use transport::payloads::{net_kind, pack_port, NetMsg, OutputBatch, BATCH};
-use transport::stats::{CycleStats, Percentiles};
+use transport::payloads::{net_kind, NetMsg, Offer, OutputBatch, BATCH};
+use transport::schedule::{run_ticks, Ports};
+use transport::session::{Publisher, Subscriber};
 use transport::summary::{ControllerFigures, CsvWriter, ProcessSummary};
-use transport::{Mode, ProcessArgs, Role, RunError, Session};
+use transport::{ProcessArgs, Role, RunError, Session};
 
 /// Runs the controller of a run to its end; writes `controller.csv` and `controller.json`.
 pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
     transport::run_role(Role::Controller, args, run_in)
+}
+
+/// The controller's iceoryx2 ports, trace file and latency figures.
+struct ControllerPorts {
+    outputs: Publisher<OutputBatch>,
+    net: Subscriber<NetMsg>,
+    csv: CsvWriter,
+    row: Vec<f64>,
+    dt: f64,
+    steps_per_sample: u64,
+    batch: OutputBatch,
+    clock: RealClock,
+    ipc_latency: Vec<i64>,
+    excess: Vec<i64>,
+    last_tick: u64,
+}
+
+impl ControllerPorts {
+    fn publish(&mut self, session: &Session, wake: bool) -> Result<(), RunError> {
+        if self.batch.count > 0 {
+            self.batch.sent_ns = monotonic_ns();
+            self.outputs
+                .send_copy(self.batch)
+                .map_err(ipc("cannot publish outputs"))?;
+            let next = self.batch.first_tick + u64::from(self.batch.count);
+            self.batch = OutputBatch::empty(next, self.batch.m as usize);
+            if wake {
+                session.notify(Role::Plant)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Ports for ControllerPorts {
+    type Role = ControllerRole;
+    type Out = Output;
+
+    fn peer(&self) -> Role {
+        Role::Network
+    }
+
+    /// Outputs go out in batches of [`BATCH`] consecutive ticks (the plant waits for a
+    /// full batch only in lock-step, where it is woken).
+    fn send(&mut self, session: &Session, o: Output) -> Result<(), RunError> {
+        if self.batch.count == 0 {
+            self.batch.first_tick = o.tick;
+        }
+        let i = self.batch.count as usize;
+        self.batch.y2[i] = o.y2.padded();
+        self.batch.h2[i] = o.h2;
+        self.batch.count += 1;
+        if self.batch.count as usize == BATCH {
+            self.publish(session, true)?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self, session: &Session, wake: bool) -> Result<(), RunError> {
+        self.publish(session, wake)
+    }
+
+    fn receive(&mut self, role: &mut ControllerRole) -> Result<usize, RunError> {
+        let mut n = 0;
+        while let Some(msg) = self.net.receive().map_err(ipc("network"))? {
+            n += 1;
+            let delivery = match msg.kind {
+                net_kind::DELIVERY => {
+                    let now = monotonic_ns();
+                    self.ipc_latency.push(now as i64 - msg.sent_ns as i64);
+                    self.excess
+                        .push(now as i64 - self.clock.deadline_ns(msg.t_arrival) as i64);
+                    let m = (msg.m as usize).min(msg.y.len());
+                    Delivery::Packet(Packet {
+                        seq: msg.seq,
+                        sample_index: msg.sample_index,
+                        t_sample: msg.t_sample,
+                        delay: msg.delay,
+                        t_arrival: msg.t_arrival,
+                        apply_tick: msg.apply_tick,
+                        y: msg.y[..m].to_vec(),
+                    })
+                }
+                net_kind::HORIZON => Delivery::Horizon(msg.horizon_tick),
+                other => {
+                    return Err(RunError::Protocol {
+                        peer: Role::Network,
+                        what: format!("unknown network message kind {other}"),
+                    })
+                }
+            };
+            role.accept(delivery)
+                .map_err(|e| RunError::from_role(e, Role::Network))?;
+        }
+        Ok(n)
+    }
+
+    fn record(&mut self, k: u64, role: &ControllerRole) -> Result<(), RunError> {
+        self.row.clear();
+        self.row.push(k as f64);
+        self.row.push(k as f64 * self.dt);
+        self.row.extend_from_slice(role.x2());
+        self.row.extend_from_slice(role.u2());
+        self.last_tick = k;
+        self.csv.row(&self.row)?;
+        if k % self.steps_per_sample == 0 {
+            self.csv.flush()?;
+        }
+        Ok(())
+    }
 }
 
 fn run_in(
@@ -28,197 +137,50 @@ fn run_in(
     summary: &mut ProcessSummary,
 ) -> Result<(), RunError> {
     let controller = s.build_controller()?;
-    let n1 = s.build_plant()?.state_dim();
     let (n2, m) = (controller.state_dim(), controller.port_dim());
-    let mut stepper = ControllerStepper::new(controller, &s.experiment.x0[n1..]);
+    let columns = TraceLayout::controller_file_columns(&controller);
+    // x0 = (x1, x2): the controller's part is the last n2 entries.
+    let x0 = &s.experiment.x0;
+    let mut role = ControllerRole::new(s, controller, &x0[x0.len() - n2..]);
 
     let outputs = session.pubsub::<OutputBatch>(&session.names.outputs(), 256)?;
-    let publisher = outputs
-        .publisher_builder()
-        .max_loaned_samples(4)
-        .create()
-        .map_err(ipc("output publisher"))?;
     let net = session.pubsub::<NetMsg>(&session.names.net(), 1024)?;
-    let subscriber = net
-        .subscriber_builder()
-        .create()
-        .map_err(ipc("network subscriber"))?;
-
-    let mut header = vec!["tick".to_string(), "t".to_string()];
-    if n2 == 1 {
-        header.push("x2".into());
-    } else {
-        header.extend((0..n2).map(|i| format!("x2_{i}")));
-    }
-    if m == 1 {
-        header.push("u2".into());
-    } else {
-        header.extend((0..m).map(|i| format!("u2_{i}")));
-    }
-    let mut csv = CsvWriter::create(&out.join("controller.csv"), &header)?;
-
-    session.barrier()?;
-    let mode = session.spec.mode;
-    let clock = RealClock::new(
-        session.origin_ns,
-        session.spec.speed,
-        (s.experiment.dt / session.spec.speed * 1e9) as u64,
-    );
-    if mode == Mode::Realtime {
-        minimise_timer_slack();
-    }
-    let dt = s.experiment.dt;
-    let ticks = (s.experiment.duration / dt).round() as u64;
-    let sps = s.steps_per_sample();
-    let period_ns = (dt / session.spec.speed * 1e9) as u64;
-    let mut y_hat = vec![0.0; m];
-    let mut y2 = vec![0.0; m];
-    let mut horizon: u64 = 0;
-    // Lock-step deliveries not yet applied, in (apply tick, seq) order as sent.
-    let mut pending: std::collections::VecDeque<NetMsg> = std::collections::VecDeque::new();
-    let mut batch = OutputBatch::empty(0, m);
-    let mut timing = CycleStats::default();
-    let mut jitter: Vec<i64> = Vec::new();
-    let mut ipc_latency: Vec<i64> = Vec::new();
-    let mut excess: Vec<i64> = Vec::new();
-    let mut row = Vec::with_capacity(header.len());
-    let mut last_seq: Option<u64> = None;
-    // The first heartbeat comes with the first sample, after the realtime origin.
-    let mut heard_from_network = Instant::now();
-    let mut heard_any = false;
-    let first_sample_grace = std::time::Duration::from_millis(300);
-
-    let flush = |batch: &mut OutputBatch, session: &Session| -> Result<(), RunError> {
-        if batch.count > 0 {
-            batch.sent_ns = monotonic_ns();
-            publisher
-                .send_copy(*batch)
-                .map_err(ipc("cannot publish outputs"))?;
-            // Lock-step: the plant waits for this batch. Realtime: it polls every tick,
-            // and a wake-up per tick would only cost both processes a syscall.
-            if session.spec.mode == Mode::Lockstep {
-                session.notify(Role::Plant)?;
-            }
-            *batch = OutputBatch::empty(batch.first_tick + batch.count as u64, batch.m as usize);
-        }
-        Ok(())
+    let mut ports = ControllerPorts {
+        outputs: outputs
+            .publisher_builder()
+            .max_loaned_samples(4)
+            .create()
+            .map_err(ipc("output publisher"))?,
+        net: net
+            .subscriber_builder()
+            .create()
+            .map_err(ipc("network subscriber"))?,
+        csv: CsvWriter::create(&out.join("controller.csv"), &columns)?,
+        row: Vec::new(),
+        dt: s.experiment.dt,
+        steps_per_sample: s.steps_per_sample(),
+        batch: OutputBatch::empty(0, m),
+        clock: RealClock::punctual(0, session.spec.speed),
+        ipc_latency: Vec::new(),
+        excess: Vec::new(),
+        last_tick: 0,
     };
 
-    for k in 0..=ticks {
-        let t = k as f64 * dt;
-        if mode == Mode::Realtime {
-            // Periodic loop on absolute deadlines; apply what was delivered by now.
-            let deadline = clock.deadline_ns(t);
-            let woke = clock.sleep_until(deadline);
-            jitter.push(timing.record(k, woke as i64 - deadline as i64, period_ns));
-            session.check()?;
-            let now = monotonic_ns();
-            while let Some(msg) = subscriber.receive().map_err(ipc("network"))? {
-                heard_from_network = Instant::now();
-                heard_any = true;
-                if msg.kind != net_kind::DELIVERY || last_seq.is_some_and(|l| msg.seq <= l) {
-                    continue;
-                }
-                last_seq = Some(msg.seq);
-                ipc_latency.push(now as i64 - msg.sent_ns as i64);
-                excess.push(now as i64 - clock.deadline_ns(msg.t_arrival) as i64);
-                apply(&msg, &mut y_hat, m, t)?;
-            }
-            // The network sends at least a heartbeat per sample (the first one with the
-            // first sample, after the realtime origin: hence the grace before it).
-            let limit = session.spec.stall_timeout
-                + if !heard_any {
-                    first_sample_grace
-                } else {
-                    std::time::Duration::ZERO
-                };
-            if !session.finished(Role::Network) && heard_from_network.elapsed() > limit {
-                return Err(RunError::PeerHung {
-                    role: Role::Network,
-                    waited_s: heard_from_network.elapsed().as_secs_f64(),
-                });
-            }
-        }
-        // y2(k) and H2(k) depend on x2(k) only: publish before waiting for deliveries.
-        stepper.output(&mut y2);
-        if batch.count == 0 {
-            batch.first_tick = k;
-        }
-        let i = batch.count as usize;
-        batch.y2[i] = pack_port(&y2);
-        batch.h2[i] = stepper.energy();
-        batch.count += 1;
-        match mode {
-            Mode::Realtime => flush(&mut batch, session)?,
-            Mode::Lockstep => {
-                if batch.count as usize == BATCH || k >= horizon || k == ticks {
-                    flush(&mut batch, session)?;
-                }
-                let since = Instant::now();
-                while k >= horizon {
-                    while let Some(msg) = subscriber.receive().map_err(ipc("network"))? {
-                        match msg.kind {
-                            net_kind::DELIVERY => pending.push_back(*msg),
-                            net_kind::HORIZON => horizon = horizon.max(msg.horizon_tick),
-                            other => {
-                                return Err(RunError::Ipc(format!(
-                                    "unknown network message kind {other}"
-                                )))
-                            }
-                        }
-                    }
-                    if k >= horizon {
-                        session.wait(Role::Network, since)?;
-                    }
-                }
-                while pending.front().is_some_and(|p| p.apply_tick <= k) {
-                    let p = pending.pop_front().expect("front exists");
-                    apply(&p, &mut y_hat, m, t)?;
-                }
-            }
-        }
-        row.clear();
-        row.push(k as f64);
-        row.push(t);
-        row.extend_from_slice(stepper.x2());
-        row.extend_from_slice(&y_hat);
-        csv.row(&row)?;
-        summary.ticks = k;
-        if k == ticks {
-            break;
-        }
-        if k % sps == 0 {
-            csv.flush()?;
-        }
-        stepper.step(t, &y_hat, dt);
-        if stepper.x2().iter().any(|v| !v.is_finite()) {
-            return Err(RunError::NonFinite(format!(
-                "controller state {:?} at t = {}",
-                stepper.x2(),
-                t + dt
-            )));
-        }
-    }
-    csv.close()?;
+    // The plant holds y2(0), H2(0) until the first output arrives.
+    let initial = role.current_output(0);
+    session.barrier(Offer {
+        port: initial.y2,
+        energy: initial.h2,
+    })?;
+    ports.clock = RealClock::punctual(session.origin_ns, session.spec.speed);
+    let result = run_ticks(session, s.experiment.dt, &mut role, &mut ports);
+    summary.ticks = ports.last_tick;
+    summary.timing = result?;
+    ports.csv.close()?;
     summary.controller = Some(ControllerFigures {
-        final_x2: stepper.x2().to_vec(),
-        ipc_delivery_latency: Percentiles::of_ns(&ipc_latency),
-        sample_to_controller_excess: Percentiles::of_ns(&excess),
+        final_x2: role.x2().to_vec(),
+        ipc_delivery_latency: transport::stats::Percentiles::of_ns(&ports.ipc_latency),
+        sample_to_controller_excess: transport::stats::Percentiles::of_ns(&ports.excess),
     });
-    if mode == Mode::Realtime {
-        timing.jitter = Percentiles::of_ns(&jitter);
-        summary.timing = Some(timing);
-    }
-    Ok(())
-}
-
-fn apply(p: &NetMsg, y_hat: &mut [f64], m: usize, t: f64) -> Result<(), RunError> {
-    if p.y[..m].iter().any(|v| !v.is_finite()) {
-        return Err(RunError::NonFinite(format!(
-            "delivered sample {:?} at t = {t}",
-            &p.y[..m]
-        )));
-    }
-    y_hat.copy_from_slice(&p.y[..m]);
     Ok(())
 }

@@ -11,6 +11,7 @@ pub mod interconnection;
 pub mod link;
 pub mod metrics;
 pub mod ph;
+pub mod roles;
 pub mod scenario;
 pub mod sim;
 pub mod tables;

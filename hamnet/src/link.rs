@@ -1,9 +1,34 @@
-//! The network between the plant's sampler and the controller: trigger gate, delay and
-//! stale-packet discard. The simulator and the `network` process both use this type, so
-//! the decision of what is sent, when it arrives and what is dropped exists once.
+//! What happens to a packet: the network between the plant's sampler and the controller.
+//!
+//! This file is the single owner of "what is transmitted, when it arrives, in which order
+//! arrivals are applied and what is dropped as stale". The piecewise simulators
+//! (`exact`, `rk4`), the grid simulator and the `network` process all go through
+//! [`NetworkLink`]; none of them keeps a queue of its own.
+//!
+//! A packet's life:
+//! 1. **Sampled and offered** ([`NetworkLink::on_sample`]): the trigger decides whether the
+//!    sample is transmitted. Not transmitted: nothing else happens.
+//! 2. **Delayed**: a transmitted packet draws τ from the seeded delay model (the first
+//!    packet is undelayed when the scenario says so, and then draws nothing, so the delay
+//!    stream of later packets does not depend on that flag). It arrives at t_sample + τ.
+//!    On the dt grid it takes effect at the first grid tick ≥ t_sample + τ
+//!    ([`arrival_tick`]).
+//! 3. **In flight** in the [`DelayLine`], ordered by **(apply tick, arrival time, seq)**.
+//!    In continuous time every apply tick is 0, so the order is (arrival time, seq).
+//! 4. **Released** in that order ([`NetworkLink::release_through_tick`] on the grid,
+//!    [`NetworkLink::release_through_time`] in continuous time), and only then judged by
+//!    the **stale rule**: with `drop_stale`, a packet whose seq is below that of a packet
+//!    already applied is dropped (it was overtaken). Everything else is applied: the
+//!    controller holds it (zero-order hold).
+//!
+//! Because the order and the stale rule are applied here and only here, two packets that
+//! become due in the same grid tick are applied identically by the grid simulator and
+//! by a lock-step run, whatever order they were sent in.
 
 use crate::delay::DelayGenerator;
 use crate::trigger::Trigger;
+use std::cmp::Ordering;
+use std::collections::VecDeque;
 
 /// A transmitted sample on its way to the controller.
 #[derive(Debug, Clone, PartialEq)]
@@ -12,89 +37,250 @@ pub struct Packet {
     pub seq: u64,
     /// Index ℓ of the sampling instant ℓh.
     pub sample_index: u64,
+    /// Time of the sampling instant the packet carries.
     pub t_sample: f64,
     /// Requested delay τ.
     pub delay: f64,
     /// t_sample + τ.
     pub t_arrival: f64,
+    /// Grid tick at which the packet takes effect (0 everywhere in continuous time).
+    pub apply_tick: u64,
+    /// The sampled y1.
     pub y: Vec<f64>,
+}
+
+impl Packet {
+    /// The release order of the delay line: (apply tick, arrival time, seq).
+    fn release_order(&self, other: &Packet) -> Ordering {
+        self.apply_tick
+            .cmp(&other.apply_tick)
+            .then(self.t_arrival.total_cmp(&other.t_arrival))
+            .then(self.seq.cmp(&other.seq))
+    }
+}
+
+/// What became of a released packet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fate {
+    /// The controller holds it from now on.
+    Applied,
+    /// Overtaken by a newer packet that was applied before it: discarded.
+    DroppedStale,
+}
+
+impl Fate {
+    /// The word used in `network.csv`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Fate::Applied => "applied",
+            Fate::DroppedStale => "dropped",
+        }
+    }
 }
 
 /// Counters of the link.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct LinkStats {
+    /// Samples offered to the trigger.
     pub samples: u64,
+    /// Samples the trigger sent.
     pub transmissions: u64,
+    /// Packets applied by the controller.
     pub delivered: u64,
+    /// Packets dropped as stale.
     pub dropped_stale: u64,
 }
 
+/// How arrival instants map to the moments a packet is applied.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Timing {
+    /// Applied at the arrival instant itself (the piecewise simulators).
+    Continuous,
+    /// Applied at the first grid tick ≥ the arrival instant (grid simulator and processes).
+    Grid {
+        /// The grid step.
+        dt: f64,
+    },
+}
+
+/// Grid tick at which a packet sent at tick `sample_tick` with delay τ takes effect:
+/// the first grid time ≥ t_sample + τ (a relative 1e-9 guard absorbs rounding of τ/dt).
+pub fn arrival_tick(sample_tick: u64, delay: f64, dt: f64) -> u64 {
+    sample_tick + ((delay / dt) - 1e-9).ceil().max(0.0) as u64
+}
+
+/// Packets in flight, kept in release order, and the stale rule applied on release.
+#[derive(Debug, Clone, Default)]
+pub struct DelayLine {
+    in_flight: VecDeque<Packet>,
+    drop_stale: bool,
+    /// Highest seq applied so far.
+    held_seq: Option<u64>,
+    delivered: u64,
+    dropped_stale: u64,
+}
+
+impl DelayLine {
+    /// An empty line; with `drop_stale`, overtaken packets are dropped on release.
+    pub fn new(drop_stale: bool) -> Self {
+        Self {
+            drop_stale,
+            ..Self::default()
+        }
+    }
+
+    /// Puts a packet in flight at its place in the release order.
+    pub fn push(&mut self, packet: Packet) {
+        // Packets are nearly always sent in release order: search from the back.
+        let at = self
+            .in_flight
+            .iter()
+            .rposition(|q| q.release_order(&packet) != Ordering::Greater)
+            .map_or(0, |i| i + 1);
+        self.in_flight.insert(at, packet);
+    }
+
+    /// The next packet to be released, if any.
+    pub fn next(&self) -> Option<&Packet> {
+        self.in_flight.front()
+    }
+
+    /// Packets still in flight, in release order.
+    pub fn in_flight(&self) -> impl Iterator<Item = &Packet> {
+        self.in_flight.iter()
+    }
+
+    /// Releases, in release order, every packet at the front for which `due` holds, and
+    /// hands each with its fate to `on_release`.
+    pub fn release_while<E>(
+        &mut self,
+        mut due: impl FnMut(&Packet) -> bool,
+        mut on_release: impl FnMut(&Packet, Fate) -> Result<(), E>,
+    ) -> Result<(), E> {
+        while self.in_flight.front().is_some_and(&mut due) {
+            let p = self.in_flight.pop_front().expect("front exists");
+            let fate = if self.drop_stale && self.held_seq.is_some_and(|held| p.seq < held) {
+                self.dropped_stale += 1;
+                Fate::DroppedStale
+            } else {
+                self.held_seq = Some(self.held_seq.map_or(p.seq, |h| h.max(p.seq)));
+                self.delivered += 1;
+                Fate::Applied
+            };
+            on_release(&p, fate)?;
+        }
+        Ok(())
+    }
+}
+
+/// The network: trigger gate, delay and the delay line.
 #[derive(Debug, Clone)]
 pub struct NetworkLink {
     trigger: Trigger,
     delays: DelayGenerator,
     first_packet_undelayed: bool,
-    drop_stale: bool,
-    held_seq: Option<u64>,
-    stats: LinkStats,
+    timing: Timing,
+    line: DelayLine,
+    samples: u64,
+    transmissions: u64,
 }
 
 impl NetworkLink {
+    /// A link that gates with `trigger`, delays with `delays` and applies packets
+    /// according to `timing`.
     pub fn new(
         trigger: Trigger,
         delays: DelayGenerator,
         first_packet_undelayed: bool,
         drop_stale: bool,
+        timing: Timing,
     ) -> Self {
         Self {
             trigger,
             delays,
             first_packet_undelayed,
-            drop_stale,
-            held_seq: None,
-            stats: LinkStats::default(),
+            timing,
+            line: DelayLine::new(drop_stale),
+            samples: 0,
+            transmissions: 0,
         }
     }
 
-    /// Offers the sample y taken at ℓh; returns the packet when the trigger sends it.
-    /// The first packet is not delayed when `first_packet_undelayed` (no delay is drawn
-    /// for it, so the delay stream of the later packets does not depend on the flag).
-    pub fn on_sample(&mut self, sample_index: u64, t_sample: f64, y: &[f64]) -> Option<Packet> {
-        self.stats.samples += 1;
+    /// Offers the sample y taken at ℓh (grid tick `sample_tick`); when the trigger sends
+    /// it, the packet goes in flight and a reference to it is returned.
+    pub fn on_sample(
+        &mut self,
+        sample_index: u64,
+        sample_tick: u64,
+        t_sample: f64,
+        y: &[f64],
+    ) -> Option<Packet> {
+        self.samples += 1;
         if !self.trigger.decide(y) {
             return None;
         }
-        let seq = self.stats.transmissions;
-        self.stats.transmissions += 1;
+        let seq = self.transmissions;
+        self.transmissions += 1;
         let delay = if seq == 0 && self.first_packet_undelayed {
             0.0
         } else {
             self.delays.next_delay()
         };
-        Some(Packet {
+        let apply_tick = match self.timing {
+            Timing::Continuous => 0,
+            Timing::Grid { dt } => arrival_tick(sample_tick, delay, dt),
+        };
+        let packet = Packet {
             seq,
             sample_index,
             t_sample,
             delay,
             t_arrival: t_sample + delay,
+            apply_tick,
             y: y.to_vec(),
-        })
+        };
+        self.line.push(packet.clone());
+        Some(packet)
     }
 
-    /// A packet reaches the controller. Returns whether it is applied: with `drop_stale`,
-    /// a packet older than the one already held is discarded.
-    pub fn on_arrival(&mut self, packet: &Packet) -> bool {
-        if self.drop_stale && self.held_seq.is_some_and(|held| packet.seq < held) {
-            self.stats.dropped_stale += 1;
-            return false;
-        }
-        self.held_seq = Some(self.held_seq.map_or(packet.seq, |h| h.max(packet.seq)));
-        self.stats.delivered += 1;
-        true
+    /// Grid: releases every packet that takes effect at or before `tick`.
+    pub fn release_through_tick<E>(
+        &mut self,
+        tick: u64,
+        on_release: impl FnMut(&Packet, Fate) -> Result<(), E>,
+    ) -> Result<(), E> {
+        self.line
+            .release_while(|p| p.apply_tick <= tick, on_release)
     }
 
+    /// Continuous time (and the realtime network): releases every packet that has arrived
+    /// at or before `t`.
+    pub fn release_through_time<E>(
+        &mut self,
+        t: f64,
+        on_release: impl FnMut(&Packet, Fate) -> Result<(), E>,
+    ) -> Result<(), E> {
+        self.line.release_while(|p| p.t_arrival <= t, on_release)
+    }
+
+    /// The next packet to be released, if any.
+    pub fn next_in_flight(&self) -> Option<&Packet> {
+        self.line.next()
+    }
+
+    /// Packets still in flight, in release order.
+    pub fn in_flight(&self) -> impl Iterator<Item = &Packet> {
+        self.line.in_flight()
+    }
+
+    /// Counters so far.
     pub fn stats(&self) -> LinkStats {
-        self.stats
+        LinkStats {
+            samples: self.samples,
+            transmissions: self.transmissions,
+            delivered: self.line.delivered,
+            dropped_stale: self.line.dropped_stale,
+        }
     }
 }
 
@@ -103,39 +289,140 @@ mod tests {
     use super::*;
     use crate::delay::DelayModel;
     use nalgebra::DMatrix;
+    use proptest::prelude::*;
 
-    fn link(model: DelayModel, undelayed: bool, drop_stale: bool) -> NetworkLink {
+    fn link(model: DelayModel, undelayed: bool, drop_stale: bool, timing: Timing) -> NetworkLink {
         NetworkLink::new(
             Trigger::new(0.0, DMatrix::from_element(1, 1, 1.0)),
             DelayGenerator::new(model, 1),
             undelayed,
             drop_stale,
+            timing,
         )
+    }
+
+    fn released_through_time(l: &mut NetworkLink, t: f64) -> Vec<(u64, Fate)> {
+        let mut out = Vec::new();
+        l.release_through_time(t, |p, f| {
+            out.push((p.seq, f));
+            Ok::<_, ()>(())
+        })
+        .unwrap();
+        out
     }
 
     #[test]
     fn the_first_packet_can_arrive_undelayed() {
-        let mut l = link(DelayModel::Constant(0.1), true, true);
-        assert_eq!(l.on_sample(0, 0.0, &[1.0]).unwrap().t_arrival, 0.0);
-        assert_eq!(l.on_sample(1, 0.2, &[1.0]).unwrap().t_arrival, 0.2 + 0.1);
-        let mut l = link(DelayModel::Constant(0.1), false, true);
-        assert_eq!(l.on_sample(0, 0.0, &[1.0]).unwrap().t_arrival, 0.1);
+        let c = Timing::Continuous;
+        let mut l = link(DelayModel::Constant(0.1), true, true, c);
+        assert_eq!(l.on_sample(0, 0, 0.0, &[1.0]).unwrap().t_arrival, 0.0);
+        assert_eq!(l.on_sample(1, 1, 0.2, &[1.0]).unwrap().t_arrival, 0.2 + 0.1);
+        let mut l = link(DelayModel::Constant(0.1), false, true, c);
+        assert_eq!(l.on_sample(0, 0, 0.0, &[1.0]).unwrap().t_arrival, 0.1);
     }
 
     #[test]
     fn an_overtaken_packet_is_dropped_only_when_asked() {
-        let mut l = link(DelayModel::Replay(vec![0.5, 0.1]), false, true);
-        let a = l.on_sample(0, 0.0, &[1.0]).unwrap(); // arrives 0.5
-        let b = l.on_sample(1, 0.2, &[2.0]).unwrap(); // arrives 0.3
-        assert!(l.on_arrival(&b));
-        assert!(!l.on_arrival(&a));
-        assert_eq!(l.stats().dropped_stale, 1);
-        assert_eq!(l.stats().delivered, 1);
+        let c = Timing::Continuous;
+        let mut l = link(DelayModel::Replay(vec![0.5, 0.1]), false, true, c);
+        l.on_sample(0, 0, 0.0, &[1.0]); // arrives 0.5
+        l.on_sample(1, 1, 0.2, &[2.0]); // arrives 0.3
+        let fates = released_through_time(&mut l, 1.0);
+        assert_eq!(fates, [(1, Fate::Applied), (0, Fate::DroppedStale)]);
+        assert_eq!((l.stats().delivered, l.stats().dropped_stale), (1, 1));
 
-        let mut l = link(DelayModel::Replay(vec![0.5, 0.1]), false, false);
-        let a = l.on_sample(0, 0.0, &[1.0]).unwrap();
-        let b = l.on_sample(1, 0.2, &[2.0]).unwrap();
-        assert!(l.on_arrival(&b) && l.on_arrival(&a));
-        assert_eq!(l.stats().delivered, 2);
+        let mut l = link(DelayModel::Replay(vec![0.5, 0.1]), false, false, c);
+        l.on_sample(0, 0, 0.0, &[1.0]);
+        l.on_sample(1, 1, 0.2, &[2.0]);
+        let fates = released_through_time(&mut l, 1.0);
+        assert_eq!(fates, [(1, Fate::Applied), (0, Fate::Applied)]);
+    }
+
+    #[test]
+    fn packets_due_in_the_same_tick_are_applied_by_arrival_time_then_seq() {
+        // dt = 0.1, h = 0.2 (2 ticks per sample). Packet 0 (sample tick 0, τ = 0.39)
+        // arrives at 0.39, packet 1 (sample tick 2, τ = 0.15) at 0.35: both take effect
+        // at tick 4. By arrival time packet 1 comes first, then packet 0 is stale.
+        let g = Timing::Grid { dt: 0.1 };
+        let mut l = link(DelayModel::Replay(vec![0.39, 0.15]), false, true, g);
+        assert_eq!(l.on_sample(0, 0, 0.0, &[1.0]).unwrap().apply_tick, 4);
+        assert_eq!(l.on_sample(1, 2, 0.2, &[2.0]).unwrap().apply_tick, 4);
+        let mut fates = Vec::new();
+        l.release_through_tick(3, |p, f| {
+            fates.push((p.seq, f));
+            Ok::<_, ()>(())
+        })
+        .unwrap();
+        assert!(fates.is_empty(), "nothing is due before tick 4");
+        l.release_through_tick(4, |p, f| {
+            fates.push((p.seq, f));
+            Ok::<_, ()>(())
+        })
+        .unwrap();
+        assert_eq!(fates, [(1, Fate::Applied), (0, Fate::DroppedStale)]);
+    }
+
+    /// The grid's reference: all packets known up front, applied tick by tick in
+    /// (tick, arrival, seq) order with the stale rule — written independently of the line.
+    fn reference_fates(packets: &[(u64, f64, u64)]) -> Vec<(u64, bool)> {
+        let mut sorted: Vec<_> = packets.to_vec();
+        sorted.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut held: Option<u64> = None;
+        sorted
+            .into_iter()
+            .map(|(_, _, seq)| {
+                let stale = held.is_some_and(|h| seq < h);
+                if !stale {
+                    held = Some(held.map_or(seq, |h| h.max(seq)));
+                }
+                (seq, !stale)
+            })
+            .collect()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+        /// Every ordering in which packets are pushed, and every way of slicing the
+        /// releases (tick by tick, or in batches up to a horizon, as the lock-step
+        /// network does), gives the grid's applied/dropped sets.
+        #[test]
+        fn any_push_order_and_any_release_slicing_gives_the_grids_fates(
+            packets in proptest::collection::vec((0u64..40, 0.0f64..4.0), 1..24),
+            order_seed in any::<u64>(),
+            horizons in proptest::collection::vec(0u64..45, 0..8),
+        ) {
+            let packets: Vec<(u64, f64, u64)> = packets
+                .iter()
+                .enumerate()
+                .map(|(seq, (tick, t))| (*tick, *t, seq as u64))
+                .collect();
+            let expected = reference_fates(&packets);
+            // A deterministic shuffle of the push order.
+            let mut order: Vec<usize> = (0..packets.len()).collect();
+            let mut x = order_seed | 1;
+            for i in (1..order.len()).rev() {
+                x ^= x << 13; x ^= x >> 7; x ^= x << 17;
+                order.swap(i, (x % (i as u64 + 1)) as usize);
+            }
+            let mut line = DelayLine::new(true);
+            for &i in &order {
+                let (tick, t, seq) = packets[i];
+                line.push(Packet {
+                    seq, sample_index: seq, t_sample: 0.0, delay: t, t_arrival: t,
+                    apply_tick: tick, y: vec![seq as f64],
+                });
+            }
+            let mut got = Vec::new();
+            let mut cuts = horizons.clone();
+            cuts.sort_unstable();
+            cuts.push(u64::MAX);
+            for cut in cuts {
+                line.release_while(|p| p.apply_tick <= cut, |p, f| {
+                    got.push((p.seq, f == Fate::Applied));
+                    Ok::<_, ()>(())
+                }).unwrap();
+            }
+            prop_assert_eq!(got, expected);
+        }
     }
 }

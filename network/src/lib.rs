@@ -1,20 +1,22 @@
-//! The network process: the only place where the trigger gate and the delay live. At
-//! every sample it evaluates the trigger (core `NetworkLink`), draws τ from the seeded
-//! delay model, delivers the packet at t_sample + τ, discards stale packets, and logs
-//! every packet (seq, t_sample, requested τ, actual delivery time).
+//! The network process: the core's [`NetworkRole`] behind iceoryx2 ports — the only
+//! process where the trigger runs and delay is injected. What happens to a packet
+//! (sent or not, its delay, the order of arrivals, stale drops) is decided in the core's
+//! `link.rs`; this crate moves samples in and deliveries out, and logs every packet
+//! (seq, t_sample, requested τ, actual delivery time) in `network.csv`.
 //!
-//! Lock-step: after sample ℓ (tick s) every packet that can arrive before the next sample
-//! (tick s + h/dt) is known, so it releases those in (apply tick, seq) order — the order
-//! the grid simulator applies them — and promises that horizon to the controller.
-//! Realtime: deliveries are scheduled against absolute wall times (sleep, then a short
-//! spin) and the actual − requested error is recorded.
+//! Lock-step: the role is stepped tick by tick; before it waits for the next sample it
+//! promises the controller a horizon ("every delivery before tick X is out").
+//! Realtime: it sleeps until the next packet's arrival instant (or a sample), delivers
+//! on time, and records the actual − requested error.
 
-use hamnet::link::Packet;
-use hamnet::sim::{arrival_tick, link_for, sample_schedule};
-use std::time::{Duration, Instant};
-use transport::clock::{minimise_timer_slack, monotonic_ns, RealClock};
+use hamnet::link::{Fate, Packet};
+use hamnet::roles::{NetEvent, NetworkRole, Port, Sample, TickRole};
+use std::collections::VecDeque;
+use transport::clock::{monotonic_ns, RealClock};
 use transport::error::ipc;
-use transport::payloads::{net_kind, pack_port, NetMsg, SampleMsg};
+use transport::payloads::{net_kind, NetMsg, SampleMsg, MAX_PORT};
+use transport::schedule::{run_events, Ports};
+use transport::session::{Publisher, Subscriber};
 use transport::stats::Percentiles;
 use transport::summary::{CsvWriter, NetworkFigures, ProcessSummary};
 use transport::{Mode, ProcessArgs, Role, RunError, Session};
@@ -24,36 +26,186 @@ pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
     transport::run_role(Role::Network, args, run_in)
 }
 
-/// Within this much of a delivery's due time the network stops waiting on iceoryx2
-/// events (whose timed wait is not precise to the microsecond) and sleeps precisely.
-const PRECISE_NS: u64 = 1_500_000;
+/// `network.csv`'s columns.
+const COLUMNS: [&str; 8] = [
+    "seq",
+    "sample_index",
+    "t_sample",
+    "delay",
+    "t_arrival",
+    "apply_tick",
+    "fate",
+    "delivery_error_us",
+];
 
-/// A transmitted packet waiting for its delivery.
-struct InFlight {
-    /// Lock-step: grid tick of application. Realtime: unused.
-    apply_tick: u64,
-    /// Realtime: CLOCK_MONOTONIC of the requested delivery.
-    due_ns: u64,
-    sample_sent_ns: u64,
-    /// CLOCK_MONOTONIC when the network received the sample.
+/// When a sample was published by the plant and received here (CLOCK_MONOTONIC ns).
+#[derive(Debug, Clone, Copy)]
+struct Reception {
+    sample_index: u64,
+    sent_ns: u64,
     received_ns: u64,
-    packet: Packet,
 }
 
-fn row(p: &InFlight, applied: &str, actual_ns: Option<u64>) -> Vec<String> {
-    let err = actual_ns.map_or(String::new(), |a| {
-        format!("{:?}", (a as f64 - p.due_ns as f64) / 1e3)
-    });
-    vec![
-        p.packet.seq.to_string(),
-        p.packet.sample_index.to_string(),
-        format!("{:?}", p.packet.t_sample),
-        format!("{:?}", p.packet.delay),
-        format!("{:?}", p.packet.t_arrival),
-        p.apply_tick.to_string(),
-        applied.to_string(),
-        err,
-    ]
+/// Samples whose reception times are kept for their packets' delivery statistics; a
+/// packet is never delayed by more samples than this in any sensible scenario, and an
+/// older one only loses its statistic.
+const RECEPTIONS_KEPT: usize = 4096;
+
+/// The network's iceoryx2 ports, packet log and timing figures.
+struct NetworkPorts {
+    samples: Subscriber<SampleMsg>,
+    net: Publisher<NetMsg>,
+    csv: CsvWriter,
+    clock: RealClock,
+    /// Whether delivery times are measured against the wall clock (realtime runs).
+    measure: bool,
+    receptions: VecDeque<Reception>,
+    delivery_error: Vec<i64>,
+    due_before_reception: u64,
+    sample_latency: Vec<i64>,
+    last_sample_tick: u64,
+}
+
+impl NetworkPorts {
+    fn reception(&self, sample_index: u64) -> Option<Reception> {
+        self.receptions
+            .iter()
+            .rev()
+            .find(|r| r.sample_index == sample_index)
+            .copied()
+    }
+
+    fn publish(&self, msg: NetMsg) -> Result<u64, RunError> {
+        let now = monotonic_ns();
+        self.net
+            .send_copy(NetMsg {
+                sent_ns: now,
+                ..msg
+            })
+            .map_err(ipc("cannot publish to the controller"))?;
+        Ok(now)
+    }
+
+    fn log(&mut self, p: &Packet, fate: &str, error_ns: Option<i64>) -> Result<(), RunError> {
+        let err = error_ns.map_or(String::new(), |e| format!("{:?}", e as f64 / 1e3));
+        self.csv.raw(&[
+            p.seq.to_string(),
+            p.sample_index.to_string(),
+            format!("{:?}", p.t_sample),
+            format!("{:?}", p.delay),
+            format!("{:?}", p.t_arrival),
+            p.apply_tick.to_string(),
+            fate.to_string(),
+            err,
+        ])
+    }
+}
+
+fn horizon(tick: u64) -> NetMsg {
+    NetMsg {
+        kind: net_kind::HORIZON,
+        m: 0,
+        seq: 0,
+        sample_index: 0,
+        apply_tick: 0,
+        horizon_tick: tick,
+        t_sample: 0.0,
+        delay: 0.0,
+        t_arrival: 0.0,
+        sent_ns: 0,
+        sample_sent_ns: 0,
+        y: [0.0; MAX_PORT],
+    }
+}
+
+impl Ports for NetworkPorts {
+    type Role = NetworkRole;
+    type Out = NetEvent;
+
+    fn peer(&self) -> Role {
+        Role::Plant
+    }
+
+    fn send(&mut self, _session: &Session, event: NetEvent) -> Result<(), RunError> {
+        match event {
+            NetEvent::Horizon(tick) => {
+                self.publish(horizon(tick))?;
+            }
+            NetEvent::Released(p, Fate::DroppedStale) => self.log(&p, "dropped", None)?,
+            NetEvent::Released(p, Fate::Applied) => {
+                let seen = self.reception(p.sample_index);
+                let actual = self.publish(NetMsg {
+                    kind: net_kind::DELIVERY,
+                    m: p.y.len() as u32,
+                    seq: p.seq,
+                    sample_index: p.sample_index,
+                    apply_tick: p.apply_tick,
+                    horizon_tick: 0,
+                    t_sample: p.t_sample,
+                    delay: p.delay,
+                    t_arrival: p.t_arrival,
+                    sent_ns: 0,
+                    sample_sent_ns: seen.map_or(0, |r| r.sent_ns),
+                    y: Port::from_slice(&p.y).padded(),
+                })?;
+                let mut error = None;
+                if self.measure {
+                    let due = self.clock.deadline_ns(p.t_arrival);
+                    if seen.is_some_and(|r| due >= r.received_ns) {
+                        let e = actual as i64 - due as i64;
+                        self.delivery_error.push(e);
+                        error = Some(e);
+                    } else {
+                        // τ shorter than the sample's own IPC latency: due before it was known.
+                        self.due_before_reception += 1;
+                    }
+                }
+                self.log(&p, "applied", error)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self, session: &Session, wake: bool) -> Result<(), RunError> {
+        if wake {
+            session.notify(Role::Controller)?;
+        }
+        self.csv.flush()
+    }
+
+    fn receive(&mut self, role: &mut NetworkRole) -> Result<usize, RunError> {
+        let mut n = 0;
+        while let Some(msg) = self.samples.receive().map_err(ipc("samples"))? {
+            n += 1;
+            let received_ns = monotonic_ns();
+            self.sample_latency
+                .push(received_ns as i64 - msg.sent_ns as i64);
+            if self.receptions.len() == RECEPTIONS_KEPT {
+                self.receptions.pop_front();
+            }
+            self.receptions.push_back(Reception {
+                sample_index: msg.sample_index,
+                sent_ns: msg.sent_ns,
+                received_ns,
+            });
+            self.last_sample_tick = msg.tick;
+            let m = (msg.m as usize).min(MAX_PORT);
+            role.accept(Sample {
+                index: msg.sample_index,
+                tick: msg.tick,
+                t: msg.t,
+                y: Port::from_slice(&msg.y1[..m]),
+            })
+            .map_err(|e| RunError::from_role(e, Role::Plant))?;
+        }
+        Ok(n)
+    }
+
+    /// A heartbeat for the controller, which otherwise hears from the network only when
+    /// a packet is delivered: a hung network is noticed by it.
+    fn heartbeat(&mut self, _session: &Session) -> Result<(), RunError> {
+        self.publish(horizon(0)).map(|_| ())
+    }
 }
 
 fn run_in(
@@ -62,224 +214,44 @@ fn run_in(
     out: &std::path::Path,
     summary: &mut ProcessSummary,
 ) -> Result<(), RunError> {
-    let mut link = link_for(s);
+    let mut role = NetworkRole::new(s);
     let samples = session.pubsub::<SampleMsg>(&session.names.samples(), 64)?;
-    let subscriber = samples
-        .subscriber_builder()
-        .create()
-        .map_err(ipc("sample subscriber"))?;
     let net = session.pubsub::<NetMsg>(&session.names.net(), 1024)?;
-    let publisher = net
-        .publisher_builder()
-        .create()
-        .map_err(ipc("network publisher"))?;
-    let header: Vec<String> = [
-        "seq",
-        "sample_index",
-        "t_sample",
-        "delay",
-        "t_arrival",
-        "apply_tick",
-        "fate",
-        "delivery_error_us",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    let mut csv = CsvWriter::create(&out.join("network.csv"), &header)?;
-
-    session.barrier()?;
-    let mode = session.spec.mode;
-    // Deliveries are rare (a few per second), so the network can afford the longest spin
-    // before each one: that is what makes them punctual.
-    let clock = RealClock::punctual(session.origin_ns, session.spec.speed);
-    if mode == Mode::Realtime {
-        minimise_timer_slack();
-    }
-    let dt = s.experiment.dt;
-    let ticks = (s.experiment.duration / dt).round() as u64;
-    let t_end = s.experiment.duration;
-    let sps = s.steps_per_sample();
-    let (last_sample, _) = sample_schedule(s);
-    let mut in_flight: Vec<InFlight> = Vec::new();
-    let mut delivery_error: Vec<i64> = Vec::new();
-    let mut due_before_reception = 0u64;
-    let mut sample_latency: Vec<i64> = Vec::new();
-    let mut next_sample = 0u64;
-    let mut since = Instant::now();
-
-    let send = |p: &InFlight, kind: u32, horizon: u64| -> Result<u64, RunError> {
-        let now = monotonic_ns();
-        publisher
-            .send_copy(NetMsg {
-                kind,
-                m: p.packet.y.len() as u32,
-                seq: p.packet.seq,
-                sample_index: p.packet.sample_index,
-                apply_tick: p.apply_tick,
-                horizon_tick: horizon,
-                t_sample: p.packet.t_sample,
-                delay: p.packet.delay,
-                t_arrival: p.packet.t_arrival,
-                sent_ns: now,
-                sample_sent_ns: p.sample_sent_ns,
-                y: pack_port(&p.packet.y),
-            })
-            .map_err(ipc("cannot publish to the controller"))?;
-        Ok(now)
-    };
-    let horizon_msg = |horizon: u64| -> Result<(), RunError> {
-        publisher
-            .send_copy(NetMsg {
-                kind: net_kind::HORIZON,
-                m: 0,
-                seq: 0,
-                sample_index: 0,
-                apply_tick: 0,
-                horizon_tick: horizon,
-                t_sample: 0.0,
-                delay: 0.0,
-                t_arrival: 0.0,
-                sent_ns: monotonic_ns(),
-                sample_sent_ns: 0,
-                y: [0.0; transport::payloads::MAX_PORT],
-            })
-            .map(|_| ())
-            .map_err(ipc("cannot publish a horizon"))
+    let header: Vec<String> = COLUMNS.iter().map(|c| c.to_string()).collect();
+    let mut ports = NetworkPorts {
+        samples: samples
+            .subscriber_builder()
+            .create()
+            .map_err(ipc("sample subscriber"))?,
+        net: net
+            .publisher_builder()
+            .create()
+            .map_err(ipc("network publisher"))?,
+        csv: CsvWriter::create(&out.join("network.csv"), &header)?,
+        clock: RealClock::punctual(0, session.spec.speed),
+        measure: session.spec.mode == Mode::Realtime,
+        receptions: VecDeque::new(),
+        delivery_error: Vec::new(),
+        due_before_reception: 0,
+        sample_latency: Vec::new(),
+        last_sample_tick: 0,
     };
 
-    loop {
-        // Take the samples that have arrived, in order.
-        while let Some(msg) = subscriber.receive().map_err(ipc("samples"))? {
-            let received = monotonic_ns();
-            if msg.sample_index != next_sample {
-                return Err(RunError::Ipc(format!(
-                    "sample {} arrived, expected {next_sample}",
-                    msg.sample_index
-                )));
-            }
-            let y = &msg.y1[..msg.m as usize];
-            if y.iter().any(|v| !v.is_finite()) {
-                return Err(RunError::NonFinite(format!(
-                    "sampled y1 = {y:?} at t = {}",
-                    msg.t
-                )));
-            }
-            since = Instant::now();
-            sample_latency.push(received as i64 - msg.sent_ns as i64);
-            next_sample += 1;
-            summary.ticks = msg.tick;
-            if let Some(packet) = link.on_sample(msg.sample_index, msg.t, y) {
-                let f = InFlight {
-                    apply_tick: arrival_tick(msg.tick, packet.delay, dt),
-                    due_ns: clock.deadline_ns(packet.t_arrival),
-                    sample_sent_ns: msg.sent_ns,
-                    received_ns: received,
-                    packet,
-                };
-                let key = |x: &InFlight| (x.apply_tick, x.due_ns, x.packet.seq);
-                let at = in_flight
-                    .iter()
-                    .position(|q| key(q) > key(&f))
-                    .unwrap_or(in_flight.len());
-                in_flight.insert(at, f);
-            }
-            if mode == Mode::Realtime {
-                // A heartbeat for the controller, which otherwise hears from the network
-                // only when a packet is delivered: a hung network is noticed by it.
-                horizon_msg(0)?;
-            }
-            if mode == Mode::Lockstep {
-                // Everything arriving before the next sample is known now.
-                let horizon = if msg.sample_index < last_sample {
-                    msg.tick + sps
-                } else {
-                    ticks + 1
-                };
-                while in_flight
-                    .first()
-                    .is_some_and(|p| p.apply_tick < horizon && p.apply_tick <= ticks)
-                {
-                    let p = in_flight.remove(0);
-                    if link.on_arrival(&p.packet) {
-                        send(&p, net_kind::DELIVERY, 0)?;
-                        csv.raw(&row(&p, "applied", None))?;
-                    } else {
-                        csv.raw(&row(&p, "dropped", None))?;
-                    }
-                }
-                horizon_msg(horizon)?;
-                session.notify(Role::Controller)?;
-            }
-            csv.flush()?;
-        }
-        if mode == Mode::Realtime {
-            // Deliver what is due (sleep, then a short spin, against absolute times).
-            while let Some(p) = in_flight.first() {
-                if p.packet.t_arrival > t_end {
-                    break;
-                }
-                let now = monotonic_ns();
-                if now + PRECISE_NS < p.due_ns {
-                    break;
-                }
-                let p = in_flight.remove(0);
-                clock.sleep_until(p.due_ns);
-                if link.on_arrival(&p.packet) {
-                    let actual = send(&p, net_kind::DELIVERY, 0)?;
-                    if p.due_ns >= p.received_ns {
-                        delivery_error.push(actual as i64 - p.due_ns as i64);
-                    } else {
-                        // τ shorter than the sample's own IPC latency: due before it was known.
-                        due_before_reception += 1;
-                    }
-                    csv.raw(&row(&p, "applied", Some(actual)))?;
-                } else {
-                    csv.raw(&row(&p, "dropped", None))?;
-                }
-            }
-        }
-        let all_sampled = next_sample > last_sample;
-        let deliverable = in_flight.iter().any(|p| match mode {
-            Mode::Lockstep => p.apply_tick <= ticks,
-            Mode::Realtime => p.packet.t_arrival <= t_end,
-        });
-        if all_sampled && !deliverable {
-            break;
-        }
-        match mode {
-            Mode::Lockstep => session.wait(Role::Plant, since)?,
-            Mode::Realtime => {
-                // Sleep until the next delivery is close (then sleep precisely to it in
-                // the delivery loop above), waking at once when the plant notifies a
-                // sample. No spinning for samples: on two cores it would take the plant's
-                // and the controller's time right at their sampling deadlines.
-                let now = monotonic_ns();
-                let due = in_flight
-                    .first()
-                    .filter(|p| p.packet.t_arrival <= t_end)
-                    .map(|p| p.due_ns);
-                let max_wait = due.map_or(Duration::from_secs(1), |d| {
-                    Duration::from_nanos(d.saturating_sub(now + PRECISE_NS))
-                });
-                if all_sampled {
-                    std::thread::sleep(max_wait.min(Duration::from_millis(5)));
-                    session.check()?;
-                } else {
-                    session.wait_at_most(Role::Plant, since, max_wait)?;
-                }
-            }
-        }
+    session.barrier(Default::default())?;
+    ports.clock = RealClock::punctual(session.origin_ns, session.spec.speed);
+    let result = run_events(session, &mut role, &mut ports);
+    summary.ticks = ports.last_sample_tick;
+    result?;
+    let still: Vec<Packet> = role.link().in_flight().cloned().collect();
+    for p in &still {
+        ports.log(p, "in-flight-at-end", None)?;
     }
-    for p in &in_flight {
-        csv.raw(&row(p, "in-flight-at-end", None))?;
-    }
-    csv.close()?;
+    ports.csv.close()?;
     summary.network = Some(NetworkFigures {
-        link: link.stats(),
-        delivery_error: Percentiles::of_ns(&delivery_error),
-        due_before_reception,
-        ipc_sample_latency: Percentiles::of_ns(&sample_latency),
+        link: role.link().stats(),
+        delivery_error: Percentiles::of_ns(&ports.delivery_error),
+        due_before_reception: ports.due_before_reception,
+        ipc_sample_latency: Percentiles::of_ns(&ports.sample_latency),
     });
     Ok(())
 }

@@ -32,6 +32,8 @@ pub enum RunError {
     NonFinite(String),
     #[error("iceoryx2: {0}")]
     Ipc(String),
+    #[error("the {peer} broke the protocol: {what}")]
+    Protocol { peer: Role, what: String },
     #[error("trace files: {0}")]
     Io(String),
 }
@@ -51,6 +53,18 @@ impl RunError {
 impl From<hamnet::scenario::ScenarioError> for RunError {
     fn from(e: hamnet::scenario::ScenarioError) -> Self {
         RunError::BadInput(e.to_string())
+    }
+}
+
+/// A role's own failure: a non-finite value, or a peer that broke the protocol (the
+/// role cannot tell which peer; [`RunError::from_role`] names it).
+impl RunError {
+    /// Maps a role's error, naming `peer` as the sender when the protocol was broken.
+    pub fn from_role(e: hamnet::roles::RoleError, peer: Role) -> Self {
+        match e {
+            hamnet::roles::RoleError::NonFinite(what) => RunError::NonFinite(what),
+            hamnet::roles::RoleError::Protocol(what) => RunError::Protocol { peer, what },
+        }
     }
 }
 

@@ -13,6 +13,7 @@ pub mod logging;
 pub mod names;
 pub mod payloads;
 pub mod role;
+pub mod schedule;
 pub mod session;
 pub mod stats;
 pub mod summary;

@@ -3,13 +3,13 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Largest port dimension m a payload carries.
-pub const MAX_PORT: usize = 4;
+/// Largest port dimension m a payload carries (the core's).
+pub const MAX_PORT: usize = hamnet::roles::MAX_PORT;
 /// Controller outputs per batch message.
 pub const BATCH: usize = 64;
 
 /// A process announces itself at the start barrier.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct Hello {
     /// [`crate::Role`] as u32.
@@ -19,10 +19,26 @@ pub struct Hello {
     pub scenario_hash: [u8; 32],
     /// [`crate::Mode`] as u32.
     pub mode: u32,
+    /// Dimension of `offer_port` (0 when the role offers nothing).
+    pub offer_dim: u32,
     /// Speed factor × 1e6 (realtime), so peers agree on it exactly.
     pub speed_micro: u64,
     /// CLOCK_MONOTONIC when the process was ready, ns.
     pub ready_ns: u64,
+    /// What the role tells its peers at the start: the controller its y2(0) …
+    pub offer_port: [f64; MAX_PORT],
+    /// … and its H2(0), which the plant holds until the first output arrives.
+    pub offer_energy: f64,
+}
+
+/// What a role tells its peers at the start barrier, so that no role needs to build
+/// another role's model.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Offer {
+    /// A port vector (the controller: y2(0)).
+    pub port: hamnet::roles::Port,
+    /// An energy (the controller: H2(0)).
+    pub energy: f64,
 }
 
 /// plant → network: y1 sampled at tick `tick` (= sample_index · h/dt).
@@ -35,6 +51,8 @@ pub struct SampleMsg {
     /// CLOCK_MONOTONIC at publication, ns (for IPC latency).
     pub sent_ns: u64,
     pub m: u32,
+    /// Explicit padding (always 0), so that no byte of the message is uninitialised.
+    pub _pad: u32,
     pub y1: [f64; MAX_PORT],
 }
 

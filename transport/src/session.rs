@@ -4,12 +4,10 @@
 use crate::clock::monotonic_ns;
 use crate::error::{ipc, RunError};
 use crate::names::{run_config, Names};
-use crate::payloads::{control_kind, Control, Hello};
+use crate::payloads::{control_kind, Control, Hello, Offer};
 use crate::role::{Mode, Role};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2_bb_posix::signal::SignalHandler;
@@ -32,6 +30,11 @@ pub struct RunSpec {
 
 type Ipc = ipc::Service;
 
+/// A publisher of this run's services.
+pub type Publisher<T> = iceoryx2::port::publisher::Publisher<Ipc, T, ()>;
+/// A subscriber of this run's services.
+pub type Subscriber<T> = iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>;
+
 /// How often a wait wakes up to check signals, stop messages and peer liveness.
 const SLICE: Duration = Duration::from_millis(5);
 
@@ -40,10 +43,10 @@ pub struct Session {
     pub spec: RunSpec,
     pub names: Names,
     node: Node<Ipc>,
-    hello_pub: Publisher<Ipc, Hello, ()>,
-    hello_sub: Subscriber<Ipc, Hello, ()>,
-    control_pub: Publisher<Ipc, Control, ()>,
-    control_sub: Subscriber<Ipc, Control, ()>,
+    hello_pub: Publisher<Hello>,
+    hello_sub: Subscriber<Hello>,
+    control_pub: Publisher<Control>,
+    control_sub: Subscriber<Control>,
     listener: Listener<Ipc>,
     /// The listener's file descriptor (owned by `listener`), for precise timed waits.
     listener_fd: libc::c_int,
@@ -218,16 +221,20 @@ impl Session {
             .map_err(ipc("notify"))
     }
 
-    /// Announces this process and waits until plant, network and controller are all
-    /// there with the same scenario hash, mode and speed. Agrees on a clock origin.
-    pub fn barrier(&mut self) -> Result<(), RunError> {
+    /// Announces this process with what it offers its peers, and waits until plant,
+    /// network and controller are all there with the same scenario hash, mode and speed.
+    /// Agrees on a clock origin. The peers' offers are then in [`Session::offer_of`].
+    pub fn barrier(&mut self, offer: Offer) -> Result<(), RunError> {
         let me = Hello {
             role: self.role as u32,
             pid: std::process::id(),
             scenario_hash: hash_bytes(&self.spec.scenario_hash),
             mode: self.spec.mode as u32,
+            offer_dim: offer.port.as_slice().len() as u32,
             speed_micro: (self.spec.speed * 1e6).round() as u64,
             ready_ns: monotonic_ns(),
+            offer_port: offer.port.padded(),
+            offer_energy: offer.energy,
         };
         self.hello_pub
             .send_copy(me)
@@ -269,6 +276,16 @@ impl Session {
             "all three processes at the barrier"
         );
         Ok(())
+    }
+
+    /// What `role` offered at the barrier (after [`Session::barrier`]).
+    pub fn offer_of(&self, role: Role) -> Option<Offer> {
+        self.peers.get(&role).map(|h| Offer {
+            port: hamnet::roles::Port::from_slice(
+                &h.offer_port[..(h.offer_dim as usize).min(crate::payloads::MAX_PORT)],
+            ),
+            energy: h.offer_energy,
+        })
     }
 
     fn admit(&mut self, h: Hello) -> Result<(), RunError> {

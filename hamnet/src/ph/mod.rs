@@ -40,6 +40,17 @@ impl HessianBounds {
     }
 }
 
+/// The name, figure title and unit of one state variable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StateLabel {
+    /// Column name in traces ("q").
+    pub name: &'static str,
+    /// Title for figures ("Pendulum position q").
+    pub title: &'static str,
+    /// Unit ("rad"), empty when dimensionless or unknown.
+    pub unit: &'static str,
+}
+
 /// A port-Hamiltonian system. Implementations must keep the fast slice methods
 /// (`gradient`, `dynamics`, `output`) consistent with the matrix accessors; the
 /// property tests of each implementation check exactly that.
@@ -66,6 +77,20 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
     fn constant_structure(&self) -> Option<ConstantStructure>;
     /// Bounds of the Hessian entries over the state space (Assumption 4).
     fn hessian_bounds(&self) -> HessianBounds;
+
+    /// Names and units of the state variables, when the model knows them (traces,
+    /// figures and reports use them; otherwise they number the states).
+    fn state_labels(&self) -> Option<Vec<StateLabel>> {
+        None
+    }
+    /// Unit of the output y, empty when unknown.
+    fn output_unit(&self) -> &'static str {
+        ""
+    }
+    /// Unit of the Hamiltonian H, empty when unknown.
+    fn energy_unit(&self) -> &'static str {
+        ""
+    }
 
     /// ẋ = (J − R)∇H + G u, written into `dx`. Implementations override this with
     /// an allocation-free version; the default evaluates the matrix form.

@@ -1,7 +1,7 @@
 //! The pH systems a scenario can name, as one enum: the simulator's inner loop calls
 //! through a `match` that the compiler inlines, instead of a virtual call per stage.
 
-use super::{ConstantStructure, HessianBounds, LinearPh, Pendulum, PortHamiltonian};
+use super::{ConstantStructure, HessianBounds, LinearPh, Pendulum, PortHamiltonian, StateLabel};
 use nalgebra::DMatrix;
 
 // A model exists once per run, never in bulk: the size difference does not matter.
@@ -56,6 +56,15 @@ impl PortHamiltonian for Model {
     }
     fn hessian_bounds(&self) -> HessianBounds {
         each!(self, s => s.hessian_bounds())
+    }
+    fn state_labels(&self) -> Option<Vec<StateLabel>> {
+        each!(self, s => s.state_labels())
+    }
+    fn output_unit(&self) -> &'static str {
+        each!(self, s => s.output_unit())
+    }
+    fn energy_unit(&self) -> &'static str {
+        each!(self, s => s.energy_unit())
     }
     #[inline]
     fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {

@@ -1,7 +1,7 @@
 //! The damped normalised pendulum Σ1 of the paper's Section IV:
 //! x = (q, p), H = p²/2 + 1 − cos q, J = [[0,1],[−1,0]], R = diag(0, ζ), G = [0; 1].
 
-use super::{ConstantStructure, HessianBounds, PortHamiltonian, StructureError};
+use super::{ConstantStructure, HessianBounds, PortHamiltonian, StateLabel, StructureError};
 use nalgebra::{dmatrix, DMatrix};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -69,6 +69,26 @@ impl PortHamiltonian for Pendulum {
             lower: dmatrix![-1.0, 0.0; 0.0, 1.0],
             upper: dmatrix![1.0, 0.0; 0.0, 1.0],
         }
+    }
+    fn state_labels(&self) -> Option<Vec<StateLabel>> {
+        Some(vec![
+            StateLabel {
+                name: "q",
+                title: "Pendulum position q",
+                unit: "rad",
+            },
+            StateLabel {
+                name: "p",
+                title: "Pendulum velocity p",
+                unit: "rad/s",
+            },
+        ])
+    }
+    fn output_unit(&self) -> &'static str {
+        "rad/s"
+    }
+    fn energy_unit(&self) -> &'static str {
+        "J, normalised"
     }
     /// q̇ = p, ṗ = −sin q − ζp + u (the hot path of every simulation).
     fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {

@@ -334,6 +334,16 @@ impl Scenario {
         (self.trigger.h / self.experiment.dt).round() as u64
     }
 
+    /// Index of the last grid tick (the tick at T): ticks run 0 ..= `ticks()`.
+    pub fn ticks(&self) -> u64 {
+        (self.experiment.duration / self.experiment.dt).round() as u64
+    }
+
+    /// Index of the last sampling instant ℓh in [0, T] (a 1e-9 guard absorbs rounding of T/h).
+    pub fn last_sample(&self) -> u64 {
+        (self.experiment.duration / self.trigger.h + 1e-9).floor() as u64
+    }
+
     /// Canonical TOML of the resolved scenario (overrides applied).
     pub fn to_canonical_toml(&self) -> String {
         toml::to_string(self).expect("a validated scenario serialises")

@@ -15,14 +15,16 @@ mod closed_loop;
 pub mod ode;
 mod trace;
 
+pub use crate::link::arrival_tick;
 pub use closed_loop::{metric_value, ClosedLoop, ControllerStepper, PlantStepper};
-pub use trace::{column_names, PacketRecord, Trace};
+pub use trace::{Column, PacketRecord, Trace, TraceLayout};
 
 use crate::delay::DelayGenerator;
-use crate::link::{NetworkLink, Packet};
+use crate::link::{Fate, LinkStats, NetworkLink, Timing};
 use crate::metrics::Metrics;
 use crate::ph::PortHamiltonian;
-use crate::scenario::{PlantConfig, Scenario, ScenarioError};
+use crate::roles::RoleError;
+use crate::scenario::{Scenario, ScenarioError};
 use crate::trigger::Trigger;
 use ode::{dopri_piece, rk4_piece, OdeWork};
 use serde::{Deserialize, Serialize};
@@ -104,8 +106,10 @@ pub struct SimResult {
 pub enum SimError {
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
-    #[error("the state became non-finite at t = {t}: the loop diverged")]
-    NonFinite { t: f64 },
+    #[error("non-finite value (the loop diverged): {what}")]
+    NonFinite { what: String },
+    #[error(transparent)]
+    Role(RoleError),
     #[error(transparent)]
     Ode(#[from] ode::OdeError),
 }
@@ -119,13 +123,14 @@ pub fn simulate(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
     }
 }
 
-/// The link of a scenario (trigger + delay + stale discard): the network's behaviour.
-pub fn link_for(s: &Scenario) -> NetworkLink {
+/// The link of a scenario (trigger + delay + delay line): the network's behaviour.
+pub fn link_for(s: &Scenario, timing: Timing) -> NetworkLink {
     NetworkLink::new(
         Trigger::new(s.trigger.sigma, s.omega()),
         DelayGenerator::new(s.delay_model(), s.network.seed),
         s.network.first_packet_undelayed,
         s.network.drop_stale,
+        timing,
     )
 }
 
@@ -133,8 +138,7 @@ pub fn link_for(s: &Scenario) -> NetworkLink {
 /// falls on T within rounding is put exactly on T).
 pub fn sample_schedule(s: &Scenario) -> (u64, impl Fn(u64) -> f64) {
     let (h, t_end) = (s.trigger.h, s.experiment.duration);
-    let last = (t_end / h + 1e-9).floor() as u64;
-    (last, move |l: u64| {
+    (s.last_sample(), move |l: u64| {
         let t = l as f64 * h;
         if (t - t_end).abs() <= 1e-9 * t_end {
             t_end
@@ -144,29 +148,14 @@ pub fn sample_schedule(s: &Scenario) -> (u64, impl Fn(u64) -> f64) {
     })
 }
 
-fn is_pendulum(s: &Scenario) -> bool {
-    matches!(s.plant, PlantConfig::Pendulum { .. })
-}
-
-fn record(row: &mut Vec<f64>, t: f64, x1: &[f64], x2: &[f64], u1: &[f64], u2: &[f64], h1: f64) {
-    row.clear();
-    row.push(t);
-    row.extend_from_slice(x1);
-    row.extend_from_slice(x2);
-    row.extend_from_slice(u1);
-    row.extend_from_slice(u2);
-    row.push(h1);
-}
-
 fn metrics_from(
     s: &Scenario,
     integrator: Integrator,
     indices: [f64; 3],
-    link: &NetworkLink,
+    st: LinkStats,
     final_state: Vec<f64>,
     final_h1: f64,
 ) -> Metrics {
-    let st = link.stats();
     let t = s.experiment.duration;
     Metrics {
         metric: s.experiment.metric,
@@ -193,16 +182,15 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
     y[..nx].copy_from_slice(&s.experiment.x0);
     let mut y_hat = vec![0.0; m];
     let mut y1 = vec![0.0; m];
-    let mut link = link_for(s);
+    let mut link = link_for(s, Timing::Continuous);
+    let layout = TraceLayout::new(&cl.plant, &cl.controller);
     let (last_sample, sample_time) = sample_schedule(s);
     let t_end = s.experiment.duration;
     let max_step = s.trigger.h / f64::from(opts.rk4_steps_per_period.max(1));
     let mut work = OdeWork::new(cl.dim());
-    // In flight, ordered by arrival time then sequence number.
-    let mut pending: Vec<Packet> = Vec::new();
     let mut packets: Vec<PacketRecord> = Vec::new();
     let mut trace = opts.trace.then(|| Trace {
-        columns: column_names(n1, n2, m, is_pendulum(s)),
+        columns: layout.merged(),
         rows: Vec::new(),
     });
     let mut row = Vec::new();
@@ -216,39 +204,29 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
     loop {
         if next_sample <= last_sample && sample_time(next_sample) <= t {
             cl.plant.output(&y[..n1], &mut y1);
-            if let Some(p) = link.on_sample(next_sample, t, &y1) {
-                packets.push(PacketRecord {
-                    seq: p.seq,
-                    sample_index: p.sample_index,
-                    t_sample: p.t_sample,
-                    delay: p.delay,
-                    t_arrival: p.t_arrival,
-                    t_applied: None,
-                    y: p.y.clone(),
-                });
-                let at = pending
-                    .iter()
-                    .position(|q| (q.t_arrival, q.seq) > (p.t_arrival, p.seq))
-                    .unwrap_or(pending.len());
-                pending.insert(at, p);
+            // The continuous-time link has no grid: its apply ticks are all 0.
+            if let Some(p) = link.on_sample(next_sample, 0, t, &y1) {
+                packets.push(PacketRecord::in_flight(&p));
             }
             next_sample += 1;
         }
-        while pending.first().is_some_and(|p| p.t_arrival <= t) {
-            let p = pending.remove(0);
-            if link.on_arrival(&p) {
+        link.release_through_time(t, |p, fate| {
+            if fate == Fate::Applied {
                 y_hat.copy_from_slice(&p.y);
                 packets[p.seq as usize].t_applied = Some(t);
             }
-        }
+            Ok::<_, SimError>(())
+        })?;
         if y.iter().any(|v| !v.is_finite()) {
-            return Err(SimError::NonFinite { t });
+            return Err(SimError::NonFinite {
+                what: format!("state {:?} at t = {t}", &y[..nx]),
+            });
         }
         if t >= t_end {
             if let Some(tr) = trace.as_mut() {
                 cl.controller.output(&y[n1..nx], &mut y2);
                 let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
-                record(
+                layout.merged_row(
                     &mut row,
                     t,
                     &y[..n1],
@@ -265,7 +243,7 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
         if next_sample <= last_sample {
             t_next = t_next.min(sample_time(next_sample));
         }
-        if let Some(p) = pending.first() {
+        if let Some(p) = link.next_in_flight() {
             t_next = t_next.min(p.t_arrival);
         }
         if t_next > t {
@@ -332,7 +310,7 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
                     }
                     cl.controller.output(&xi[n1..], &mut y2);
                     let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
-                    record(
+                    layout.merged_row(
                         &mut row,
                         to,
                         &xi[..n1],
@@ -353,7 +331,7 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
         s,
         opts.integrator,
         [y[nx], y[nx + 1], y[nx + 2]],
-        &link,
+        link.stats(),
         y[..nx].to_vec(),
         final_h1,
     );
@@ -364,105 +342,27 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
     })
 }
 
-/// Grid tick at which a packet sent at tick `sample_tick` with delay τ takes effect:
-/// the first grid time ≥ t_sample + τ (a relative 1e-9 guard absorbs rounding of τ/dt).
-pub fn arrival_tick(sample_tick: u64, delay: f64, dt: f64) -> u64 {
-    sample_tick + ((delay / dt) - 1e-9).ceil().max(0.0) as u64
-}
-
+/// The grid semantics: the three roles stepped together in process
+/// ([`crate::roles::run_in_process`]), exactly as the processes of a lock-step run.
 fn run_grid(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
-    let plant = s.build_plant()?;
-    let controller = s.build_controller()?;
-    let (n1, n2, m) = (plant.state_dim(), controller.state_dim(), plant.port_dim());
-    let x0 = &s.experiment.x0;
-    let mut ps = PlantStepper::new(plant, s.experiment.metric, &x0[..n1]);
-    let mut cs = ControllerStepper::new(controller, &x0[n1..]);
-    let mut link = link_for(s);
-    let dt = s.experiment.dt;
-    let sps = s.steps_per_sample();
-    let ticks = (s.experiment.duration / dt).round() as u64;
-    let (last_sample, _) = sample_schedule(s);
-    let mut y1 = vec![0.0; m];
-    let mut y2 = vec![0.0; m];
-    let mut u1 = vec![0.0; m];
-    let mut y_hat = vec![0.0; m];
-    let mut pending: Vec<(u64, Packet)> = Vec::new();
-    let mut packets: Vec<PacketRecord> = Vec::new();
-    let mut trace = opts.trace.then(|| Trace {
-        columns: column_names(n1, n2, m, is_pendulum(s)),
-        rows: Vec::new(),
-    });
-    let mut row = Vec::new();
-    for k in 0..=ticks {
-        let t = k as f64 * dt;
-        if k % sps == 0 && k / sps <= last_sample {
-            ps.output(&mut y1);
-            if let Some(p) = link.on_sample(k / sps, t, &y1) {
-                packets.push(PacketRecord {
-                    seq: p.seq,
-                    sample_index: p.sample_index,
-                    t_sample: p.t_sample,
-                    delay: p.delay,
-                    t_arrival: p.t_arrival,
-                    t_applied: None,
-                    y: p.y.clone(),
-                });
-                let tick = arrival_tick(k, p.delay, dt);
-                let at = pending
-                    .iter()
-                    .position(|(qt, q)| (*qt, q.seq) > (tick, p.seq))
-                    .unwrap_or(pending.len());
-                pending.insert(at, (tick, p));
-            }
-        }
-        while pending.first().is_some_and(|(tick, _)| *tick <= k) {
-            let (_, p) = pending.remove(0);
-            if link.on_arrival(&p) {
-                y_hat.copy_from_slice(&p.y);
-                packets[p.seq as usize].t_applied = Some(t);
-            }
-        }
-        cs.output(&mut y2);
-        for (u, v) in u1.iter_mut().zip(&y2) {
-            *u = -v;
-        }
-        if let Some(tr) = trace.as_mut() {
-            record(
-                &mut row,
-                t,
-                ps.x1(),
-                cs.x2(),
-                &u1,
-                &y_hat,
-                ps.system().hamiltonian(ps.x1()),
-            );
-            tr.rows.push(row.clone());
-        }
-        if ps.x1().iter().chain(cs.x2()).any(|v| !v.is_finite()) {
-            return Err(SimError::NonFinite { t });
-        }
-        if k == ticks {
-            break;
-        }
-        let h2 = cs.energy();
-        ps.step(t, &u1, h2, dt);
-        cs.step(t, &y_hat, dt);
-    }
-    let mut final_state = ps.x1().to_vec();
-    final_state.extend_from_slice(cs.x2());
-    let final_h1 = ps.system().hamiltonian(ps.x1());
+    let run = crate::roles::run_in_process(s, opts.trace).map_err(|e| match e {
+        RoleError::NonFinite(what) => SimError::NonFinite { what },
+        e => SimError::Role(e),
+    })?;
+    let mut final_state = run.plant.x1().to_vec();
+    final_state.extend_from_slice(run.controller.x2());
     let metrics = metrics_from(
         s,
         Integrator::Grid,
-        ps.indices(),
-        &link,
+        run.plant.indices(),
+        run.network.link().stats(),
         final_state,
-        final_h1,
+        run.plant.energy(),
     );
     Ok(SimResult {
         metrics,
-        packets,
-        trace,
+        packets: run.packets,
+        trace: run.trace,
     })
 }
 

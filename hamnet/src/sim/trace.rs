@@ -1,5 +1,7 @@
 //! What a run records when asked: the time series and the packet log.
 
+use crate::link::{Fate, Packet};
+use crate::ph::PortHamiltonian;
 use serde::{Deserialize, Serialize};
 
 /// Time series of a run: one row per recorded instant.
@@ -50,29 +52,246 @@ pub struct PacketRecord {
     pub y: Vec<f64>,
 }
 
-/// Column names for a loop with the given dimensions (pendulum names when they fit).
-pub fn column_names(n1: usize, n2: usize, m: usize, pendulum: bool) -> Vec<String> {
-    let mut c = vec!["t".to_string()];
-    if pendulum {
-        c.push("q".into());
-        c.push("p".into());
-    } else {
-        c.extend((0..n1).map(|i| format!("x1_{i}")));
-    }
-    if n2 == 1 {
-        c.push("x2".into());
-    } else {
-        c.extend((0..n2).map(|i| format!("x2_{i}")));
-    }
-    let port = |name: &str| -> Vec<String> {
-        if m == 1 {
-            vec![name.to_string()]
-        } else {
-            (0..m).map(|i| format!("{name}_{i}")).collect()
+impl PacketRecord {
+    /// A packet released from the delay line at `t` (applied then, or dropped).
+    pub fn released(p: &Packet, fate: Fate, t: f64) -> Self {
+        Self {
+            t_applied: (fate == Fate::Applied).then_some(t),
+            ..Self::in_flight(p)
         }
+    }
+
+    /// A packet never released (still in flight at the end of the run).
+    pub fn in_flight(p: &Packet) -> Self {
+        Self {
+            seq: p.seq,
+            sample_index: p.sample_index,
+            t_sample: p.t_sample,
+            delay: p.delay,
+            t_arrival: p.t_arrival,
+            t_applied: None,
+            y: p.y.clone(),
+        }
+    }
+}
+
+/// One column of a trace: its name in files, a title for figures and its unit.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Column {
+    /// The CSV header name.
+    pub name: String,
+    /// A title for figures ("Pendulum position q").
+    pub title: String,
+    /// The unit ("rad"), empty when the model does not say.
+    pub unit: String,
+}
+
+impl Column {
+    fn new(name: String, title: String, unit: &str) -> Self {
+        Self {
+            name,
+            title,
+            unit: unit.to_string(),
+        }
+    }
+
+    /// The axis label of a figure: `name [unit]`, or the name alone.
+    pub fn axis_label(&self) -> String {
+        if self.unit.is_empty() {
+            self.name.clone()
+        } else {
+            format!("{} [{}]", self.name, self.unit)
+        }
+    }
+}
+
+/// The one trace layout of a loop, shared by the simulator, the plant and controller
+/// processes (their CSV files), collection, reports and sweeps. State names and units
+/// come from the models ([`PortHamiltonian::state_labels`]); a model without names gets
+/// `x1_i` (plant) or `x2`/`x2_i` (controller).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TraceLayout {
+    plant_states: Vec<Column>,
+    controller_states: Vec<Column>,
+    u1: Vec<Column>,
+    u2: Vec<Column>,
+    h1: Column,
+}
+
+fn state_columns(model: &dyn PortHamiltonian, prefix: &str, index_single: bool) -> Vec<Column> {
+    if let Some(labels) = model.state_labels() {
+        return labels
+            .into_iter()
+            .map(|l| Column::new(l.name.to_string(), l.title.to_string(), l.unit))
+            .collect();
+    }
+    let n = model.state_dim();
+    let who = if prefix == "x1" {
+        "Plant"
+    } else {
+        "Controller"
     };
-    c.extend(port("u1"));
-    c.extend(port("u2"));
-    c.push("H1".into());
-    c
+    if n == 1 && !index_single {
+        return vec![Column::new(
+            prefix.into(),
+            format!("{who} state {prefix}"),
+            "",
+        )];
+    }
+    (0..n)
+        .map(|i| {
+            let name = format!("{prefix}_{i}");
+            Column::new(name.clone(), format!("{who} state {name}"), "")
+        })
+        .collect()
+}
+
+fn port_columns(name: &str, title: &str, m: usize, unit: &str) -> Vec<Column> {
+    if m == 1 {
+        return vec![Column::new(name.into(), format!("{title} {name}"), unit)];
+    }
+    (0..m)
+        .map(|i| {
+            let n = format!("{name}_{i}");
+            Column::new(n.clone(), format!("{title} {n}"), unit)
+        })
+        .collect()
+}
+
+impl TraceLayout {
+    /// The layout of the loop of `plant` and `controller`.
+    pub fn new(plant: &dyn PortHamiltonian, controller: &dyn PortHamiltonian) -> Self {
+        let m = plant.port_dim();
+        // u2 = ŷ1 carries the plant's output, u1 = −y2 the controller's.
+        Self {
+            plant_states: state_columns(plant, "x1", true),
+            controller_states: state_columns(controller, "x2", false),
+            u1: port_columns("u1", "Plant input", m, controller.output_unit()),
+            u2: port_columns("u2", "Controller input", m, plant.output_unit()),
+            h1: Column::new("H1".into(), "Plant energy H1".into(), plant.energy_unit()),
+        }
+    }
+
+    /// `plant.csv`'s columns for `plant`, without knowing the controller (the plant
+    /// process builds only its own model): the same as [`TraceLayout::plant_columns`].
+    pub fn plant_file_columns(plant: &dyn PortHamiltonian) -> Vec<String> {
+        let m = plant.port_dim();
+        ["tick".to_string(), "t".to_string()]
+            .into_iter()
+            .chain(Self::names(&state_columns(plant, "x1", true)))
+            .chain(Self::names(&port_columns("u1", "", m, "")))
+            .chain(std::iter::once("H1".to_string()))
+            .collect()
+    }
+
+    /// `controller.csv`'s columns for `controller`: the same as
+    /// [`TraceLayout::controller_columns`].
+    pub fn controller_file_columns(controller: &dyn PortHamiltonian) -> Vec<String> {
+        let m = controller.port_dim();
+        ["tick".to_string(), "t".to_string()]
+            .into_iter()
+            .chain(Self::names(&state_columns(controller, "x2", false)))
+            .chain(Self::names(&port_columns("u2", "", m, "")))
+            .collect()
+    }
+
+    fn names(cols: &[Column]) -> impl Iterator<Item = String> + '_ {
+        cols.iter().map(|c| c.name.clone())
+    }
+
+    /// The simulator's and the collected trace's columns: t, x1…, x2…, u1…, u2…, H1.
+    pub fn merged(&self) -> Vec<String> {
+        std::iter::once("t".to_string())
+            .chain(Self::names(&self.plant_states))
+            .chain(Self::names(&self.controller_states))
+            .chain(Self::names(&self.u1))
+            .chain(Self::names(&self.u2))
+            .chain(std::iter::once(self.h1.name.clone()))
+            .collect()
+    }
+
+    /// `plant.csv`: tick, t, x1…, u1…, H1.
+    pub fn plant_columns(&self) -> Vec<String> {
+        ["tick".to_string(), "t".to_string()]
+            .into_iter()
+            .chain(Self::names(&self.plant_states))
+            .chain(Self::names(&self.u1))
+            .chain(std::iter::once(self.h1.name.clone()))
+            .collect()
+    }
+
+    /// `controller.csv`: tick, t, x2…, u2….
+    pub fn controller_columns(&self) -> Vec<String> {
+        ["tick".to_string(), "t".to_string()]
+            .into_iter()
+            .chain(Self::names(&self.controller_states))
+            .chain(Self::names(&self.u2))
+            .collect()
+    }
+
+    /// Number of plant states.
+    pub fn n1(&self) -> usize {
+        self.plant_states.len()
+    }
+
+    /// Number of controller states.
+    pub fn n2(&self) -> usize {
+        self.controller_states.len()
+    }
+
+    /// Port dimension m.
+    pub fn m(&self) -> usize {
+        self.u1.len()
+    }
+
+    /// Every column with its title and unit (t excluded), in merged order.
+    pub fn columns(&self) -> impl Iterator<Item = &Column> {
+        self.plant_states
+            .iter()
+            .chain(&self.controller_states)
+            .chain(&self.u1)
+            .chain(&self.u2)
+            .chain(std::iter::once(&self.h1))
+    }
+
+    /// The plant-state columns.
+    pub fn plant_states(&self) -> &[Column] {
+        &self.plant_states
+    }
+
+    /// The controller-input (u2 = ŷ1) columns: the held samples.
+    pub fn u2(&self) -> &[Column] {
+        &self.u2
+    }
+
+    /// The plant-input (u1 = −y2) columns.
+    pub fn u1(&self) -> &[Column] {
+        &self.u1
+    }
+
+    /// The column called `name`, if any.
+    pub fn column(&self, name: &str) -> Option<&Column> {
+        self.columns().find(|c| c.name == name)
+    }
+
+    /// Fills `row` with one merged row.
+    #[allow(clippy::too_many_arguments)]
+    pub fn merged_row(
+        &self,
+        row: &mut Vec<f64>,
+        t: f64,
+        x1: &[f64],
+        x2: &[f64],
+        u1: &[f64],
+        u2: &[f64],
+        h1: f64,
+    ) {
+        row.clear();
+        row.push(t);
+        row.extend_from_slice(x1);
+        row.extend_from_slice(x2);
+        row.extend_from_slice(u1);
+        row.extend_from_slice(u2);
+        row.push(h1);
+    }
 }

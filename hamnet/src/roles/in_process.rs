@@ -1,0 +1,104 @@
+//! The in-process scheduler: the three roles stepped together on the dt grid, messages
+//! handed over directly. This *is* the `grid` simulator — the reference every lock-step
+//! run must reproduce bit for bit, because the processes run the same role code in the
+//! same per-tick order.
+
+use super::{
+    ControllerRole, Delivery, NetEvent, NetworkRole, Output, PlantRole, RoleError, TickRole,
+};
+use crate::link::Fate;
+use crate::ph::PortHamiltonian;
+use crate::sim::{PacketRecord, Trace, TraceLayout};
+use crate::Scenario;
+
+/// What an in-process run leaves behind besides its metrics.
+#[derive(Debug)]
+pub struct InProcessRun {
+    /// The plant at the end of the run.
+    pub plant: PlantRole,
+    /// The controller at the end of the run.
+    pub controller: ControllerRole,
+    /// The network at the end of the run.
+    pub network: NetworkRole,
+    /// Every transmitted packet, by seq.
+    pub packets: Vec<PacketRecord>,
+    /// Per-tick rows, when asked for.
+    pub trace: Option<Trace>,
+}
+
+/// Runs the loop of `s` to its end, recording per-tick rows when `trace`.
+pub fn run_in_process(s: &Scenario, trace: bool) -> Result<InProcessRun, RoleError> {
+    let plant_model = s
+        .build_plant()
+        .map_err(|e| RoleError::Protocol(e.to_string()))?;
+    let controller_model = s
+        .build_controller()
+        .map_err(|e| RoleError::Protocol(e.to_string()))?;
+    let layout = TraceLayout::new(&plant_model, &controller_model);
+    let n1 = plant_model.state_dim();
+    let x0 = &s.experiment.x0;
+    let mut controller = ControllerRole::new(s, controller_model, &x0[n1..]);
+    let initial = controller.current_output(0);
+    let mut plant = PlantRole::new(s, plant_model, &x0[..n1], initial)?;
+    let mut network = NetworkRole::new(s);
+    let dt = s.experiment.dt;
+    let last = plant.last_tick();
+
+    let mut samples = Vec::with_capacity(1);
+    let mut events = Vec::new();
+    let mut outputs: Vec<Output> = Vec::with_capacity(1);
+    let mut packets: Vec<PacketRecord> = Vec::new();
+    let mut trace = trace.then(|| Trace {
+        columns: layout.merged(),
+        rows: Vec::new(),
+    });
+    let mut row = Vec::new();
+    for k in 0..=last {
+        plant.begin(k, &mut samples)?;
+        for sample in samples.drain(..) {
+            network.accept(sample)?;
+        }
+        debug_assert!(network.ready(k));
+        network.apply(k, &mut events)?;
+        for e in events.drain(..) {
+            if let NetEvent::Released(p, fate) = e {
+                packets.push(PacketRecord::released(&p, fate, k as f64 * dt));
+                if fate == Fate::Applied {
+                    controller.accept(Delivery::Packet(p))?;
+                }
+            }
+        }
+        controller.accept(Delivery::Horizon(k + 1))?;
+        controller.begin(k, &mut outputs)?;
+        for o in outputs.drain(..) {
+            plant.accept(o)?;
+        }
+        plant.apply(k, &mut samples)?;
+        controller.apply(k, &mut outputs)?;
+        if let Some(tr) = trace.as_mut() {
+            layout.merged_row(
+                &mut row,
+                k as f64 * dt,
+                plant.x1(),
+                controller.x2(),
+                plant.u1(),
+                controller.u2(),
+                plant.energy(),
+            );
+            tr.rows.push(row.clone());
+        }
+        if k < last {
+            plant.step(k)?;
+            controller.step(k)?;
+        }
+    }
+    packets.extend(network.link().in_flight().map(PacketRecord::in_flight));
+    packets.sort_by_key(|p| p.seq);
+    Ok(InProcessRun {
+        plant,
+        controller,
+        network,
+        packets,
+        trace,
+    })
+}

@@ -1,0 +1,144 @@
+//! The plant Σ1: integrates with step dt, emits y1 at every ℓh, holds u1 = −y2 from the
+//! controller's latest output. It owns no trigger and no delay.
+
+use super::{finite, Output, RoleError, Sample, TickRole};
+use crate::metrics::MetricSignal;
+use crate::ph::{Model, PortHamiltonian};
+use crate::sim::PlantStepper;
+use crate::Scenario;
+use std::collections::VecDeque;
+
+/// The plant's state machine.
+#[derive(Debug)]
+pub struct PlantRole {
+    stepper: PlantStepper,
+    dt: f64,
+    steps_per_sample: u64,
+    last_sample: u64,
+    last_tick: u64,
+    /// Outputs accepted and not yet used, in tick order.
+    pending: VecDeque<Output>,
+    /// The tick of the newest accepted output.
+    newest: Option<u64>,
+    /// The output in use (y2, H2) and u1 = −y2.
+    held: Output,
+    u1: Vec<f64>,
+    y1: Vec<f64>,
+}
+
+impl PlantRole {
+    /// The plant of `s`, from x1(0) = `x1`, holding `initial` (the controller's y2(0),
+    /// H2(0), told at the start barrier) until its first output arrives.
+    pub fn new(s: &Scenario, plant: Model, x1: &[f64], initial: Output) -> Result<Self, RoleError> {
+        let m = plant.port_dim();
+        Ok(Self {
+            stepper: PlantStepper::new(plant, s.experiment.metric, x1),
+            dt: s.experiment.dt,
+            steps_per_sample: s.steps_per_sample(),
+            last_sample: s.last_sample(),
+            last_tick: s.ticks(),
+            pending: VecDeque::new(),
+            newest: None,
+            held: initial,
+            u1: initial.y2.as_slice().iter().map(|v| -v).collect(),
+            y1: vec![0.0; m],
+        })
+    }
+
+    /// x1 now.
+    pub fn x1(&self) -> &[f64] {
+        self.stepper.x1()
+    }
+
+    /// u1 = −y2 in use.
+    pub fn u1(&self) -> &[f64] {
+        &self.u1
+    }
+
+    /// H1(x1) now.
+    pub fn energy(&self) -> f64 {
+        self.stepper.system().hamiltonian(self.stepper.x1())
+    }
+
+    /// (ISE, IAE, ITAE) so far.
+    pub fn indices(&self) -> [f64; 3] {
+        self.stepper.indices()
+    }
+
+    /// The metric signal of the run.
+    pub fn metric(&self) -> MetricSignal {
+        self.stepper.metric()
+    }
+
+    /// The plant model.
+    pub fn model(&self) -> &Model {
+        self.stepper.system()
+    }
+}
+
+impl TickRole for PlantRole {
+    type Input = Output;
+    type Output = Sample;
+
+    fn last_tick(&self) -> u64 {
+        self.last_tick
+    }
+
+    fn begin(&mut self, k: u64, out: &mut Vec<Sample>) -> Result<(), RoleError> {
+        if k % self.steps_per_sample == 0 && k / self.steps_per_sample <= self.last_sample {
+            self.stepper.output(&mut self.y1);
+            out.push(Sample {
+                index: k / self.steps_per_sample,
+                tick: k,
+                t: k as f64 * self.dt,
+                y: super::Port::from_slice(&self.y1),
+            });
+        }
+        Ok(())
+    }
+
+    fn accept(&mut self, output: Output) -> Result<(), RoleError> {
+        let expected = self.newest.map_or(0, |n| n + 1);
+        if output.tick != expected {
+            return Err(RoleError::Protocol(format!(
+                "controller output for tick {} arrived, expected tick {expected}",
+                output.tick
+            )));
+        }
+        self.newest = Some(output.tick);
+        self.pending.push_back(output);
+        Ok(())
+    }
+
+    fn ready(&self, k: u64) -> bool {
+        self.newest.is_some_and(|n| n >= k)
+    }
+
+    fn progress(&self, _k: u64) -> Option<Sample> {
+        None
+    }
+
+    /// Holds the newest output with tick ≤ k (in lock-step: exactly the output of k).
+    fn apply(&mut self, k: u64, _out: &mut Vec<Sample>) -> Result<(), RoleError> {
+        let mut changed = false;
+        while self.pending.front().is_some_and(|o| o.tick <= k) {
+            self.held = self.pending.pop_front().expect("front exists");
+            changed = true;
+        }
+        if changed {
+            let t = k as f64 * self.dt;
+            finite(self.held.y2.as_slice(), "controller output y2 =", t)?;
+            finite(&[self.held.h2], "controller energy H2 =", t)?;
+            for (u, v) in self.u1.iter_mut().zip(self.held.y2.as_slice()) {
+                *u = -v;
+            }
+        }
+        Ok(())
+    }
+
+    fn step(&mut self, k: u64) -> Result<(), RoleError> {
+        let t = k as f64 * self.dt;
+        self.stepper.step(t, &self.u1, self.held.h2, self.dt);
+        finite(self.stepper.x1(), "plant state", t + self.dt)
+    }
+}
