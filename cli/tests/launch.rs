@@ -586,3 +586,70 @@ fn a_hung_network_is_noticed_within_three_sampling_periods() {
     assert_only_the_management_segment_left(&run);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Packets of the grid reference that take effect in the same tick as another one,
+/// arriving before it but sent after it: the case whose order decides the stale drop.
+fn inverted_same_tick_pairs(s: &hamnet::Scenario) -> usize {
+    let r = hamnet::simulate(s, hamnet::SimOptions::with(hamnet::Integrator::Grid)).unwrap();
+    let dt = s.experiment.dt;
+    let tick = |t: f64| ((t / dt) - 1e-9).ceil() as i64;
+    let p = &r.packets;
+    let mut n = 0;
+    for a in p {
+        for b in p {
+            if a.seq < b.seq && tick(a.t_arrival) == tick(b.t_arrival) && b.t_arrival < a.t_arrival
+            {
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
+#[test]
+fn lockstep_runs_with_overtaking_packets_are_bit_identical_to_the_grid_simulation() {
+    // τM > h: packets overtake each other, some are dropped as stale, and in these seeds
+    // two packets take effect in the same tick in the opposite order of their sending.
+    // (scripts/check-lockstep-identity runs all of τM ∈ {0.3, 0.4, 0.5} × seeds 1–50.)
+    let cases = [(0.3, 3), (0.3, 9), (0.4, 10), (0.5, 3), (0.5, 6)];
+    let text = std::fs::read_to_string(paper()).unwrap();
+    let mut inverted = 0;
+    for (tau, seed) in cases {
+        let sets = [
+            format!("network.delay.max={tau}"),
+            format!("network.seed={seed}"),
+            "experiment.duration=60".to_string(),
+        ];
+        let s = hamnet::Scenario::from_toml_str(&text, &sets).unwrap();
+        inverted += inverted_same_tick_pairs(&s);
+        let run = run_id(&format!("overtake{}-{seed}", (tau * 10.0) as u32));
+        let _guard = Guard(run.clone());
+        let dir = scratch(&run);
+        let mut extra = vec!["--uncertified", "--allow-cpu-idle"];
+        for set in &sets {
+            extra.extend(["--set", set.as_str()]);
+        }
+        let o = launch(&run, &dir, &extra);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let v = json(&o);
+        assert_eq!(
+            v["comparison"]["bit_identical"], true,
+            "τM {tau} seed {seed}: {v}"
+        );
+        assert!(
+            v["dropped"].as_u64().unwrap() > 0,
+            "τM {tau} seed {seed} drops nothing"
+        );
+        assert_no_leftovers(&run);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+    assert!(
+        inverted >= 4,
+        "the cases lost their same-tick inversions: {inverted}"
+    );
+}
