@@ -37,7 +37,7 @@ pub struct Report {
     pub q: Option<Vec<Vec<f64>>>,
     #[serde(rename = "Omega", skip_serializing_if = "Option::is_none")]
     pub omega: Option<Vec<Vec<f64>>>,
-    pub scenario_hash: String,
+    pub scenario_hash: hamnet::ScenarioHash,
     pub hamnet_version: String,
 }
 
@@ -136,8 +136,8 @@ pub fn confirm(cert: &Report, s: &Scenario) -> Result<f64, CertificateMismatch> 
     }
     if cert.scenario_hash != s.hash() {
         return Err(CertificateMismatch::Scenario {
-            cert: cert.scenario_hash.clone(),
-            scenario: s.hash(),
+            cert: cert.scenario_hash.to_string(),
+            scenario: s.hash().to_string(),
         });
     }
     let (pb, par) = problem_of(s, cert.condition)?;

@@ -4,7 +4,6 @@
 use crate::check::{CertifyError, Form, Problem};
 use crate::search::max_sigma_with_bounds;
 use hamnet::interconnection::Interconnection;
-use hamnet::ph::{LinearPh, Pendulum};
 use hamnet::Condition;
 use serde::Serialize;
 
@@ -23,11 +22,14 @@ pub struct Table1 {
     pub solves: u32,
 }
 
-/// The paper's loop: pendulum ζ = 0.1, controller K = 3, ζc = 1.
+/// The paper's loop, built from the paper's scenario (`scenarios/paper.toml`, embedded
+/// as [`hamnet::PAPER_SCENARIO`]: pendulum ζ = 0.1, controller K = 3, ζc = 1).
 pub fn paper_interconnection() -> Interconnection {
+    let s = hamnet::Scenario::from_toml_str(hamnet::PAPER_SCENARIO, &[])
+        .expect("the embedded paper scenario is valid");
     Interconnection::new(
-        &Pendulum::new(0.1).expect("ζ = 0.1 is valid"),
-        &LinearPh::spring_damper(3.0, 1.0).expect("K = 3, ζc = 1 are valid"),
+        &s.build_plant().expect("the paper's plant builds"),
+        &s.build_controller().expect("the paper's controller builds"),
     )
     .expect("the paper's loop has constant structure")
 }

@@ -278,7 +278,7 @@ fn ipc_latency_with(cfg: LatencyRun) {
     let iox = c.wait_with_output().expect("controller child");
     let _ = n.wait_with_output();
     let _ = p.wait_with_output();
-    transport::names::remove_run_files(&run);
+    transport::cleanup::remove_run_files(&transport::RunId::new(&run).expect("bench run id"));
     // Sample → controller, and its two hops (the second hop includes nothing of the
     // network's work: its timestamp is taken just before publishing).
     let [iox, hop1, hop2]: [Percentiles; 3] =
@@ -322,15 +322,15 @@ fn read_port(child: &mut std::process::Child) -> u16 {
 fn session(role: Role) -> Session {
     let run = std::env::var("HAMNET_BENCH_RUN").expect("run id");
     let spec = RunSpec {
-        run_id: run,
+        run_id: transport::RunId::new(&run).expect("bench run id"),
         mode: Mode::Realtime,
         speed: 1.0,
-        scenario_hash: "0".repeat(64),
+        scenario_hash: hamnet::ScenarioHash::of("bench"),
         stall_timeout: Duration::from_secs(10),
         barrier_timeout: Duration::from_secs(20),
     };
     let mut s = Session::open(role, spec).expect("session");
-    s.barrier().expect("barrier");
+    s.barrier(Default::default()).expect("barrier");
     s
 }
 
@@ -341,6 +341,7 @@ fn sample(i: u64) -> SampleMsg {
         t: i as f64,
         sent_ns: monotonic_ns(),
         m: 1,
+        _pad: 0,
         y1: [0.5; MAX_PORT],
     }
 }
@@ -363,7 +364,8 @@ fn net_of(s: &SampleMsg) -> NetMsg {
 }
 
 fn as_bytes<T: Copy>(v: &T) -> Vec<u8> {
-    // SAFETY: the payloads are #[repr(C)] plain data; reading their bytes is defined.
+    // SAFETY: the payloads are #[repr(C)] plain data without implicit padding (a unit test
+    // of `transport::payloads` checks it), so every byte read is initialised.
     unsafe {
         std::slice::from_raw_parts(v as *const T as *const u8, std::mem::size_of::<T>()).to_vec()
     }

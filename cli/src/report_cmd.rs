@@ -1,9 +1,10 @@
-//! `hamnet report DIR`: figures (PNG + SVG) of a run — pendulum position, velocity and
+//! `hamnet report DIR`: figures (PNG + SVG) of a run — the plant states, the held
 //! controller input with the transmission instants marked, the per-packet delay for
 //! delayed runs — and a markdown summary with the metrics and, for launches, the timing.
 
 use crate::run_dir::RunDir;
 use crate::CliError;
+use hamnet::sim::SignalKind;
 use hamnet_plot::{render, Figure, Series, SeriesKind};
 use std::fmt::Write as _;
 use std::io::Write;
@@ -13,20 +14,6 @@ use std::path::{Path, PathBuf};
 pub struct ReportArgs {
     /// Run directory written by `hamnet sim --out` or `hamnet launch`.
     pub dir: PathBuf,
-}
-
-fn label(col: &str) -> (String, String) {
-    match col {
-        "q" => ("Pendulum position q".into(), "q [rad]".into()),
-        "p" => ("Pendulum velocity p".into(), "p [rad/s]".into()),
-        "u2" => (
-            "Controller input u2 = ŷ1 (held)".into(),
-            "u2 [rad/s]".into(),
-        ),
-        "H1" => ("Plant energy H1".into(), "H1 [J, normalised]".into()),
-        "x2" => ("Controller state x2".into(), "x2".into()),
-        other => (other.to_string(), other.to_string()),
-    }
 }
 
 /// Value of column `i` at time `t` (the last row at or before t).
@@ -47,23 +34,18 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
     let sent: Vec<f64> = run.packets.iter().map(|p| p.t_sample).collect();
     let delayed = run.packets.iter().any(|p| p.delay > 0.0);
     let plot_err = |e: hamnet_plot::PlotError| CliError::Failed(e.to_string());
-    let mut cols: Vec<&str> = tr
-        .columns
-        .iter()
-        .map(String::as_str)
-        .filter(|c| *c != "t" && !c.starts_with("u1"))
-        .collect();
-    cols.sort_by_key(|c| match *c {
-        "q" => 0,
-        "p" => 1,
-        c if c.starts_with("u2") => 2,
-        "H1" => 4,
-        _ => 3,
-    });
-    for col in cols {
-        let i = tr.columns.iter().position(|c| c == col).expect("listed");
-        let (title, ylab) = label(col);
-        let kind = if col.starts_with("u2") {
+    for signal in run.layout.plotted() {
+        let (col, i) = (signal.column.name.as_str(), signal.index);
+        let held = signal.kind == SignalKind::HeldInput;
+        let (title, ylab) = if held {
+            (
+                format!("{} = ŷ1 (held)", signal.column.title),
+                signal.column.axis_label(),
+            )
+        } else {
+            (signal.column.title.clone(), signal.column.axis_label())
+        };
+        let kind = if held {
             SeriesKind::Steps
         } else {
             SeriesKind::Line
@@ -73,7 +55,7 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
             kind,
             tr.rows.iter().map(|r| (r[ti], r[i])).collect(),
         )];
-        if col.starts_with("u2") {
+        if held {
             let arrivals: Vec<(f64, f64)> = run
                 .packets
                 .iter()
@@ -85,7 +67,7 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
                 SeriesKind::Markers,
                 arrivals,
             ));
-        } else if !sent.is_empty() && col != "H1" {
+        } else if !sent.is_empty() && signal.kind != SignalKind::Energy {
             series.push(Series::new(
                 "transmission instant",
                 SeriesKind::Markers,

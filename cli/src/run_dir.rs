@@ -2,7 +2,7 @@
 //! packet log and the metrics, whichever of the two wrote it.
 
 use crate::CliError;
-use hamnet::sim::Trace;
+use hamnet::sim::{Trace, TraceLayout};
 use std::path::Path;
 
 /// One transmitted packet, as either writer logs it.
@@ -16,6 +16,8 @@ pub struct PacketRow {
 
 pub struct RunDir {
     pub trace: Trace,
+    /// The trace layout of the run's loop (from its `scenario.toml`).
+    pub layout: TraceLayout,
     pub packets: Vec<PacketRow>,
     /// metrics.json (sim) or the `metrics` of run.json (launch).
     pub metrics: serde_json::Value,
@@ -102,14 +104,18 @@ impl RunDir {
                 dir.display()
             )));
         }
+        let scenario_path = dir.join("scenario.toml");
+        let scenario = hamnet::Scenario::from_toml_str(&read(&scenario_path)?, &[])
+            .map_err(|e| CliError::BadInput(format!("`{}`: {e}", scenario_path.display())))?;
+        let layout = TraceLayout::new(&scenario.build_plant()?, &scenario.build_controller()?);
         let trace = read_trace(&dir.join("trace.csv"))?;
-        for needed in ["t", "u2"] {
-            if !trace.columns.iter().any(|c| c == needed) {
-                return Err(CliError::BadInput(format!(
-                    "`{}/trace.csv` has no `{needed}` column",
-                    dir.display()
-                )));
-            }
+        if trace.columns != layout.merged() {
+            return Err(CliError::BadInput(format!(
+                "`{}/trace.csv` has the columns {:?}, its scenario's layout is {:?}",
+                dir.display(),
+                trace.columns,
+                layout.merged()
+            )));
         }
         let packets = if dir.join("network.csv").exists() {
             read_packets(&dir.join("network.csv"))?
@@ -133,6 +139,7 @@ impl RunDir {
         };
         Ok(Self {
             trace,
+            layout,
             packets,
             metrics,
             manifest,

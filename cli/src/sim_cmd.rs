@@ -83,7 +83,7 @@ pub fn run_sim(args: &SimArgs, out: &mut dyn Write) -> Result<(), CliError> {
             }
             if args.json {
                 let mut v = serde_json::to_value(&result.metrics).expect("json");
-                v["scenario_hash"] = scenario.hash().into();
+                v["scenario_hash"] = scenario.hash().to_string().into();
                 crate::print_json(out, &v).map_err(io)?;
             } else {
                 write!(out, "{}", table_view::metrics_text(&result.metrics)).map_err(io)?;

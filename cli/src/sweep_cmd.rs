@@ -4,7 +4,7 @@
 
 use crate::CliError;
 use hamnet::metrics::Metrics;
-use hamnet::sim::{simulate, Integrator, SimOptions, Trace};
+use hamnet::sim::{simulate, Integrator, SimOptions, Trace, TraceLayout};
 use hamnet::tables::Spread;
 use hamnet::Scenario;
 use hamnet_plot::{render, Figure, Series, SeriesKind};
@@ -115,6 +115,8 @@ type RunOutcome = (Metrics, Option<Trace>);
 
 pub struct SweepOutput {
     pub points: Vec<PointResult>,
+    /// The trace layout of the swept loop.
+    pub layout: TraceLayout,
     /// Trace of the first seed of every point (for the overlays).
     pub traces: Vec<Trace>,
 }
@@ -237,8 +239,10 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
             runs,
         });
     }
+    let first = &jobs.first().expect("a sweep has at least one run").2;
     Ok(SweepOutput {
         points: out,
+        layout: TraceLayout::new(&first.build_plant()?, &first.build_controller()?),
         traces,
     })
 }
@@ -367,21 +371,6 @@ fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> 
         written.push(dir.join(name));
     }
     // Overlays: one figure per signal, one curve per grid point (its first seed).
-    let title_of = |col: &str| -> String {
-        match col {
-            "q" => "Pendulum position q".into(),
-            "p" => "Pendulum velocity p".into(),
-            "u2" => "Controller input u2".into(),
-            "H1" => "Plant energy H1".into(),
-            other => other.into(),
-        }
-    };
-    let unit = |col: &str| match col {
-        "q" => "q [rad]".to_string(),
-        "p" => "p [rad/s]".to_string(),
-        "u2" => "u2 [rad/s]".to_string(),
-        other => other.to_string(),
-    };
     let Some(first) = out.traces.first() else {
         return Ok(written);
     };
@@ -390,26 +379,23 @@ fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> 
     } else {
         ""
     };
-    for col in first
-        .columns
-        .iter()
-        .filter(|c| *c != "t" && !c.starts_with("u1"))
-    {
+    if first.columns != out.layout.merged() {
+        return Err(CliError::Failed(
+            "the swept points do not share one trace layout (different models?)".into(),
+        ));
+    }
+    for signal in out.layout.plotted() {
+        let (col, i) = (signal.column.name.as_str(), signal.index);
+        let kind = if signal.kind == hamnet::sim::SignalKind::HeldInput {
+            SeriesKind::Steps
+        } else {
+            SeriesKind::Line
+        };
         let series = out
             .points
             .iter()
             .zip(&out.traces)
             .map(|(p, tr)| {
-                let i = tr
-                    .columns
-                    .iter()
-                    .position(|c| c == col)
-                    .expect("same columns");
-                let kind = if col.starts_with("u2") {
-                    SeriesKind::Steps
-                } else {
-                    SeriesKind::Line
-                };
                 Series::new(
                     point_label(p),
                     kind,
@@ -418,9 +404,9 @@ fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> 
             })
             .collect();
         let fig = Figure {
-            title: format!("{}{fixed}", title_of(col)),
+            title: format!("{}{fixed}", signal.column.title),
             x_label: "time t [s]".into(),
-            y_label: unit(col),
+            y_label: signal.column.axis_label(),
             series,
         };
         let stem = dir.join(col);

@@ -3,8 +3,10 @@
 //! kills what it started, and checks that nothing of its run is left in /dev/shm.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
+use testkit::{output_with_watchdog, wait_or_kill, RunGuard};
+use transport::RunId;
 
 fn paper() -> String {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -21,70 +23,30 @@ fn run_id(name: &str) -> String {
     format!("t-{name}-{}", std::process::id())
 }
 
-/// Cleans up after a test even when it fails: kills what is left of the run and removes
-/// its files from /dev/shm.
-struct Guard(String);
+/// Cleans up after a test even when it fails: kills what the test started (by pid, and
+/// the processes its launches recorded) and removes the run's files from /dev/shm.
+fn guard(run: &str) -> RunGuard {
+    RunGuard::new(run).with_launch_dir(&scratch_dir(run))
+}
 
-impl Drop for Guard {
-    fn drop(&mut self) {
-        transport::names::kill_run(&self.0);
-    }
+fn rid(run: &str) -> RunId {
+    RunId::new(run).unwrap()
+}
+
+fn scratch_dir(run: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("hamnet-{run}"))
 }
 
 fn scratch(run: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hamnet-{run}"));
+    let d = scratch_dir(run);
     let _ = std::fs::remove_dir_all(&d);
     d
 }
 
-/// Waits for `child` at most `limit`; kills it (and fails) past that.
-fn wait_or_kill(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
-    let started = Instant::now();
-    loop {
-        if let Some(st) = child.try_wait().unwrap() {
-            return st;
-        }
-        if started.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("watchdog: {what} still running after {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
-fn output_with_watchdog(cmd: &mut Command, limit: Duration) -> Output {
-    let mut child = cmd
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let status = wait_or_kill(&mut child, limit, "hamnet launch");
-    let mut stdout = Vec::new();
-    let mut stderr = Vec::new();
-    use std::io::Read;
-    child
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_end(&mut stdout)
-        .unwrap();
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_end(&mut stderr)
-        .unwrap();
-    Output {
-        status,
-        stdout,
-        stderr,
-    }
-}
-
 fn assert_no_leftovers(run: &str) {
-    let left = transport::names::leftover_files(run);
-    transport::names::remove_run_files(run);
+    let run = &rid(run);
+    let left = transport::cleanup::leftover_files(run);
+    transport::cleanup::remove_run_files(run);
     assert!(left.is_empty(), "left in /dev/shm: {left:?}");
 }
 
@@ -92,14 +54,15 @@ fn assert_no_leftovers(run: &str) {
 /// (stale resources of dead nodes), only iceoryx2's per-prefix management segment may be
 /// left — every service of the run was removed by its processes. Then that goes too.
 fn assert_only_the_management_segment_left(run: &str) {
+    let run = &rid(run);
     transport::clean_stale_resources(run);
-    let left: Vec<String> = transport::names::leftover_files(run)
+    let left: Vec<String> = transport::cleanup::leftover_files(run)
         .into_iter()
         .filter(|f| !f.ends_with(".global_mgmt"))
         .collect();
-    transport::names::remove_run_files(run);
+    transport::cleanup::remove_run_files(run);
     assert!(left.is_empty(), "left in /dev/shm: {left:?}");
-    assert!(transport::names::leftover_files(run).is_empty());
+    assert!(transport::cleanup::leftover_files(run).is_empty());
 }
 
 fn launch(run: &str, dir: &Path, extra: &[&str]) -> Output {
@@ -129,7 +92,7 @@ fn json(o: &Output) -> serde_json::Value {
 #[test]
 fn a_lockstep_launch_of_the_paper_is_bit_identical_to_the_grid_simulation() {
     let run = run_id("lockstep");
-    let _guard = Guard(run.clone());
+    let _guard = guard(&run);
     let dir = scratch(&run);
     let o = launch(&run, &dir, &["--mode", "lockstep", "--allow-cpu-idle"]);
     assert_eq!(
@@ -191,7 +154,7 @@ fn a_lockstep_launch_of_the_paper_is_bit_identical_to_the_grid_simulation() {
 #[test]
 fn a_short_realtime_launch_at_speed_four_is_within_tolerance_of_the_reference() {
     let run = run_id("realtime");
-    let _guard = Guard(run.clone());
+    let _guard = guard(&run);
     let dir = scratch(&run);
     let started = Instant::now();
     let o = launch(
@@ -264,7 +227,7 @@ fn wait_until_running(dir: &Path) {
 #[test]
 fn killing_the_plant_mid_run_makes_the_launcher_fail_within_two_seconds_naming_it() {
     let run = run_id("sigkill");
-    let _guard = Guard(run.clone());
+    let _guard = guard(&run);
     let dir = scratch(&run);
     let mut child = Command::new(env!("CARGO_BIN_EXE_hamnet"))
         .args([
@@ -320,7 +283,7 @@ fn killing_the_plant_mid_run_makes_the_launcher_fail_within_two_seconds_naming_i
 #[test]
 fn a_non_finite_value_stops_the_run_with_an_error_naming_it() {
     let run = run_id("nonfinite");
-    let _guard = Guard(run.clone());
+    let _guard = guard(&run);
     let dir = scratch(&run);
     // p(0) = 1e200: the controller's output overflows on the first tick.
     let o = launch(&run, &dir, &["--set", "experiment.x0=[0.0,1e200,0.0]"]);
@@ -338,7 +301,7 @@ fn a_non_finite_value_stops_the_run_with_an_error_naming_it() {
 #[test]
 fn an_uncertified_configuration_is_refused_unless_asked_for_loudly() {
     let run = run_id("uncertified");
-    let _guard = Guard(run.clone());
+    let _guard = guard(&run);
     let dir = scratch(&run);
     let o = launch(&run, &dir, &["--set", "trigger.sigma=5"]);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -370,8 +333,8 @@ fn an_uncertified_configuration_is_refused_unless_asked_for_loudly() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-fn start(role: &str, run: &str, dir: &Path, extra: &[&str]) -> Child {
-    Command::new(bin(role))
+fn start(guard: &RunGuard, role: &str, run: &str, dir: &Path, extra: &[&str]) -> Child {
+    let child = Command::new(bin(role))
         .args([
             "--scenario",
             &paper(),
@@ -388,21 +351,23 @@ fn start(role: &str, run: &str, dir: &Path, extra: &[&str]) -> Child {
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
-        .unwrap()
+        .unwrap();
+    guard.track(child.id());
+    child
 }
 
 /// Starts one process of a 60 s realtime run of the paper scenario (long enough to be
 /// interrupted, killed or stopped mid-run by the test).
 /// Plant, network and controller of one realtime run, started separately (as in three
 /// terminals), once all three are past the barrier and running.
-fn start_running_realtime(run: &str, dir: &Path) -> [Child; 3] {
-    let all = ["plant", "network", "controller"].map(|role| start_realtime(role, run, dir));
+fn start_running_realtime(guard: &RunGuard, run: &str, dir: &Path) -> [Child; 3] {
+    let all = ["plant", "network", "controller"].map(|role| start_realtime(guard, role, run, dir));
     wait_until_running(dir);
     all
 }
 
-fn start_realtime(role: &str, run: &str, dir: &Path) -> Child {
-    Command::new(bin(role))
+fn start_realtime(guard: &RunGuard, role: &str, run: &str, dir: &Path) -> Child {
+    let child = Command::new(bin(role))
         .args([
             "--scenario",
             &paper(),
@@ -419,7 +384,9 @@ fn start_realtime(role: &str, run: &str, dir: &Path) -> Child {
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
-        .unwrap()
+        .unwrap();
+    guard.track(child.id());
+    child
 }
 
 fn stderr_of(child: &mut Child) -> String {
@@ -432,11 +399,17 @@ fn stderr_of(child: &mut Child) -> String {
 #[test]
 fn processes_started_with_different_scenarios_refuse_to_run_together() {
     let run = run_id("mismatch");
-    let _guard = Guard(run.clone());
+    let guard = guard(&run);
     let dir = scratch(&run);
-    let mut plant = start("plant", &run, &dir, &[]);
-    let mut network = start("network", &run, &dir, &["--set", "trigger.sigma=0.2"]);
-    let mut controller = start("controller", &run, &dir, &[]);
+    let mut plant = start(&guard, "plant", &run, &dir, &[]);
+    let mut network = start(
+        &guard,
+        "network",
+        &run,
+        &dir,
+        &["--set", "trigger.sigma=0.2"],
+    );
+    let mut controller = start(&guard, "controller", &run, &dir, &[]);
     let mut errors = String::new();
     for (name, c) in [
         ("plant", &mut plant),
@@ -456,9 +429,9 @@ fn processes_started_with_different_scenarios_refuse_to_run_together() {
 #[test]
 fn the_others_notice_a_dead_peer_within_three_sampling_periods() {
     let run = run_id("dead-peer");
-    let _guard = Guard(run.clone());
+    let guard = guard(&run);
     let dir = scratch(&run);
-    let [mut plant, mut network, mut controller] = start_running_realtime(&run, &dir);
+    let [mut plant, mut network, mut controller] = start_running_realtime(&guard, &run, &dir);
     plant.kill().unwrap();
     let killed = Instant::now();
     let _ = plant.wait();
@@ -478,9 +451,9 @@ fn the_others_notice_a_dead_peer_within_three_sampling_periods() {
 #[test]
 fn ctrl_c_in_one_process_stops_all_three_cleanly_with_their_traces() {
     let run = run_id("sigint");
-    let _guard = Guard(run.clone());
+    let guard = guard(&run);
     let dir = scratch(&run);
-    let [mut plant, mut network, mut controller] = start_running_realtime(&run, &dir);
+    let [mut plant, mut network, mut controller] = start_running_realtime(&guard, &run, &dir);
     // SAFETY: interrupting the network process this test started.
     unsafe { libc::kill(network.id() as i32, libc::SIGINT) };
     for (name, c) in [
@@ -509,7 +482,7 @@ fn ctrl_c_in_one_process_stops_all_three_cleanly_with_their_traces() {
 #[test]
 fn bad_launch_input_exits_two() {
     let run = run_id("bad");
-    let _guard = Guard(run.clone());
+    let _guard = guard(&run);
     let dir = scratch(&run);
     for (extra, needle) in [
         (vec!["--speed", "0"], "--speed"),
@@ -535,9 +508,9 @@ fn bad_launch_input_exits_two() {
 #[test]
 fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
     let run = run_id("stale");
-    let _guard = Guard(run.clone());
+    let guard = guard(&run);
     let dir = scratch(&run);
-    let mut all = start_running_realtime(&run, &dir);
+    let mut all = start_running_realtime(&guard, &run, &dir);
     for c in &mut all {
         c.kill().unwrap();
     }
@@ -545,7 +518,7 @@ fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
         let _ = c.wait();
     }
     assert!(
-        !transport::names::leftover_files(&run).is_empty(),
+        !transport::cleanup::leftover_files(&rid(&run)).is_empty(),
         "SIGKILL should leave stale shared memory"
     );
     // A new run with the same id starts, cleans the dead nodes' resources and completes.
@@ -563,9 +536,9 @@ fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
 #[test]
 fn a_hung_network_is_noticed_within_three_sampling_periods() {
     let run = run_id("hung");
-    let _guard = Guard(run.clone());
+    let guard = guard(&run);
     let dir = scratch(&run);
-    let [mut plant, mut network, mut controller] = start_running_realtime(&run, &dir);
+    let [mut plant, mut network, mut controller] = start_running_realtime(&guard, &run, &dir);
     // SAFETY: stopping (not killing) the network process this test started.
     unsafe { libc::kill(network.id() as i32, libc::SIGSTOP) };
     let stopped = Instant::now();
@@ -623,7 +596,7 @@ fn lockstep_runs_with_overtaking_packets_are_bit_identical_to_the_grid_simulatio
         let s = hamnet::Scenario::from_toml_str(&text, &sets).unwrap();
         inverted += inverted_same_tick_pairs(&s);
         let run = run_id(&format!("overtake{}-{seed}", (tau * 10.0) as u32));
-        let _guard = Guard(run.clone());
+        let _guard = guard(&run);
         let dir = scratch(&run);
         let mut extra = vec!["--uncertified", "--allow-cpu-idle"];
         for set in &sets {

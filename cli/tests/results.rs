@@ -122,13 +122,7 @@ fn a_report_of_a_launch_includes_the_timing_and_the_comparison() {
     let dir = scratch("report-launch");
     let d = dir.to_str().unwrap();
     let run = format!("t-report-{}", std::process::id());
-    struct Guard(String);
-    impl Drop for Guard {
-        fn drop(&mut self) {
-            transport::names::kill_run(&self.0);
-        }
-    }
-    let _guard = Guard(run.clone());
+    let _guard = testkit::RunGuard::new(&run).with_launch_dir(&dir);
     let o = hamnet(&[
         "launch",
         "--scenario",
@@ -153,7 +147,7 @@ fn a_report_of_a_launch_includes_the_timing_and_the_comparison() {
         "{md}"
     );
     assert_png(&dir.join("u2.png"));
-    assert!(transport::names::leftover_files(&run).is_empty());
+    assert!(transport::cleanup::leftover_files(&transport::RunId::new(&run).unwrap()).is_empty());
     std::fs::remove_dir_all(dir).unwrap();
 }
 

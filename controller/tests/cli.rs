@@ -8,12 +8,15 @@ fn paper() -> PathBuf {
 
 #[test]
 fn bad_input_exits_two_naming_the_problem() {
-    transport::testing::bad_input_exits_two(Path::new(env!("CARGO_BIN_EXE_controller")), &paper());
+    testkit::binary_checks::bad_input_exits_two(
+        Path::new(env!("CARGO_BIN_EXE_controller")),
+        &paper(),
+    );
 }
 
 #[test]
 fn alone_at_the_barrier_it_names_the_missing_processes_and_leaves_nothing_behind() {
-    transport::testing::alone_at_the_barrier_names_the_missing(
+    testkit::binary_checks::alone_at_the_barrier_names_the_missing(
         Path::new(env!("CARGO_BIN_EXE_controller")),
         &paper(),
         transport::Role::Controller,

@@ -17,7 +17,7 @@ pub mod sim;
 pub mod tables;
 pub mod trigger;
 
-pub use scenario::{Condition, Scenario, ScenarioError};
+pub use scenario::{Condition, Scenario, ScenarioError, ScenarioHash};
 pub use sim::{simulate, Integrator, SimOptions, SimResult};
 
 /// The paper's pendulum scenario (scenarios/paper.toml), embedded so that table commands

@@ -4,30 +4,89 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The signal s(t) the indices are computed of.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+/// The signal s(t) the indices are computed of, as a scenario names it
+/// (`experiment.metric`): `"H1"` (the default), `"H"`, or the name of a plant state as
+/// the plant's model labels it (`"q"` for the pendulum, `"x1_0"` for an unlabelled one).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(from = "String", into = "String")]
 pub enum MetricSignal {
     /// Plant energy H1(x1) (the paper's choice).
     #[default]
     H1,
-    /// First plant state (the pendulum angle).
-    #[serde(rename = "q")]
-    Q,
-    /// Second plant state (the pendulum momentum).
-    #[serde(rename = "p")]
-    P,
     /// Total energy H1 + H2.
     H,
+    /// One plant state, by name.
+    State(String),
+}
+
+impl From<String> for MetricSignal {
+    fn from(s: String) -> Self {
+        match s.as_str() {
+            "H1" => MetricSignal::H1,
+            "H" => MetricSignal::H,
+            _ => MetricSignal::State(s),
+        }
+    }
+}
+
+impl From<MetricSignal> for String {
+    fn from(m: MetricSignal) -> Self {
+        m.name().to_string()
+    }
 }
 
 impl MetricSignal {
-    pub fn name(self) -> &'static str {
+    /// The name a scenario uses for it.
+    pub fn name(&self) -> &str {
         match self {
             MetricSignal::H1 => "H1",
-            MetricSignal::Q => "q",
-            MetricSignal::P => "p",
             MetricSignal::H => "H",
+            MetricSignal::State(name) => name,
         }
+    }
+
+    /// Resolves a state name against the plant's state names (its trace columns).
+    pub fn resolve(&self, plant_states: &[String]) -> Result<Metric, String> {
+        Ok(match self {
+            MetricSignal::H1 => Metric::H1,
+            MetricSignal::H => Metric::H,
+            MetricSignal::State(name) => {
+                Metric::State(plant_states.iter().position(|s| s == name).ok_or_else(|| {
+                    format!(
+                        "`{name}` is neither H1, H nor a plant state ({})",
+                        plant_states.join(", ")
+                    )
+                })?)
+            }
+        })
+    }
+}
+
+/// A [`MetricSignal`] resolved against the plant: what the hot loop evaluates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Metric {
+    /// H1(x1).
+    H1,
+    /// H1 + H2.
+    H,
+    /// x1[i].
+    State(usize),
+}
+
+impl Metric {
+    /// The signal's value from the plant state, H1(x1) and H2.
+    #[inline]
+    pub fn value(self, x1: &[f64], h1: f64, h2: f64) -> f64 {
+        match self {
+            Metric::H1 => h1,
+            Metric::H => h1 + h2,
+            Metric::State(i) => x1[i],
+        }
+    }
+
+    /// Whether the signal needs the controller's energy H2.
+    pub fn needs_h2(self) -> bool {
+        self == Metric::H
     }
 }
 

@@ -3,6 +3,7 @@
 use crate::cpu_latency::CpuLatencyRequest;
 use crate::error::RunError;
 use crate::role::Mode;
+use crate::run_id::RunId;
 use crate::session::RunSpec;
 use hamnet::Scenario;
 use std::path::PathBuf;
@@ -18,7 +19,7 @@ pub struct ProcessArgs {
     pub set: Vec<String>,
     /// Run id: the three processes of a run find each other by it.
     #[arg(long, default_value = "demo")]
-    pub run: String,
+    pub run: RunId,
     /// lockstep (virtual time, deterministic) or realtime (wall clock).
     #[arg(long, value_enum, default_value = "realtime")]
     pub mode: Mode,
@@ -86,7 +87,6 @@ impl ProcessArgs {
         if !(self.barrier_timeout.is_finite() && self.barrier_timeout > 0.0) {
             return Err(RunError::BadInput("--barrier-timeout must be > 0".into()));
         }
-        crate::names::validate_run_id(&self.run)?;
         let s = hamnet_io::load_scenario(&self.scenario, &self.set)
             .map_err(|e| RunError::BadInput(format!("scenario error: {e}")))?;
         let m = s

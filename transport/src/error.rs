@@ -69,8 +69,8 @@ impl RunError {
 }
 
 /// A run id that cannot name services and files is bad input.
-impl From<crate::names::BadRunId> for RunError {
-    fn from(e: crate::names::BadRunId) -> Self {
+impl From<crate::run_id::BadRunId> for RunError {
+    fn from(e: crate::run_id::BadRunId) -> Self {
         RunError::BadInput(e.to_string())
     }
 }

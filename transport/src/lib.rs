@@ -5,6 +5,7 @@
 //! library's, called by the role crates.
 
 pub mod args;
+pub mod cleanup;
 pub mod clock;
 pub mod cpu_latency;
 pub mod driver;
@@ -13,15 +14,16 @@ pub mod logging;
 pub mod names;
 pub mod payloads;
 pub mod role;
+pub mod run_id;
 pub mod schedule;
 pub mod session;
 pub mod stats;
 pub mod summary;
-#[doc(hidden)]
-pub mod testing;
 
 pub use args::ProcessArgs;
+pub use cleanup::clean_stale_resources;
 pub use driver::run_role;
 pub use error::RunError;
 pub use role::{Mode, Role};
-pub use session::{clean_stale_resources, RunSpec, Session};
+pub use run_id::RunId;
+pub use session::{RunSpec, Session};

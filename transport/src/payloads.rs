@@ -175,6 +175,29 @@ mod tests {
     }
 
     #[test]
+    fn no_payload_has_implicit_padding_so_every_byte_is_initialised() {
+        use std::mem::size_of;
+        let fields = |sizes: &[usize]| sizes.iter().sum::<usize>();
+        assert_eq!(
+            size_of::<Hello>(),
+            fields(&[4, 4, 32, 4, 4, 8, 8, 8 * MAX_PORT, 8])
+        );
+        assert_eq!(
+            size_of::<SampleMsg>(),
+            fields(&[8, 8, 8, 8, 4, 4, 8 * MAX_PORT])
+        );
+        assert_eq!(
+            size_of::<NetMsg>(),
+            fields(&[4, 4, 8, 8, 8, 8, 8, 8, 8, 8, 8, 8 * MAX_PORT])
+        );
+        assert_eq!(
+            size_of::<OutputBatch>(),
+            fields(&[8, 4, 4, 8, 8 * MAX_PORT * BATCH, 8 * BATCH])
+        );
+        assert_eq!(size_of::<Control>(), fields(&[4, 4, 4, 200]));
+    }
+
+    #[test]
     fn ports_pack_into_the_fixed_array() {
         assert_eq!(pack_port(&[1.0, 2.0]), [1.0, 2.0, 0.0, 0.0]);
     }

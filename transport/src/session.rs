@@ -6,6 +6,7 @@ use crate::error::{ipc, RunError};
 use crate::names::{run_config, Names};
 use crate::payloads::{control_kind, Control, Hello, Offer};
 use crate::role::{Mode, Role};
+use crate::run_id::RunId;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -18,11 +19,11 @@ use std::time::{Duration, Instant};
 /// What every process of a run must agree on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunSpec {
-    pub run_id: String,
+    pub run_id: RunId,
     pub mode: Mode,
     pub speed: f64,
-    /// SHA-256 of the canonical scenario, hex.
-    pub scenario_hash: String,
+    /// SHA-256 of the canonical scenario.
+    pub scenario_hash: hamnet::ScenarioHash,
     /// No progress for this long from the peer being waited on means it hung.
     pub stall_timeout: Duration,
     pub barrier_timeout: Duration,
@@ -68,45 +69,10 @@ impl Debug for Session {
     }
 }
 
-fn hash_bytes(hex: &str) -> [u8; 32] {
-    let mut out = [0u8; 32];
-    for (i, b) in out.iter_mut().enumerate() {
-        *b = u8::from_str_radix(hex.get(2 * i..2 * i + 2).unwrap_or("00"), 16).unwrap_or(0);
-    }
-    out
-}
-
-fn hash_hex(b: &[u8; 32]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect()
-}
-
-fn pid_alive(pid: u32) -> bool {
-    // SAFETY: kill with signal 0 only checks whether the process exists.
-    let rc = unsafe { libc::kill(pid as libc::pid_t, 0) };
-    rc == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
-}
-
-/// Removes the iceoryx2 resources of dead nodes of this run (a previous run that was
-/// killed). Returns how many nodes were cleaned.
-pub fn clean_stale_resources(run_id: &str) -> usize {
-    let config = run_config(run_id);
-    let mut cleaned = 0;
-    let _ = Node::<Ipc>::list(&config, |state| {
-        if let NodeState::Dead(view) = state {
-            if view.try_remove_stale_resources().is_ok() {
-                cleaned += 1;
-            }
-        }
-        CallbackProgression::Continue
-    });
-    cleaned
-}
-
 impl Session {
     /// Creates the node and the run's common services; cleans stale resources first.
     pub fn open(role: Role, spec: RunSpec) -> Result<Self, RunError> {
-        crate::names::validate_run_id(&spec.run_id)?;
-        clean_stale_resources(&spec.run_id);
+        crate::cleanup::clean_stale_resources(&spec.run_id);
         let names = Names::new(&spec.run_id);
         let config = run_config(&spec.run_id);
         let node_name = NodeName::new(&format!("hamnet-{}-{}", spec.run_id, role.name()))
@@ -228,7 +194,7 @@ impl Session {
         let me = Hello {
             role: self.role as u32,
             pid: std::process::id(),
-            scenario_hash: hash_bytes(&self.spec.scenario_hash),
+            scenario_hash: self.spec.scenario_hash.bytes(),
             mode: self.spec.mode as u32,
             offer_dim: offer.port.as_slice().len() as u32,
             speed_micro: (self.spec.speed * 1e6).round() as u64,
@@ -301,14 +267,14 @@ impl Session {
             }
             return Ok(());
         }
-        let ours = hash_bytes(&self.spec.scenario_hash);
+        let ours = self.spec.scenario_hash.bytes();
         if h.scenario_hash != ours {
             return Err(RunError::Mismatch {
                 role,
                 pid: h.pid,
                 what: "scenario (hash)",
-                theirs: hash_hex(&h.scenario_hash)[..16].to_string(),
-                ours: self.spec.scenario_hash[..16].to_string(),
+                theirs: hamnet::ScenarioHash::from_bytes(h.scenario_hash).short(),
+                ours: self.spec.scenario_hash.short(),
             });
         }
         if h.mode != self.spec.mode as u32 {
@@ -384,7 +350,10 @@ impl Session {
         if self.last_liveness_check.elapsed() >= SLICE {
             self.last_liveness_check = Instant::now();
             for (role, h) in &self.peers {
-                if *role != self.role && !self.finished.contains(role) && !pid_alive(h.pid) {
+                if *role != self.role
+                    && !self.finished.contains(role)
+                    && !crate::cleanup::pid_alive(h.pid)
+                {
                     return Err(RunError::PeerDied {
                         role: *role,
                         pid: h.pid,
@@ -506,19 +475,19 @@ mod tests {
 
     /// Two members of one run in this process, removed with their files afterwards.
     struct Pair {
-        run_id: String,
+        run_id: RunId,
         plant: Option<Session>,
         network: Option<Session>,
     }
 
     impl Pair {
         fn new(name: &str) -> Self {
-            let run_id = format!("ut-{}-{name}", std::process::id());
+            let run_id = RunId::new(&format!("ut-{}-{name}", std::process::id())).unwrap();
             let spec = RunSpec {
                 run_id: run_id.clone(),
                 mode: Mode::Realtime,
                 speed: 1.0,
-                scenario_hash: "0".repeat(64),
+                scenario_hash: hamnet::ScenarioHash::of("test"),
                 stall_timeout: Duration::from_secs(30),
                 barrier_timeout: Duration::from_secs(1),
             };
@@ -542,7 +511,7 @@ mod tests {
         fn drop(&mut self) {
             self.plant.take();
             self.network.take();
-            crate::names::remove_run_files(&self.run_id);
+            crate::cleanup::remove_run_files(&self.run_id);
         }
     }
 

@@ -225,9 +225,9 @@ pub struct ControllerFigures {
 pub struct ProcessSummary {
     pub role: String,
     pub pid: u32,
-    pub run_id: String,
+    pub run_id: crate::run_id::RunId,
     pub mode: Mode,
-    pub scenario_hash: String,
+    pub scenario_hash: hamnet::ScenarioHash,
     pub completed: bool,
     /// Last grid tick reached.
     pub ticks: u64,
@@ -248,7 +248,7 @@ impl ProcessSummary {
             pid: std::process::id(),
             run_id: spec.run_id.clone(),
             mode: spec.mode,
-            scenario_hash: spec.scenario_hash.clone(),
+            scenario_hash: spec.scenario_hash,
             completed: false,
             ticks: 0,
             error: None,

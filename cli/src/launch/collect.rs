@@ -4,7 +4,7 @@
 
 use crate::CliError;
 use hamnet::metrics::Metrics;
-use hamnet::sim::Trace;
+use hamnet::sim::{Trace, TraceLayout};
 use hamnet::{Scenario, SimResult};
 use serde::Serialize;
 use std::path::Path;
@@ -88,16 +88,17 @@ pub fn collect(
         )));
     }
     let ref_trace = reference.trace.as_ref().expect("the reference is traced");
-    // Reference columns: t, x1…, x2…, u1…, u2…, H1. plant.csv: tick, t, x1…, u1…, H1;
-    // controller.csv: tick, t, x2…, u2….
-    let u1_start = ph
-        .iter()
-        .position(|h| h.starts_with("u1"))
-        .ok_or_else(|| CliError::Failed("plant.csv has no u1 column".into()))?;
-    let u2_start = ch
-        .iter()
-        .position(|h| h.starts_with("u2"))
-        .ok_or_else(|| CliError::Failed("controller.csv has no u2 column".into()))?;
+    let layout = TraceLayout::new(&s.build_plant()?, &s.build_controller()?);
+    for (file, header, expected) in [
+        ("plant.csv", &ph, layout.plant_columns()),
+        ("controller.csv", &ch, layout.controller_columns()),
+    ] {
+        if *header != expected {
+            return Err(CliError::Failed(format!(
+                "{file} has the columns {header:?}, this scenario's layout is {expected:?}"
+            )));
+        }
+    }
     let mut rows = Vec::with_capacity(plant.len());
     for (p, c) in plant.iter().zip(&ctrl) {
         if p[0] != c[0] {
@@ -106,12 +107,8 @@ pub fn collect(
                 p[0], c[0]
             )));
         }
-        let mut r = vec![p[1]];
-        r.extend_from_slice(&p[2..u1_start]);
-        r.extend_from_slice(&c[2..u2_start]);
-        r.extend_from_slice(&p[u1_start..ph.len() - 1]);
-        r.extend_from_slice(&c[u2_start..]);
-        r.push(p[ph.len() - 1]);
+        let mut r = Vec::with_capacity(ref_trace.columns.len());
+        layout.merge_file_rows(&mut r, p, c);
         rows.push(r);
     }
     let trace = Trace {
@@ -137,7 +134,7 @@ pub fn collect(
     final_state.extend_from_slice(&cf.final_x2);
     let t = s.experiment.duration;
     let metrics = Metrics {
-        metric: s.experiment.metric,
+        metric: s.experiment.metric.clone(),
         integrator: format!("distributed-{}", mode.name()),
         duration: t,
         ise: pf.ise,
@@ -153,8 +150,7 @@ pub fn collect(
     };
     let r = &reference.metrics;
     let same_len = trace.rows.len() == ref_trace.rows.len();
-    // State columns: x1 and x2, between t and u1.
-    let states = 1..u1_start - 2 + (u2_start - 2) + 1;
+    let states = layout.merged_state_range();
     let max_abs = if same_len {
         trace
             .rows

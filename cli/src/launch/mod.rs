@@ -16,7 +16,7 @@ use hamnet::sim::{simulate, Integrator, SimOptions};
 use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use transport::{Mode, Role};
+use transport::{Mode, Role, RunId};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct LaunchArgs {
@@ -37,7 +37,7 @@ pub struct LaunchArgs {
     pub out: Option<PathBuf>,
     /// Run id (default: generated, unique per launch).
     #[arg(long)]
-    pub run: Option<String>,
+    pub run: Option<RunId>,
     /// Launch even if certify does not certify the configuration (recorded in run.json).
     #[arg(long)]
     pub uncertified: bool,
@@ -74,10 +74,10 @@ pub struct Gate {
 /// run.json.
 #[derive(Debug, Clone, Serialize)]
 pub struct Manifest {
-    pub run_id: String,
+    pub run_id: RunId,
     pub mode: Mode,
     pub speed: f64,
-    pub scenario_hash: String,
+    pub scenario_hash: hamnet::ScenarioHash,
     pub seed: u64,
     pub certificate: Gate,
     pub metrics: hamnet::metrics::Metrics,
@@ -90,12 +90,13 @@ pub struct Manifest {
     pub scenario: String,
 }
 
-fn new_run_id() -> String {
+fn new_run_id() -> RunId {
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.subsec_nanos())
         .unwrap_or(0);
-    format!("r{}-{:06}", std::process::id(), nanos / 1000)
+    RunId::new(&format!("r{}-{:06}", std::process::id(), nanos / 1000))
+        .expect("digits and a dash make a valid run id")
 }
 
 fn bin_dir(args: &LaunchArgs) -> Result<PathBuf, CliError> {
@@ -129,7 +130,6 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         )));
     }
     let run_id = args.run.clone().unwrap_or_else(new_run_id);
-    transport::names::validate_run_id(&run_id).map_err(|e| CliError::BadInput(e.to_string()))?;
     let bins = bin_dir(args)?;
 
     // The gate.
@@ -210,7 +210,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
             (outcome, Ok(reference_sim()))
         }
     };
-    transport::names::remove_run_files(&run_id);
+    transport::cleanup::remove_run_files(&run_id);
     outcome?;
     let wall = started.elapsed().as_secs_f64();
     let reference = reference
@@ -246,7 +246,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
     let io = |e: std::io::Error| CliError::Failed(e.to_string());
     if args.json {
         let mut v = serde_json::to_value(&collected.metrics).expect("json");
-        v["run_id"] = manifest.run_id.clone().into();
+        v["run_id"] = manifest.run_id.to_string().into();
         v["mode"] = args.mode.name().into();
         v["run_dir"] = dir.display().to_string().into();
         v["certificate"] = serde_json::to_value(&manifest.certificate).expect("json");

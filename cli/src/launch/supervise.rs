@@ -12,7 +12,7 @@ use transport::{Mode, Role};
 pub struct Plan {
     pub bin_dir: PathBuf,
     pub scenario_file: PathBuf,
-    pub run_id: String,
+    pub run_id: transport::RunId,
     pub mode: Mode,
     pub speed: f64,
     pub dir: PathBuf,
@@ -99,7 +99,7 @@ fn spawn(plan: &Plan, role: Role) -> Result<Child, CliError> {
     }
     cmd.arg("--scenario")
         .arg(&plan.scenario_file)
-        .args(["--run", &plan.run_id, "--mode", plan.mode.name()])
+        .args(["--run", plan.run_id.as_str(), "--mode", plan.mode.name()])
         .args(["--speed", &plan.speed.to_string()])
         .arg("--out")
         .arg(&plan.dir)

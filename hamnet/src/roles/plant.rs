@@ -2,7 +2,7 @@
 //! controller's latest output. It owns no trigger and no delay.
 
 use super::{finite, Output, RoleError, Sample, TickRole};
-use crate::metrics::MetricSignal;
+use crate::metrics::Metric;
 use crate::ph::{Model, PortHamiltonian};
 use crate::sim::PlantStepper;
 use crate::Scenario;
@@ -32,7 +32,11 @@ impl PlantRole {
     pub fn new(s: &Scenario, plant: Model, x1: &[f64], initial: Output) -> Result<Self, RoleError> {
         let m = plant.port_dim();
         Ok(Self {
-            stepper: PlantStepper::new(plant, s.experiment.metric, x1),
+            stepper: PlantStepper::new(
+                plant,
+                s.metric().map_err(|e| RoleError::Protocol(e.to_string()))?,
+                x1,
+            ),
             dt: s.experiment.dt,
             steps_per_sample: s.steps_per_sample(),
             last_sample: s.last_sample(),
@@ -66,7 +70,7 @@ impl PlantRole {
     }
 
     /// The metric signal of the run.
-    pub fn metric(&self) -> MetricSignal {
+    pub fn metric(&self) -> Metric {
         self.stepper.metric()
     }
 

@@ -3,9 +3,11 @@
 //! tree before deserialisation, so an override of a misspelt key fails like a misspelt key
 //! in the file. Validation errors name the dotted key and the problem.
 
+mod hash;
 mod overrides;
 mod validate;
 
+pub use hash::{BadScenarioHash, ScenarioHash};
 pub use overrides::{apply_override, parse_override};
 
 use crate::delay::DelayModel;
@@ -13,7 +15,6 @@ use crate::metrics::MetricSignal;
 use crate::ph::{LinearPh, Model, Pendulum};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 /// A problem with a scenario, naming the dotted key it is about.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -334,6 +335,16 @@ impl Scenario {
         (self.trigger.h / self.experiment.dt).round() as u64
     }
 
+    /// The metric signal resolved against the plant's states.
+    pub fn metric(&self) -> Result<crate::metrics::Metric, ScenarioError> {
+        let plant = self.build_plant()?;
+        let states = crate::sim::TraceLayout::plant_state_names(&plant);
+        self.experiment
+            .metric
+            .resolve(&states)
+            .map_err(|problem| ScenarioError::new("experiment.metric", problem))
+    }
+
     /// Index of the last grid tick (the tick at T): ticks run 0 ..= `ticks()`.
     pub fn ticks(&self) -> u64 {
         (self.experiment.duration / self.experiment.dt).round() as u64
@@ -349,10 +360,9 @@ impl Scenario {
         toml::to_string(self).expect("a validated scenario serialises")
     }
 
-    /// SHA-256 of the canonical TOML, hex: what certificates and peers compare.
-    pub fn hash(&self) -> String {
-        let digest = Sha256::digest(self.to_canonical_toml().as_bytes());
-        digest.iter().map(|b| format!("{b:02x}")).collect()
+    /// SHA-256 of the canonical TOML: what certificates and peers compare.
+    pub fn hash(&self) -> ScenarioHash {
+        ScenarioHash::of(&self.to_canonical_toml())
     }
 }
 

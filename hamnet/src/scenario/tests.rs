@@ -125,7 +125,7 @@ fn the_hash_follows_the_resolved_content() {
         with(&[]).unwrap().hash(),
         with(&["trigger.sigma=0.2"]).unwrap().hash()
     );
-    assert_eq!(with(&[]).unwrap().hash().len(), 64);
+    assert_eq!(with(&[]).unwrap().hash().to_string().len(), 64);
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! Scenario validation: every check names the dotted key it is about.
 
-use super::{matrix, DelayKind, MetricSignal, Scenario, ScenarioError};
+use super::{matrix, DelayKind, Scenario, ScenarioError};
 use crate::ph::{asymmetry, min_eigenvalue, PortHamiltonian};
 
 fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
@@ -167,20 +167,10 @@ impl Scenario {
                 ),
             ));
         }
-        let needed = match e.metric {
-            MetricSignal::Q => 1,
-            MetricSignal::P => 2,
-            _ => 0,
-        };
-        if n1 < needed {
-            return Err(ScenarioError::new(
-                "experiment.metric",
-                format!(
-                    "`{}` needs a plant with at least {needed} states",
-                    e.metric.name()
-                ),
-            ));
-        }
+        let states = crate::sim::TraceLayout::plant_state_names(&plant);
+        e.metric
+            .resolve(&states)
+            .map_err(|problem| ScenarioError::new("experiment.metric", problem))?;
         Ok(())
     }
 }

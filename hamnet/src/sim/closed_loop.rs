@@ -3,45 +3,23 @@
 //! distributed emulator calls, so that lock-step runs are bit-identical to `grid`.
 
 use super::ode::{rk4_step, OdeWork};
-use crate::metrics::{quadrature_rates, MetricSignal, QUADRATURE_STATES};
+use crate::metrics::{quadrature_rates, Metric, QUADRATURE_STATES};
 use crate::ph::{Model, PortHamiltonian};
 use crate::scenario::{Scenario, ScenarioError};
-
-/// Value of the metric signal from the plant state and the controller energy H2.
-#[inline]
-pub fn metric_value(metric: MetricSignal, plant: &dyn PortHamiltonian, x1: &[f64], h2: f64) -> f64 {
-    match metric {
-        MetricSignal::H1 => plant.hamiltonian(x1),
-        MetricSignal::Q => x1[0],
-        MetricSignal::P => x1[1],
-        MetricSignal::H => plant.hamiltonian(x1) + h2,
-    }
-}
-
-/// The metric signal when H1 is already known.
-#[inline]
-fn metric_from_parts(metric: MetricSignal, x1: &[f64], h1: f64, h2: f64) -> f64 {
-    match metric {
-        MetricSignal::H1 => h1,
-        MetricSignal::Q => x1[0],
-        MetricSignal::P => x1[1],
-        MetricSignal::H => h1 + h2,
-    }
-}
 
 /// Plant side of one grid step: Σ1 and the metric quadratures advance by one RK4 step of
 /// dt with u1 and H2 held constant (the plant only knows y2 and H2 at the step start).
 #[derive(Debug)]
 pub struct PlantStepper {
     plant: Model,
-    metric: MetricSignal,
+    metric: Metric,
     /// [x1, ISE, IAE, ITAE]
     state: Vec<f64>,
     work: OdeWork,
 }
 
 impl PlantStepper {
-    pub fn new(plant: Model, metric: MetricSignal, x1: &[f64]) -> Self {
+    pub fn new(plant: Model, metric: Metric, x1: &[f64]) -> Self {
         let n1 = plant.state_dim();
         let mut state = vec![0.0; n1 + QUADRATURE_STATES];
         state[..n1].copy_from_slice(x1);
@@ -59,7 +37,7 @@ impl PlantStepper {
         let n1 = plant.state_dim();
         let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
             let h1 = plant.dynamics_and_energy(&y[..n1], u1, &mut dy[..n1]);
-            let s = metric_from_parts(metric, &y[..n1], h1, h2);
+            let s = metric.value(&y[..n1], h1, h2);
             quadrature_rates(t, s, &mut dy[n1..]);
         };
         rk4_step(&mut f, t, &mut self.state, dt, &mut self.work);
@@ -84,7 +62,7 @@ impl PlantStepper {
     }
 
     /// The metric signal the quadratures integrate.
-    pub fn metric(&self) -> MetricSignal {
+    pub fn metric(&self) -> Metric {
         self.metric
     }
 }
@@ -131,7 +109,7 @@ impl ControllerStepper {
 pub struct ClosedLoop {
     pub plant: Model,
     pub controller: Model,
-    pub metric: MetricSignal,
+    pub metric: Metric,
     pub n1: usize,
     pub n2: usize,
     pub m: usize,
@@ -147,7 +125,7 @@ impl ClosedLoop {
         Ok(Self {
             plant,
             controller,
-            metric: s.experiment.metric,
+            metric: s.metric()?,
             n1,
             n2,
             m,
@@ -172,12 +150,12 @@ impl ClosedLoop {
         }
         let h1 = self.plant.dynamics_and_energy(x1, &self.u1, &mut dy[..n1]);
         self.controller.dynamics(x2, y_hat, &mut dy[n1..n1 + n2]);
-        let h2 = if self.metric == MetricSignal::H {
+        let h2 = if self.metric.needs_h2() {
             self.controller.hamiltonian(x2)
         } else {
             0.0
         };
-        let s = metric_from_parts(self.metric, x1, h1, h2);
+        let s = self.metric.value(x1, h1, h2);
         quadrature_rates(t, s, &mut dy[n1 + n2..]);
     }
 }

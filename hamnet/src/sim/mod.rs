@@ -16,8 +16,8 @@ pub mod ode;
 mod trace;
 
 pub use crate::link::arrival_tick;
-pub use closed_loop::{metric_value, ClosedLoop, ControllerStepper, PlantStepper};
-pub use trace::{Column, PacketRecord, Trace, TraceLayout};
+pub use closed_loop::{ClosedLoop, ControllerStepper, PlantStepper};
+pub use trace::{Column, PacketRecord, Plotted, SignalKind, Trace, TraceLayout};
 
 use crate::delay::DelayGenerator;
 use crate::link::{Fate, LinkStats, NetworkLink, Timing};
@@ -158,7 +158,7 @@ fn metrics_from(
 ) -> Metrics {
     let t = s.experiment.duration;
     Metrics {
-        metric: s.experiment.metric,
+        metric: s.experiment.metric.clone(),
         integrator: integrator.name().into(),
         duration: t,
         ise: indices[0],

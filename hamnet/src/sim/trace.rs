@@ -105,6 +105,30 @@ impl Column {
     }
 }
 
+/// What a plotted signal is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SignalKind {
+    /// A state of the plant.
+    PlantState,
+    /// The controller's input u2 = ŷ1: held between arrivals (drawn as steps).
+    HeldInput,
+    /// A state of the controller.
+    ControllerState,
+    /// The plant's energy H1.
+    Energy,
+}
+
+/// A signal of a figure: its column, its index in a merged row, and what it is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plotted<'a> {
+    /// The column.
+    pub column: &'a Column,
+    /// Its index in a merged row.
+    pub index: usize,
+    /// What it is.
+    pub kind: SignalKind,
+}
+
 /// The one trace layout of a loop, shared by the simulator, the plant and controller
 /// processes (their CSV files), collection, reports and sweeps. State names and units
 /// come from the models ([`PortHamiltonian::state_labels`]); a model without names gets
@@ -170,6 +194,11 @@ impl TraceLayout {
             u2: port_columns("u2", "Controller input", m, plant.output_unit()),
             h1: Column::new("H1".into(), "Plant energy H1".into(), plant.energy_unit()),
         }
+    }
+
+    /// The names of the plant's states (their trace columns).
+    pub fn plant_state_names(plant: &dyn PortHamiltonian) -> Vec<String> {
+        Self::names(&state_columns(plant, "x1", true)).collect()
     }
 
     /// `plant.csv`'s columns for `plant`, without knowing the controller (the plant
@@ -269,9 +298,50 @@ impl TraceLayout {
         &self.u1
     }
 
+    /// The signals a figure of a run shows, each with its index in a merged row, in
+    /// order: plant states, the held controller input u2 = ŷ1, controller states, H1.
+    /// (u1 = −y2 is left out: it is the controller's output with its sign changed.)
+    pub fn plotted(&self) -> Vec<Plotted<'_>> {
+        let index = |c: &Column| {
+            self.merged()
+                .iter()
+                .position(|n| *n == c.name)
+                .expect("a column of this layout")
+        };
+        fn of(cols: &[Column], kind: SignalKind) -> impl Iterator<Item = (&Column, SignalKind)> {
+            cols.iter().map(move |c| (c, kind))
+        }
+        of(&self.plant_states, SignalKind::PlantState)
+            .chain(of(&self.u2, SignalKind::HeldInput))
+            .chain(of(&self.controller_states, SignalKind::ControllerState))
+            .chain(std::iter::once((&self.h1, SignalKind::Energy)))
+            .map(|(column, kind)| Plotted {
+                column,
+                index: index(column),
+                kind,
+            })
+            .collect()
+    }
+
     /// The column called `name`, if any.
     pub fn column(&self, name: &str) -> Option<&Column> {
         self.columns().find(|c| c.name == name)
+    }
+
+    /// Indices of the state columns (x1…, x2…) in a merged row.
+    pub fn merged_state_range(&self) -> std::ops::Range<usize> {
+        1..1 + self.n1() + self.n2()
+    }
+
+    /// Fills `row` with the merged row of one tick from its `plant.csv` and
+    /// `controller.csv` rows (both starting with tick, t).
+    pub fn merge_file_rows(&self, row: &mut Vec<f64>, plant: &[f64], controller: &[f64]) {
+        let (n1, n2, m) = (self.n1(), self.n2(), self.m());
+        let x1 = &plant[2..2 + n1];
+        let u1 = &plant[2 + n1..2 + n1 + m];
+        let x2 = &controller[2..2 + n2];
+        let u2 = &controller[2 + n2..2 + n2 + m];
+        self.merged_row(row, plant[1], x1, x2, u1, u2, plant[2 + n1 + m]);
     }
 
     /// Fills `row` with one merged row.

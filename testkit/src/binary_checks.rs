@@ -1,10 +1,10 @@
 //! Checks every process binary must pass on its own, shared by the `tests/` of `plant`,
 //! `network` and `controller` (each calls them with its own binary).
 
-use crate::role::Role;
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
+use transport::{Role, RunId};
 
 /// Bad input exits with status 2 and a message naming the problem.
 pub fn bad_input_exits_two(bin: &Path, scenario: &Path) {
@@ -30,13 +30,14 @@ pub fn bad_input_exits_two(bin: &Path, scenario: &Path) {
 /// missing roles, writes a summary saying it did not complete, and leaves nothing in
 /// /dev/shm.
 pub fn alone_at_the_barrier_names_the_missing(bin: &Path, scenario: &Path, role: Role) {
-    let run = format!("t-{}-alone-{}", role.name(), std::process::id());
+    let run = RunId::new(&format!("t-{}-alone-{}", role.name(), std::process::id()))
+        .expect("a valid run id");
     let out = std::env::temp_dir().join(&run);
     let started = Instant::now();
     let o = Command::new(bin)
         .arg("--scenario")
         .arg(scenario)
-        .args(["--run", &run, "--barrier-timeout", "0.3", "--out"])
+        .args(["--run", run.as_str(), "--barrier-timeout", "0.3", "--out"])
         .arg(&out)
         .output()
         .expect("the binary runs");
@@ -52,7 +53,7 @@ pub fn alone_at_the_barrier_names_the_missing(bin: &Path, scenario: &Path, role:
     let summary =
         std::fs::read_to_string(out.join(format!("{}.json", role.name()))).expect("summary");
     assert!(summary.contains("\"completed\": false"), "{summary}");
-    crate::names::remove_run_files(&run);
-    assert!(crate::names::leftover_files(&run).is_empty());
+    transport::cleanup::remove_run_files(&run);
+    assert!(transport::cleanup::leftover_files(&run).is_empty());
     std::fs::remove_dir_all(out).expect("scratch directory");
 }

@@ -1,0 +1,82 @@
+//! Cleaning up after a run: iceoryx2 resources of dead nodes, the run's files in
+//! /dev/shm, and processes — always by the pids that were started, never by searching
+//! command lines.
+
+use crate::names::{file_prefix, run_config};
+use crate::run_id::RunId;
+use iceoryx2::prelude::*;
+use std::time::Duration;
+
+type Ipc = ipc::Service;
+
+/// Removes the iceoryx2 resources of dead nodes of this run (a previous run that was
+/// killed). Returns how many nodes were cleaned.
+pub fn clean_stale_resources(run: &RunId) -> usize {
+    let config = run_config(run);
+    let mut cleaned = 0;
+    let _ = Node::<Ipc>::list(&config, |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                cleaned += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+/// Removes the files a finished (or dead) run left in /dev/shm: iceoryx2 keeps a small
+/// management segment per config prefix after the last node is gone. Only call this when
+/// no process of the run is alive.
+pub fn remove_run_files(run: &RunId) -> usize {
+    clean_stale_resources(run);
+    let prefix = file_prefix(run);
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    entries
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
+}
+
+/// Files of a run still in /dev/shm (tests assert this is empty after a run).
+pub fn leftover_files(run: &RunId) -> Vec<String> {
+    let prefix = file_prefix(run);
+    std::fs::read_dir("/dev/shm")
+        .map(|entries| {
+            entries
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Whether a process with this pid exists (a zombie counts until reaped).
+pub fn pid_alive(pid: u32) -> bool {
+    // SAFETY: kill with signal 0 only checks whether the process exists.
+    let rc = unsafe { libc::kill(pid as libc::pid_t, 0) };
+    rc == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
+}
+
+/// Sends SIGKILL to each of `pids` (processes this caller started), waits until they are
+/// gone (at most `within`), then removes the run's files. The last resort of a
+/// supervisor or a test after a failure.
+pub fn kill_and_clean(run: &RunId, pids: &[u32], within: Duration) {
+    for &pid in pids {
+        if pid > 1 {
+            // SAFETY: SIGKILL to a process the caller started.
+            unsafe {
+                libc::kill(pid as libc::pid_t, libc::SIGKILL);
+            }
+        }
+    }
+    let started = std::time::Instant::now();
+    while pids.iter().any(|p| pid_alive(*p)) && started.elapsed() < within {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    remove_run_files(run);
+}
