@@ -81,6 +81,10 @@ pub enum CertifyError {
     Interconnection(#[from] InterconnectionError),
     #[error("Assumption 2 fails: the Hessian of the total energy at ξ = 0 is not positive definite (smallest eigenvalue {0})")]
     NotPositiveDefinite(f64),
+    #[error(transparent)]
+    Internal(#[from] crate::solve::SolverSetupError),
+    #[error(transparent)]
+    Tolerance(#[from] crate::bisect::BadTolerance),
     #[error("{name} must be {requirement}, got {value}")]
     Parameter {
         name: &'static str,
@@ -231,7 +235,7 @@ pub fn check(pb: &Problem, par: Params, form: Form) -> Result<CheckResult, Certi
             pb,
             par,
             form,
-            solve(&pb.ic, &pb.vertices, par, Constrained::Xi),
+            solve(&pb.ic, &pb.vertices, par, Constrained::Xi)?,
             None,
         )),
         Form::Schur => {
@@ -240,7 +244,7 @@ pub fn check(pb: &Problem, par: Params, form: Form) -> Result<CheckResult, Certi
             let mut all_infeasible = true;
             let mut last = None;
             for lambda in schur_lambdas() {
-                let out = solve(&pb.ic, &pb.vertices, par, Constrained::Schur { lambda });
+                let out = solve(&pb.ic, &pb.vertices, par, Constrained::Schur { lambda })?;
                 total_time += out.solve_time_s;
                 iterations += out.iterations;
                 all_infeasible &= out.status == SolverStatus::PrimalInfeasible;
@@ -396,7 +400,8 @@ mod tests {
         ] {
             // Even with a perfectly good point attached, an unsure status is undecided.
             let good =
-                crate::solve::solve(&pb.ic, &pb.vertices, par, crate::solve::Constrained::Xi);
+                crate::solve::solve(&pb.ic, &pb.vertices, par, crate::solve::Constrained::Xi)
+                    .unwrap();
             let out = SolveOutcome { status, ..good };
             assert_eq!(
                 judge(&pb, par, Form::Xi, out, None).verdict,

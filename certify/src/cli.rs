@@ -1,5 +1,6 @@
 //! The `certify` command line. Exit status: 0 certified, 1 not certified (infeasible or
-//! undecided), 2 bad input (scenario, flags, a loop the theorem does not cover).
+//! undecided), 2 bad input (scenario, flags, a loop the theorem does not cover), 70 an
+//! internal error (a bug in hamnet: please report it).
 
 use crate::certificate::{check_scenario, problem_of, Report};
 use crate::check::{CertifyError, Form, Verdict};
@@ -113,11 +114,16 @@ pub enum CliError {
     BadInput(String),
     #[error("{0}")]
     Io(String),
+    #[error("internal error: {0}")]
+    Internal(String),
 }
 
 impl From<CertifyError> for CliError {
     fn from(e: CertifyError) -> Self {
-        CliError::BadInput(e.to_string())
+        match e {
+            CertifyError::Internal(bug) => CliError::Internal(bug.to_string()),
+            e => CliError::BadInput(e.to_string()),
+        }
     }
 }
 
@@ -351,7 +357,10 @@ where
         Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("certify: {e}");
-            ExitCode::from(2)
+            ExitCode::from(match e {
+                CliError::Internal(_) => 70,
+                _ => 2,
+            })
         }
     }
 }

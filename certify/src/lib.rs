@@ -6,6 +6,7 @@
 //! re-verification of the full Ξ at every vertex confirms a positive margin. An unsure
 //! solver status is `undecided`, never certified and never infeasible.
 
+pub mod bisect;
 pub mod certificate;
 pub mod check;
 pub mod cli;

@@ -3,6 +3,7 @@
 //! at δ_M fails at every larger δ_M: each column of a σ_max table brackets the next.
 //! Tests check both monotonicity claims rather than assume them.
 
+use crate::bisect::{bisect, check_tolerance, Bracket};
 use crate::check::{check, CertifyError, CheckResult, Form, Problem, Verdict};
 use crate::lmi::Params;
 use serde::Serialize;
@@ -64,13 +65,7 @@ pub fn max_sigma_with_bounds(
     form: Form,
     tol: f64,
 ) -> Result<Vec<SigmaMax>, CertifyError> {
-    if !(tol.is_finite() && tol > 0.0) {
-        return Err(CertifyError::Parameter {
-            name: "tol",
-            requirement: "finite and > 0",
-            value: tol,
-        });
-    }
+    check_tolerance(tol)?;
     let mut order: Vec<usize> = (0..deltas.len()).collect();
     order.sort_by(|&a, &b| deltas[a].total_cmp(&deltas[b]));
     let mut out: Vec<Option<SigmaMax>> = vec![None; deltas.len()];
@@ -188,18 +183,13 @@ pub fn max_sigma_with_bounds(
                 }
             }
         }
-        let (mut lo_s, mut best) = lo.expect("set above");
-        let mut hi_s = hi.expect("a failing σ was found or given");
-        while hi_s - lo_s > tol {
-            let mid = 0.5 * (lo_s + hi_s);
-            match probe.certified(at(mid))? {
-                Some(r) => {
-                    lo_s = mid;
-                    best = r;
-                }
-                None => hi_s = mid,
-            }
-        }
+        let (lo_s, best) = lo.expect("set above");
+        let hi_s = hi.expect("a failing σ was found or given");
+        let Bracket {
+            lo: lo_s,
+            hi: hi_s,
+            witness: best,
+        } = bisect(lo_s, hi_s, best, tol, |s| probe.certified(at(s)))?;
         known_upper = Some(hi_s);
         history.push(lo_s);
         out[i] = Some(SigmaMax {
@@ -244,6 +234,7 @@ pub fn max_delay(
             value: h,
         });
     }
+    check_tolerance(tol)?;
     let mut probe = Probe {
         pb,
         form,
@@ -274,16 +265,9 @@ pub fn max_delay(
             break;
         }
     }
-    while hi - lo > tol {
-        let mid = 0.5 * (lo + hi);
-        match probe.certified(at(mid))? {
-            Some(r) => {
-                lo = mid;
-                best = r;
-            }
-            None => hi = mid,
-        }
-    }
+    let Bracket {
+        lo, witness: best, ..
+    } = bisect(lo, hi, best, tol, |tau| probe.certified(at(tau)))?;
     Ok(DelayMax {
         sigma,
         h,
@@ -332,6 +316,11 @@ mod tests {
                 .map(|k| verdict(&pb, k as f64 * 0.025, delta, Form::Xi) == Verdict::Certified)
                 .collect();
             let first_fail = v.iter().position(|c| !c).unwrap_or(v.len());
+            // Not vacuous: the scan starts certified and ends not certified.
+            assert!(
+                first_fail > 0 && first_fail < v.len(),
+                "δ = {delta}: no transition in {v:?}"
+            );
             assert!(v[first_fail..].iter().all(|c| !c), "δ = {delta}: {v:?}");
         }
     }
@@ -360,20 +349,17 @@ mod tests {
                     sigma,
                     delta_max: delta,
                 };
-                let out = solve(&ic, &pb.vertices, par, Constrained::FullXi);
+                let out = solve(&ic, &pb.vertices, par, Constrained::FullXi).unwrap();
                 out.status == SolverStatus::Solved
                     && crate::verify::verify(&ic, &pb.vertices, par, out.decision.as_ref().unwrap())
                         .confirmed
             };
-            let (mut lo, mut hi) = (0.0, 2.0);
-            while hi - lo > 1e-3 {
-                let mid = 0.5 * (lo + hi);
-                if full_ok(mid) {
-                    lo = mid
-                } else {
-                    hi = mid
-                }
-            }
+            assert!(full_ok(0.0) && !full_ok(2.0), "δ = {delta}: no bracket");
+            let lo = bisect(0.0, 2.0, (), 1e-3, |s| {
+                Ok::<_, ()>(full_ok(s).then_some(()))
+            })
+            .unwrap()
+            .lo;
             let reduced = max_sigma(&pb, &[delta], Form::Xi, 1e-3).unwrap()[0]
                 .sigma_max
                 .unwrap();
@@ -387,9 +373,11 @@ mod tests {
     #[test]
     fn the_schur_form_never_certifies_where_xi_does_not() {
         let pb = paper(Condition::Global);
+        let mut schur_certified = 0;
         for delta in [0.1, 0.2, 0.4] {
             for sigma in [0.0, 0.1, 0.2, 0.35, 0.5] {
                 if verdict(&pb, sigma, delta, Form::Schur) == Verdict::Certified {
+                    schur_certified += 1;
                     assert_eq!(
                         verdict(&pb, sigma, delta, Form::Xi),
                         Verdict::Certified,
@@ -398,12 +386,14 @@ mod tests {
                 }
             }
         }
+        // Not vacuous: the Schur form does certify some of these points.
+        assert!(schur_certified >= 3, "{schur_certified}");
         let xi = max_sigma(&pb, &[0.1], Form::Xi, 1e-2).unwrap()[0]
             .sigma_max
             .unwrap();
         let schur = max_sigma(&pb, &[0.1], Form::Schur, 1e-2).unwrap()[0]
             .sigma_max
-            .unwrap_or(0.0);
+            .expect("the Schur form certifies σ = 0 at δ_M = 0.1");
         assert!(schur <= xi + 1e-2, "schur {schur} > xi {xi}");
     }
 
@@ -413,7 +403,10 @@ mod tests {
         let local = max_sigma(&paper(Condition::Local), &deltas, Form::Xi, 1e-3).unwrap();
         let global = max_sigma(&paper(Condition::Global), &deltas, Form::Xi, 1e-3).unwrap();
         for (l, g) in local.iter().zip(&global) {
-            assert!(g.sigma_max.unwrap_or(0.0) <= l.sigma_max.unwrap() + 1e-3);
+            let g = g
+                .sigma_max
+                .expect("the global condition certifies σ = 0 here");
+            assert!(g <= l.sigma_max.unwrap() + 1e-3);
         }
         // And σ_max falls as δ_M grows.
         assert!(local.windows(2).all(|w| w[1].sigma_max <= w[0].sigma_max));

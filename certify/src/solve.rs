@@ -157,7 +157,7 @@ pub fn solve(
     vertices: &[DMatrix<f64>],
     par: Params,
     what: Constrained,
-) -> SolveOutcome {
+) -> Result<SolveOutcome, SolverSetupError> {
     single_threaded_blas();
     let layout = Layout { n: ic.n(), m: ic.m };
     let nv = layout.len();
@@ -213,29 +213,26 @@ pub fn solve(
         .build()
         .expect("static settings are valid");
     let started = std::time::Instant::now();
-    let mut solver = match DefaultSolver::new(&p, &q, &a, &rows.b, &rows.cones, settings) {
-        Ok(s) => s,
-        Err(_) => {
-            return SolveOutcome {
-                status: SolverStatus::NumericalError,
-                decision: None,
-                margin: f64::NAN,
-                solve_time_s: started.elapsed().as_secs_f64(),
-                iterations: 0,
-            }
-        }
-    };
+    // The problem is built here from checked parameters: Clarabel refusing it is a bug
+    // in this file, not a verdict about the loop.
+    let mut solver = DefaultSolver::new(&p, &q, &a, &rows.b, &rows.cones, settings)
+        .map_err(|e| SolverSetupError(format!("{e:?}")))?;
     solver.solve();
     let sol = &solver.solution;
     let has_point = matches!(
         sol.status,
         SolverStatus::Solved | SolverStatus::AlmostSolved
     );
-    SolveOutcome {
+    Ok(SolveOutcome {
         status: sol.status,
         decision: has_point.then(|| layout.decision(&sol.x)),
         margin: if has_point { sol.x[t] } else { f64::NAN },
         solve_time_s: started.elapsed().as_secs_f64(),
         iterations: sol.iterations,
-    }
+    })
 }
+
+/// Clarabel refused to set up the SDP this crate built: a bug to report, never a verdict.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("Clarabel refused the SDP hamnet built ({0}): this is a bug in hamnet, please report it")]
+pub struct SolverSetupError(pub String);

@@ -81,9 +81,16 @@ fn all_converge(
             .expect("a scenario has [network]")
             .insert("seed".into(), toml::Value::Integer(seed as i64));
         let s = Scenario::from_table(t)?;
+        // A diverging run (non-finite state) did not converge; any other failure of the
+        // simulator is an error, not a data point.
         match simulate(&s, SimOptions::with(Integrator::Exact)) {
             Ok(r) if r.metrics.final_h1 < args.threshold => {}
-            _ => return Ok(false),
+            Ok(_) | Err(hamnet::sim::SimError::NonFinite { .. }) => return Ok(false),
+            Err(e) => {
+                return Err(CliError::Failed(format!(
+                    "simulation at sigma = {sigma}, delta_max = {delta}, seed {seed}: {e}"
+                )))
+            }
         }
     }
     Ok(true)

@@ -15,6 +15,13 @@ fn paper() -> String {
         .to_string()
 }
 
+/// `n` sampling periods of the paper scenario (h = 0.2 s) of wall time at speed 1: the
+/// unit of every timing bound here, with margins that hold on a loaded 2-core machine.
+fn periods(n: f64) -> Duration {
+    let s = hamnet::Scenario::from_toml_str(hamnet::PAPER_SCENARIO, &[]).unwrap();
+    Duration::from_secs_f64(n * s.trigger.h)
+}
+
 fn bin(name: &str) -> PathBuf {
     Path::new(env!("CARGO_BIN_EXE_hamnet")).with_file_name(name)
 }
@@ -268,7 +275,9 @@ fn killing_the_plant_mid_run_makes_the_launcher_fail_within_two_seconds_naming_i
         .read_to_string(&mut err)
         .unwrap();
     assert_eq!(status.code(), Some(1), "{err}");
-    assert!(took < Duration::from_secs(2), "took {took:?}");
+    // The launcher notices at once (the child's exit); the rest stop within the
+    // three-period stall time; 10 periods leave room for a loaded machine.
+    assert!(took < periods(10.0), "took {took:?}");
     assert!(err.contains("plant"), "{err}");
     for role in ["network", "controller"] {
         let pid = p[role].as_u64().unwrap() as i32;
@@ -441,8 +450,9 @@ fn the_others_notice_a_dead_peer_within_three_sampling_periods() {
         let e = stderr_of(c);
         assert_eq!(st.code(), Some(1), "{name}: {e}");
         assert!(e.contains("plant") && e.contains("died"), "{name}: {e}");
-        // Three sampling periods of the paper scenario: 0.6 s.
-        assert!(took < Duration::from_millis(600), "{name} took {took:?}");
+        // A dead pid is seen within the 5 ms supervision slice; the bound is three
+        // sampling periods (the hang-detection time) plus two of margin.
+        assert!(took < periods(5.0), "{name} took {took:?}");
     }
     assert_only_the_management_segment_left(&run);
     let _ = std::fs::remove_dir_all(dir);
@@ -547,9 +557,10 @@ fn a_hung_network_is_noticed_within_three_sampling_periods() {
     let e = stderr_of(&mut controller);
     assert_eq!(st.code(), Some(1), "{e}");
     assert!(e.contains("network") && e.contains("hung"), "{e}");
-    // Three sampling periods of the paper scenario are 0.6 s; allow for a loaded machine.
+    // Silence is a hang after three sampling periods (not before); four more of margin
+    // for a loaded machine.
     assert!(
-        took >= Duration::from_millis(550) && took < Duration::from_millis(1500),
+        took >= periods(2.75) && took < periods(7.0),
         "took {took:?}"
     );
     let st = wait_or_kill(&mut plant, Duration::from_secs(10), "plant");

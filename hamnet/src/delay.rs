@@ -11,7 +11,12 @@ pub enum DelayModel {
     /// Every packet is delayed by the same τ (τ = 0: no delay).
     Constant(f64),
     /// τ uniform on (min, max] (on (0, max] when min = 0, as in the paper's Table III).
-    Uniform { min: f64, max: f64 },
+    Uniform {
+        /// Lower end τm of the interval (s), excluded.
+        min: f64,
+        /// Upper end τM of the interval (s), included.
+        max: f64,
+    },
     /// Replay of a recorded list, cycling when exhausted.
     Replay(Vec<f64>),
 }
@@ -39,6 +44,7 @@ pub struct DelayGenerator {
 }
 
 impl DelayGenerator {
+    /// A generator for `model` whose ChaCha8 stream starts from `seed`.
     pub fn new(model: DelayModel, seed: u64) -> Self {
         Self {
             model,
@@ -64,6 +70,7 @@ impl DelayGenerator {
         }
     }
 
+    /// The model the delays are drawn from.
     pub fn model(&self) -> &DelayModel {
         &self.model
     }
@@ -72,10 +79,23 @@ impl DelayGenerator {
 /// Why a delay list cannot be read.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DelayListError {
+    /// A line does not parse as a number.
     #[error("line {line}: `{text}` is not a number of seconds")]
-    NotANumber { line: usize, text: String },
+    NotANumber {
+        /// 1-based line number in the list.
+        line: usize,
+        /// The offending text, comment stripped.
+        text: String,
+    },
+    /// A delay is negative, infinite or NaN.
     #[error("line {line}: delay {value} must be finite and ≥ 0")]
-    OutOfRange { line: usize, value: f64 },
+    OutOfRange {
+        /// 1-based line number in the list.
+        line: usize,
+        /// The rejected delay (s).
+        value: f64,
+    },
+    /// The list holds no delay at all (only blanks and comments).
     #[error("the delay list is empty")]
     Empty,
 }

@@ -8,13 +8,23 @@ use nalgebra::DMatrix;
 /// Why the interconnection matrices cannot be formed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InterconnectionError {
+    /// Σ1 or Σ2 has state-dependent structure matrices, so eq. (xi) has no constant A.
     #[error("the {which} ({name}) has state-dependent J, R or G; Assumption 3 of the paper (constant J_i, R_i, G_i) is required")]
     NotConstant {
+        /// Which side: "plant" or "controller".
         which: &'static str,
+        /// The model's short name ("pendulum", "linear").
         name: &'static str,
     },
+    /// dim y1 ≠ dim u2, so the two systems cannot be connected port to port.
     #[error("port dimensions differ: plant y1 has {plant}, controller u2 has {controller}")]
-    PortMismatch { plant: usize, controller: usize },
+    PortMismatch {
+        /// Port dimension m of the plant Σ1.
+        plant: usize,
+        /// Port dimension of the controller Σ2.
+        controller: usize,
+    },
+    /// One of the systems is not a valid pH system.
     #[error(transparent)]
     Structure(#[from] StructureError),
 }
@@ -22,8 +32,11 @@ pub enum InterconnectionError {
 /// A, A_d, A_e, 𝒢 of eq. (xi) plus the Hessian polytope of the total Hamiltonian.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Interconnection {
+    /// A: the undelayed part, block [[J1 − R1, −G1G2ᵀ], [0, J2 − R2]].
     pub a: DMatrix<f64>,
+    /// A_d: the part acting on ∇H(ξ(t−δ)), block [[0, 0], [G2G1ᵀ, 0]] (u2 = ŷ1).
     pub a_d: DMatrix<f64>,
+    /// A_e: how the trigger error e(t−δ) enters Σ2, block [0; G2].
     pub a_e: DMatrix<f64>,
     /// 𝒢 = [G1ᵀ 0]: y1 = 𝒢∇H.
     pub g_cal: DMatrix<f64>,
@@ -31,12 +44,17 @@ pub struct Interconnection {
     pub hessian_at_equilibrium: DMatrix<f64>,
     /// Vertices of the Hessian polytope (global condition, Theorem 2).
     pub hessian_vertices: Vec<DMatrix<f64>>,
+    /// State dimension of the plant Σ1.
     pub n1: usize,
+    /// State dimension of the controller Σ2.
     pub n2: usize,
+    /// Port dimension (of y1, u2 and e).
     pub m: usize,
 }
 
 impl Interconnection {
+    /// Forms eq. (xi) for plant Σ1 and controller Σ2; both need constant J, R, G
+    /// (Assumption 3) and matching port dimensions.
     pub fn new(
         plant: &dyn PortHamiltonian,
         controller: &dyn PortHamiltonian,

@@ -69,7 +69,7 @@ pub enum Metric {
     H1,
     /// H1 + H2.
     H,
-    /// x1[i].
+    /// `x1[i]`.
     State(usize),
 }
 
@@ -104,18 +104,27 @@ pub fn quadrature_rates(t: f64, s: f64, out: &mut [f64]) {
 /// The figures of one run, as `hamnet sim --json` prints them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
+    /// The signal s(t) the indices are computed of.
     pub metric: MetricSignal,
+    /// Name of the integrator of the run ("exact", "rk4" or "grid").
     pub integrator: String,
+    /// Horizon T of the run (s).
     pub duration: f64,
+    /// ISE = ∫₀ᵀ s(t)² dt.
     pub ise: f64,
+    /// IAE = ∫₀ᵀ |s(t)| dt.
     pub iae: f64,
+    /// ITAE = ∫₀ᵀ t·|s(t)| dt.
     pub itae: f64,
     /// Number of transmissions in [0, T], the one at t = 0 included.
     pub transmissions: u64,
     /// T / N.
     pub inter_event_time: f64,
+    /// Sampling instants in [0, T] offered to the trigger.
     pub samples: u64,
+    /// Packets the controller applied (held as ŷ1).
     pub delivered: u64,
+    /// Packets dropped as stale (overtaken by a newer one already applied).
     pub dropped: u64,
     /// ξ(T) = (x1, x2).
     pub final_state: Vec<f64>,

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 /// Table II as printed: h = 0.3, no delay.
 pub const TABLE2_SIGMA: [f64; 8] = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8];
+/// Table II's printed rows, one entry per σ of [`TABLE2_SIGMA`].
 pub const TABLE2_PAPER: PaperRows<8> = PaperRows {
     inter_event_time: [0.48, 0.61, 0.61, 0.63, 0.83, 1.00, 0.80, 1.54],
     ise: [1.31, 1.31, 1.32, 1.36, 1.43, 1.43, 1.43, 1.43],
@@ -18,6 +19,7 @@ pub const TABLE2_PAPER: PaperRows<8> = PaperRows {
 /// Table III as printed: h = 0.2, σ = 0.2, τ uniform on (0, τM]. The IAE row repeats the
 /// ISE row for τM ≥ 0.2 (a copy error, see ERRATA).
 pub const TABLE3_TAU: [f64; 4] = [0.1, 0.2, 0.3, 0.4];
+/// Table III's printed rows, one entry per τM of [`TABLE3_TAU`].
 pub const TABLE3_PAPER: PaperRows<4> = PaperRows {
     inter_event_time: [0.42, 0.40, 0.40, 0.37],
     ise: [1.29, 1.32, 1.34, 1.35],
@@ -25,46 +27,73 @@ pub const TABLE3_PAPER: PaperRows<4> = PaperRows {
     itae: [2.05, 2.09, 2.39, 2.40],
 };
 
+/// The rows of a table as the paper prints them, one entry per column (N columns).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PaperRows<const N: usize> {
+    /// The row of mean inter-event times T / N (s).
     pub inter_event_time: [f64; N],
+    /// The ISE row.
     pub ise: [f64; N],
+    /// The IAE row.
     pub iae: [f64; N],
+    /// The ITAE row.
     pub itae: [f64; N],
 }
 
+/// Why a table could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TableError {
+    /// The base scenario, with the table's overrides, does not validate.
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
+    /// One run of the table failed.
     #[error("{what}: {source}")]
-    Sim { what: String, source: SimError },
+    Sim {
+        /// Which run ("Table III, τM = 0.1, seed 3").
+        what: String,
+        /// Why it failed.
+        source: SimError,
+    },
 }
 
 /// One column of Table II.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Table2Column {
+    /// Trigger parameter σ of the column.
     pub sigma: f64,
+    /// Number of transmissions in [0, T], the one at t = 0 included.
     pub transmissions: u64,
+    /// Mean inter-event time T / N (s).
     pub inter_event_time: f64,
+    /// ISE of the run.
     pub ise: f64,
+    /// IAE of the run.
     pub iae: f64,
+    /// ITAE of the run.
     pub itae: f64,
+    /// The paper's inter-event time (s).
     pub paper_inter_event_time: f64,
+    /// The paper's ISE.
     pub paper_ise: f64,
+    /// The paper's IAE.
     pub paper_iae: f64,
+    /// The paper's ITAE.
     pub paper_itae: f64,
 }
 
 /// Mean, min and max of a quantity over seeds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Spread {
+    /// Mean over the seeds.
     pub mean: f64,
+    /// Smallest value over the seeds.
     pub min: f64,
+    /// Largest value over the seeds.
     pub max: f64,
 }
 
 impl Spread {
+    /// The spread of `v`, one value per seed.
     pub fn of(v: &[f64]) -> Self {
         Self {
             mean: v.iter().sum::<f64>() / v.len() as f64,
@@ -72,6 +101,7 @@ impl Spread {
             max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         }
     }
+    /// Whether `x` lies in [min, max].
     pub fn contains(&self, x: f64) -> bool {
         self.min <= x && x <= self.max
     }
@@ -80,17 +110,29 @@ impl Spread {
 /// One column of Table III, over seeds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Table3Column {
+    /// Largest delay τM of the column (s); τ uniform on (0, τM].
     pub tau_max: f64,
+    /// Number of seeds run (1 ..= seeds).
     pub seeds: u64,
+    /// Number of transmissions in [0, T], over the seeds.
     pub transmissions: Spread,
+    /// Mean inter-event time T / N (s), over the seeds.
     pub inter_event_time: Spread,
+    /// ISE over the seeds.
     pub ise: Spread,
+    /// IAE over the seeds.
     pub iae: Spread,
+    /// ITAE over the seeds.
     pub itae: Spread,
+    /// Packets dropped as stale, over the seeds.
     pub dropped: Spread,
+    /// The paper's inter-event time (s).
     pub paper_inter_event_time: f64,
+    /// The paper's ISE.
     pub paper_ise: f64,
+    /// The paper's IAE.
     pub paper_iae: f64,
+    /// The paper's ITAE.
     pub paper_itae: f64,
 }
 

@@ -4,6 +4,7 @@
 
 use nalgebra::DMatrix;
 
+/// The event trigger with parameters σ and Ω, and the last transmitted sample ŷ.
 #[derive(Debug, Clone)]
 pub struct Trigger {
     sigma: f64,
@@ -52,6 +53,7 @@ impl Trigger {
         send
     }
 
+    /// The last transmitted sample ŷ, `None` before the first sample.
     pub fn last_sent(&self) -> Option<&[f64]> {
         self.last_sent.as_deref()
     }

@@ -20,14 +20,19 @@ pub enum SeriesKind {
     Stems,
 }
 
+/// One named set of (x, y) points of a figure.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Series {
+    /// Legend entry; empty for none.
     pub label: String,
+    /// How it is drawn.
     pub kind: SeriesKind,
+    /// The (x, y) points; non-finite ones are skipped.
     pub points: Vec<(f64, f64)>,
 }
 
 impl Series {
+    /// A series labelled `label` (empty: no legend entry).
     pub fn new(label: impl Into<String>, kind: SeriesKind, points: Vec<(f64, f64)>) -> Self {
         Self {
             label: label.into(),
@@ -37,11 +42,16 @@ impl Series {
     }
 }
 
+/// One plot: a title, axis labels and the series drawn on shared axes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Figure {
+    /// Caption above the plot.
     pub title: String,
+    /// Label of the x axis, with its unit (`"time t [s]"`).
     pub x_label: String,
+    /// Label of the y axis, with its unit (`"q [rad]"`).
     pub y_label: String,
+    /// The series, coloured in order from the palette.
     pub series: Vec<Series>,
 }
 

@@ -11,6 +11,8 @@ pub use figure::{render, Figure, Series, SeriesKind};
 #[derive(Debug, thiserror::Error)]
 #[error("cannot draw `{path}`: {reason}")]
 pub struct PlotError {
+    /// The file (or directory) that could not be written.
     pub path: String,
+    /// What went wrong.
     pub reason: String,
 }

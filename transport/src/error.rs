@@ -2,7 +2,9 @@
 
 use crate::role::Role;
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// Why a process stops before the end of the run; each variant has an exit status
+/// ([`RunError::exit_code`]).
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum RunError {
     #[error("bad input: {0}")]
     BadInput(String),
@@ -26,12 +28,20 @@ pub enum RunError {
     },
     #[error("two processes claim the role {role} (pids {first} and {second})")]
     DuplicateRole { role: Role, first: u32, second: u32 },
+    #[error("a process (pid {pid}) announced an unknown role {role} at the start barrier")]
+    Stranger { pid: u32, role: u32 },
     #[error("start barrier: no {missing} joined within {timeout_s} s")]
     BarrierTimeout { missing: String, timeout_s: f64 },
     #[error("non-finite value: {0}")]
     NonFinite(String),
-    #[error("iceoryx2: {0}")]
-    Ipc(String),
+    /// An iceoryx2 operation failed; `source` is iceoryx2's own error.
+    #[error("iceoryx2: {op}: {source}")]
+    Ipc {
+        /// What this process was doing.
+        op: &'static str,
+        /// iceoryx2's error.
+        source: std::sync::Arc<dyn std::error::Error + Send + Sync>,
+    },
     #[error("the {peer} broke the protocol: {what}")]
     Protocol { peer: Role, what: String },
     #[error("trace files: {0}")]
@@ -75,7 +85,13 @@ impl From<crate::run_id::BadRunId> for RunError {
     }
 }
 
-/// Maps any iceoryx2 error into [`RunError::Ipc`] with context.
-pub fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> RunError + '_ {
-    move |e| RunError::Ipc(format!("{what}: {e:?}"))
+/// Maps an iceoryx2 error into [`RunError::Ipc`], keeping it as the source, with what
+/// was being done.
+pub fn ipc<E: std::error::Error + Send + Sync + 'static>(
+    op: &'static str,
+) -> impl FnOnce(E) -> RunError {
+    move |e| RunError::Ipc {
+        op,
+        source: std::sync::Arc::new(e),
+    }
 }

@@ -255,8 +255,10 @@ impl Session {
     }
 
     fn admit(&mut self, h: Hello) -> Result<(), RunError> {
-        let role = Role::from_u32(h.role)
-            .ok_or_else(|| RunError::Ipc(format!("unknown role {} at the barrier", h.role)))?;
+        let role = Role::from_u32(h.role).ok_or(RunError::Stranger {
+            pid: h.pid,
+            role: h.role,
+        })?;
         if let Some(prev) = self.peers.get(&role) {
             if prev.pid != h.pid {
                 return Err(RunError::DuplicateRole {
@@ -399,7 +401,7 @@ impl Session {
                 self.check_signals()?;
                 Ok(0)
             }
-            Err(e) => Err(RunError::Ipc(format!("wait: {e:?}"))),
+            Err(e) => Err(ipc("wait for a notification")(e)),
         }
     }
 
@@ -427,7 +429,7 @@ impl Session {
                 // A signal: how a Ctrl-C shows up first.
                 return self.check_signals();
             }
-            return Err(RunError::Ipc(format!("wait for a notification: {e}")));
+            return Err(ipc("poll the listener")(e));
         }
         Ok(())
     }

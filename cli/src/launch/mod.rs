@@ -133,8 +133,11 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
     let bins = bin_dir(args)?;
 
     // The gate.
-    let report = check_scenario(&scenario, scenario.certify.condition, Form::Xi)
-        .map_err(|e| CliError::BadInput(e.to_string()))?;
+    let report =
+        check_scenario(&scenario, scenario.certify.condition, Form::Xi).map_err(|e| match e {
+            certify::CertifyError::Internal(bug) => CliError::Failed(bug.to_string()),
+            e => CliError::BadInput(e.to_string()),
+        })?;
     let gate = gate_of(&report, args.uncertified);
     if report.verdict != Verdict::Certified {
         if !args.uncertified {

@@ -6,6 +6,7 @@ use super::{
 };
 use nalgebra::DMatrix;
 
+/// A validated linear pH system: H = ½xᵀMx, ẋ = (J − R)Mx + Gu, y = GᵀMx.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinearPh {
     j: DMatrix<f64>,
@@ -126,6 +127,7 @@ impl LinearPh {
         Self::new(one(0.0), one(zeta_c), one(1.0), one(k))
     }
 
+    /// The energy matrix M of H = ½xᵀMx.
     pub fn m(&self) -> &DMatrix<f64> {
         &self.m
     }

@@ -17,8 +17,11 @@ use nalgebra::DMatrix;
 /// Constant structure matrices of a pH system (the paper's Assumption 3).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConstantStructure {
+    /// Structure matrix J (n × n, skew-symmetric).
     pub j: DMatrix<f64>,
+    /// Dissipation matrix R (n × n, symmetric positive semidefinite).
     pub r: DMatrix<f64>,
+    /// Input matrix G (n × m).
     pub g: DMatrix<f64>,
 }
 
@@ -26,7 +29,9 @@ pub struct ConstantStructure {
 /// `lower[(i, j)] ≤ ∇²H(x)[(i, j)] ≤ upper[(i, j)]` for every x.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HessianBounds {
+    /// Entry-wise lower bound of ∇²H(x).
     pub lower: DMatrix<f64>,
+    /// Entry-wise upper bound of ∇²H(x).
     pub upper: DMatrix<f64>,
 }
 
@@ -143,30 +148,47 @@ pub fn matrix_form_dynamics<S: PortHamiltonian + ?Sized>(
 /// Why a set of pH matrices is not a valid pH system.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StructureError {
+    /// A matrix has the wrong shape (or the system has no state or no port).
     #[error("{name} must be {rows}×{cols}, got {got_rows}×{got_cols}")]
     Shape {
+        /// Which matrix ("J", "R", "G", "M").
         name: &'static str,
+        /// Expected number of rows.
         rows: usize,
+        /// Expected number of columns.
         cols: usize,
+        /// Rows of the matrix given.
         got_rows: usize,
+        /// Columns of the matrix given.
         got_cols: usize,
     },
+    /// J is not skew-symmetric; carries the largest |J + Jᵀ| entry.
     #[error("J must be skew-symmetric (J = −Jᵀ); |J + Jᵀ| reaches {0:e}")]
     JNotSkew(f64),
+    /// R is not symmetric; carries the largest |R − Rᵀ| entry.
     #[error("R must be symmetric; |R − Rᵀ| reaches {0:e}")]
     RNotSymmetric(f64),
+    /// R is not positive semidefinite; carries its smallest eigenvalue.
     #[error("R must be positive semidefinite; its smallest eigenvalue is {0:e}")]
     RNotPsd(f64),
+    /// M is not symmetric; carries the largest |M − Mᵀ| entry.
     #[error("M must be symmetric; |M − Mᵀ| reaches {0:e}")]
     MNotSymmetric(f64),
+    /// M is not positive definite, so H = ½xᵀMx is no storage function; carries its
+    /// smallest eigenvalue.
     #[error("M must be positive definite (H = ½xᵀMx > 0); its smallest eigenvalue is {0:e}")]
     MNotPd(f64),
+    /// The named matrix has a NaN or infinite entry.
     #[error("{0} has a non-finite entry")]
     NonFinite(&'static str),
+    /// A scalar model parameter (ζ, k, ζc) is out of its range.
     #[error("{name} must be {requirement}, got {value}")]
     Parameter {
+        /// Parameter name ("zeta", "k", "zeta_c").
         name: &'static str,
+        /// What it must be ("finite and > 0").
         requirement: &'static str,
+        /// The rejected value.
         value: f64,
     },
 }

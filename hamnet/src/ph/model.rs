@@ -6,9 +6,12 @@ use nalgebra::DMatrix;
 
 // A model exists once per run, never in bulk: the size difference does not matter.
 #[allow(clippy::large_enum_variant)]
+/// A pH system named by a scenario, as plant Σ1 or controller Σ2.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Model {
+    /// The damped pendulum.
     Pendulum(Pendulum),
+    /// A linear pH system H = ½xᵀMx with constant J, R, G.
     Linear(LinearPh),
 }
 

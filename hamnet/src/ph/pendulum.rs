@@ -4,6 +4,7 @@
 use super::{ConstantStructure, HessianBounds, PortHamiltonian, StateLabel, StructureError};
 use nalgebra::{dmatrix, DMatrix};
 
+/// The damped normalised pendulum, state x = (q, p).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pendulum {
     zeta: f64,
@@ -22,6 +23,7 @@ impl Pendulum {
         Ok(Self { zeta })
     }
 
+    /// The damping ζ.
     pub fn zeta(&self) -> f64 {
         self.zeta
     }

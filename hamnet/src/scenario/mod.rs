@@ -20,11 +20,14 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{key}: {problem}")]
 pub struct ScenarioError {
+    /// The dotted key (`trigger.h`), or `<file>` for the file as a whole.
     pub key: String,
+    /// What is wrong with it.
     pub problem: String,
 }
 
 impl ScenarioError {
+    /// A `problem` with the value at dotted `key`.
     pub fn new(key: impl Into<String>, problem: impl Into<String>) -> Self {
         Self {
             key: key.into(),
@@ -33,14 +36,21 @@ impl ScenarioError {
     }
 }
 
+/// A whole experiment, as one scenario file describes it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
+    /// The plant Σ1 (`[plant]`).
     pub plant: PlantConfig,
+    /// The controller Σ2 (`[controller]`).
     pub controller: ControllerConfig,
+    /// Sampling period h and trigger parameters σ, Ω (`[trigger]`).
     pub trigger: TriggerConfig,
+    /// Delay model and packet handling (`[network]`).
     pub network: NetworkConfig,
+    /// Initial state, horizon T, metric and grid step dt (`[experiment]`).
     pub experiment: ExperimentConfig,
+    /// Which stability condition gates a launch (`[certify]`, optional).
     #[serde(default)]
     pub certify: CertifyConfig,
 }
@@ -50,7 +60,10 @@ pub struct Scenario {
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum PlantConfig {
     /// The damped pendulum, damping `zeta`.
-    Pendulum { zeta: f64 },
+    Pendulum {
+        /// Damping ζ ≥ 0.
+        zeta: f64,
+    },
     /// A linear pH system with H = ½xᵀmx.
     Linear(LinearConfig),
 }
@@ -60,7 +73,12 @@ pub enum PlantConfig {
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum ControllerConfig {
     /// H2 = k/2·x², R2 = zeta_c, G2 = 1.
-    SpringDamper { k: f64, zeta_c: f64 },
+    SpringDamper {
+        /// Stiffness k > 0.
+        k: f64,
+        /// Damping ζc ≥ 0.
+        zeta_c: f64,
+    },
     /// A linear pH controller with H = ½xᵀmx.
     Linear(LinearConfig),
 }
@@ -69,12 +87,17 @@ pub enum ControllerConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LinearConfig {
+    /// Structure matrix J (n × n, skew-symmetric).
     pub j: Vec<Vec<f64>>,
+    /// Dissipation matrix R (n × n, symmetric positive semidefinite).
     pub r: Vec<Vec<f64>>,
+    /// Input matrix G (n × m).
     pub g: Vec<Vec<f64>>,
+    /// Energy matrix M of H = ½xᵀMx (n × n, symmetric positive definite).
     pub m: Vec<Vec<f64>>,
 }
 
+/// The periodic event trigger: sample y1 every h, transmit iff eᵀΩe ≥ σ yᵀΩy.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TriggerConfig {
@@ -86,23 +109,32 @@ pub struct TriggerConfig {
     pub omega: Vec<Vec<f64>>,
 }
 
+/// The network between the plant's sampler and the controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NetworkConfig {
+    /// The delay τ of transmitted packets.
     pub delay: DelayConfig,
+    /// Seed of the delay stream (default 1).
     #[serde(default = "default_seed")]
     pub seed: u64,
+    /// The first packet arrives undelayed and draws no τ (default true).
     #[serde(default = "default_true")]
     pub first_packet_undelayed: bool,
+    /// Drop a packet overtaken by a newer one already applied (default true).
     #[serde(default = "default_true")]
     pub drop_stale: bool,
 }
 
+/// Which delay model a [`DelayConfig`] describes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DelayKind {
+    /// Every packet delayed by τ = `max`.
     Constant,
+    /// τ uniform on (`min`, `max`] (no delay when `max = 0`).
     Uniform,
+    /// Replay of recorded delays (`values`, or `file`), cycling when exhausted.
     Trace,
 }
 
@@ -113,17 +145,23 @@ pub enum DelayKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DelayConfig {
+    /// Which model.
     pub kind: DelayKind,
+    /// Smallest delay τm (s), default 0.
     #[serde(default)]
     pub min: f64,
+    /// Largest delay τM (s), default 0.
     #[serde(default)]
     pub max: f64,
+    /// Delay list file of a `trace` (one delay in seconds per line).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub file: Option<String>,
+    /// Recorded delays (s) of a `trace`; filled in from `file` when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub values: Option<Vec<f64>>,
 }
 
+/// The run: initial state, horizon, metric signal and grid step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentConfig {
@@ -131,6 +169,7 @@ pub struct ExperimentConfig {
     pub x0: Vec<f64>,
     /// Horizon T in seconds.
     pub duration: f64,
+    /// Signal of the ISE/IAE/ITAE indices (default H1).
     #[serde(default)]
     pub metric: MetricSignal,
     /// Step of the grid integrator and of the distributed emulator.
@@ -150,6 +189,7 @@ pub enum Condition {
 }
 
 impl Condition {
+    /// The name scenarios and reports use ("local", "global").
     pub fn name(self) -> &'static str {
         match self {
             Condition::Local => "local",
@@ -158,9 +198,11 @@ impl Condition {
     }
 }
 
+/// What certification checks before a launch.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct CertifyConfig {
+    /// The LMI condition that must hold (default global).
     #[serde(default)]
     pub condition: Condition,
 }
@@ -271,6 +313,7 @@ impl Scenario {
         Ok(scenario)
     }
 
+    /// The plant model Σ1 the scenario names.
     pub fn build_plant(&self) -> Result<Model, ScenarioError> {
         Ok(match &self.plant {
             PlantConfig::Pendulum { zeta } => Model::Pendulum(
@@ -281,6 +324,7 @@ impl Scenario {
         })
     }
 
+    /// The controller model Σ2 the scenario names.
     pub fn build_controller(&self) -> Result<Model, ScenarioError> {
         Ok(match &self.controller {
             ControllerConfig::SpringDamper { k, zeta_c } => {
@@ -297,6 +341,7 @@ impl Scenario {
         })
     }
 
+    /// The trigger's weighting matrix Ω (m × m).
     pub fn omega(&self) -> DMatrix<f64> {
         DMatrix::from_fn(
             self.trigger.omega.len(),

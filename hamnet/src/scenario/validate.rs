@@ -12,6 +12,8 @@ fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
 }
 
 impl Scenario {
+    /// Checks everything a run relies on (models, port dimensions, h, σ, Ω, delays, x0,
+    /// T, dt dividing h, the metric); the error names the offending dotted key.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let plant = self.build_plant()?;
         let controller = self.build_controller()?;

@@ -19,6 +19,7 @@ pub struct PlantStepper {
 }
 
 impl PlantStepper {
+    /// Σ1 at x1 with the metric's quadratures (ISE, IAE, ITAE) at zero.
     pub fn new(plant: Model, metric: Metric, x1: &[f64]) -> Self {
         let n1 = plant.state_dim();
         let mut state = vec![0.0; n1 + QUADRATURE_STATES];
@@ -31,6 +32,8 @@ impl PlantStepper {
         }
     }
 
+    /// One RK4 step of `dt` from time `t` with u1 = −y2 and the controller's energy H2
+    /// held (H2 matters only when the metric is H).
     pub fn step(&mut self, t: f64, u1: &[f64], h2: f64, dt: f64) {
         let plant = &self.plant;
         let metric = self.metric;
@@ -43,6 +46,7 @@ impl PlantStepper {
         rk4_step(&mut f, t, &mut self.state, dt, &mut self.work);
     }
 
+    /// The plant state x1.
     pub fn x1(&self) -> &[f64] {
         &self.state[..self.plant.state_dim()]
     }
@@ -53,10 +57,12 @@ impl PlantStepper {
         [self.state[n1], self.state[n1 + 1], self.state[n1 + 2]]
     }
 
+    /// The plant output y1 = G1ᵀ∇H1(x1), written into `y1`.
     pub fn output(&self, y1: &mut [f64]) {
         self.plant.output(self.x1(), y1);
     }
 
+    /// The plant model Σ1.
     pub fn system(&self) -> &Model {
         &self.plant
     }
@@ -76,6 +82,7 @@ pub struct ControllerStepper {
 }
 
 impl ControllerStepper {
+    /// Σ2 at x2.
     pub fn new(controller: Model, x2: &[f64]) -> Self {
         let n2 = controller.state_dim();
         Self {
@@ -85,20 +92,24 @@ impl ControllerStepper {
         }
     }
 
+    /// One RK4 step of `dt` from time `t` with u2 = ŷ1 held.
     pub fn step(&mut self, t: f64, u2: &[f64], dt: f64) {
         let c = &self.controller;
         let mut f = |_t: f64, y: &[f64], dy: &mut [f64]| c.dynamics(y, u2, dy);
         rk4_step(&mut f, t, &mut self.state, dt, &mut self.work);
     }
 
+    /// The controller state x2.
     pub fn x2(&self) -> &[f64] {
         &self.state
     }
 
+    /// The controller output y2 = G2ᵀ∇H2(x2), written into `y2`.
     pub fn output(&self, y2: &mut [f64]) {
         self.controller.output(&self.state, y2);
     }
 
+    /// The controller's energy H2(x2).
     pub fn energy(&self) -> f64 {
         self.controller.hamiltonian(&self.state)
     }
@@ -107,17 +118,24 @@ impl ControllerStepper {
 /// Both systems as one ODE for the exact integrator: y = [x1, x2, ISE, IAE, ITAE].
 #[derive(Debug)]
 pub struct ClosedLoop {
+    /// The plant Σ1.
     pub plant: Model,
+    /// The controller Σ2.
     pub controller: Model,
+    /// The signal the quadratures integrate.
     pub metric: Metric,
+    /// State dimension of Σ1.
     pub n1: usize,
+    /// State dimension of Σ2.
     pub n2: usize,
+    /// Port dimension (of y1, y2, u1, u2).
     pub m: usize,
     y2: Vec<f64>,
     u1: Vec<f64>,
 }
 
 impl ClosedLoop {
+    /// Builds Σ1, Σ2 and the metric a scenario names.
     pub fn from_scenario(s: &Scenario) -> Result<Self, ScenarioError> {
         let plant = s.build_plant()?;
         let controller = s.build_controller()?;
@@ -134,6 +152,7 @@ impl ClosedLoop {
         })
     }
 
+    /// Length of the ODE state: n1 + n2 + 3 quadratures.
     pub fn dim(&self) -> usize {
         self.n1 + self.n2 + QUADRATURE_STATES
     }

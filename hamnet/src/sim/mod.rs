@@ -29,6 +29,7 @@ use crate::trigger::Trigger;
 use ode::{dopri_piece, rk4_piece, OdeWork};
 use serde::{Deserialize, Serialize};
 
+/// The semantics of a run and how its ODE is integrated (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {
@@ -42,6 +43,7 @@ pub enum Integrator {
 }
 
 impl Integrator {
+    /// The name the CLI, scenarios and [`Metrics::integrator`] use ("exact", "rk4", "grid").
     pub fn name(self) -> &'static str {
         match self {
             Integrator::Exact => "exact",
@@ -63,8 +65,10 @@ impl std::str::FromStr for Integrator {
     }
 }
 
+/// How to run a scenario: semantics, whether to trace, and integrator settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimOptions {
+    /// The semantics and integrator.
     pub integrator: Integrator,
     /// Record the time series.
     pub trace: bool,
@@ -86,6 +90,7 @@ impl Default for SimOptions {
 }
 
 impl SimOptions {
+    /// The default options with `integrator`.
     pub fn with(integrator: Integrator) -> Self {
         Self {
             integrator,
@@ -97,19 +102,31 @@ impl SimOptions {
 /// Everything a run produces.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimResult {
+    /// Performance indices, packet counters and final state.
     pub metrics: Metrics,
+    /// The packet log: every transmitted packet and what became of it.
     pub packets: Vec<PacketRecord>,
+    /// The time series on the dt grid, when [`SimOptions::trace`] asked for it.
     pub trace: Option<Trace>,
 }
 
+/// Why a run failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
+    /// The scenario does not validate.
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
+    /// A state became NaN or infinite: the loop diverged.
     #[error("non-finite value (the loop diverged): {what}")]
-    NonFinite { what: String },
+    NonFinite {
+        /// Which value, and at what time.
+        what: String,
+    },
+    /// A role of the in-process grid run failed (a protocol violation; its
+    /// non-finite values become [`SimError::NonFinite`]).
     #[error(transparent)]
     Role(RoleError),
+    /// The adaptive integrator of `exact` failed.
     #[error(transparent)]
     Ode(#[from] ode::OdeError),
 }

@@ -11,10 +11,12 @@ pub struct OdeWork {
     pub next_step: f64,
     /// Accepted and rejected steps (adaptive) or steps (fixed), for statistics.
     pub steps: u64,
+    /// Steps the adaptive integrator rejected (error above tolerance) and retried smaller.
     pub rejected: u64,
 }
 
 impl OdeWork {
+    /// Zeroed buffers for states of dimension `n`.
     pub fn new(n: usize) -> Self {
         Self {
             k: std::array::from_fn(|_| vec![0.0; n]),
@@ -85,8 +87,12 @@ pub fn rk4_piece<F, O>(
 /// Why an adaptive integration failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum OdeError {
+    /// The step size shrank to round-off level without meeting the tolerance.
     #[error("step size underflow at t = {t}: the solution is not smooth or not finite there")]
-    StepUnderflow { t: f64 },
+    StepUnderflow {
+        /// Time at which the step underflowed (s).
+        t: f64,
+    },
 }
 
 // Dormand–Prince 5(4) tableau (row 6 of A equals B5 and is not used separately).

@@ -9,10 +9,12 @@ use serde::{Deserialize, Serialize};
 pub struct Trace {
     /// Column names of `rows`, e.g. t, q, p, x2, u1, u2, H1.
     pub columns: Vec<String>,
+    /// One row per recorded instant, values in the order of `columns`.
     pub rows: Vec<Vec<f64>>,
 }
 
 impl Trace {
+    /// The time series of column `name`, if the trace has it.
     pub fn column(&self, name: &str) -> Option<Vec<f64>> {
         let i = self.columns.iter().position(|c| c == name)?;
         Some(self.rows.iter().map(|r| r[i]).collect())
@@ -40,8 +42,11 @@ impl Trace {
 /// One transmitted packet and what became of it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PacketRecord {
+    /// Index of the transmission (0 for the first packet).
     pub seq: u64,
+    /// Index ℓ of the sampling instant ℓh.
     pub sample_index: u64,
+    /// Time of the sampling instant the packet carries (s).
     pub t_sample: f64,
     /// Requested delay τ.
     pub delay: f64,
@@ -49,6 +54,7 @@ pub struct PacketRecord {
     pub t_arrival: f64,
     /// When the controller applied it (the next grid time for `grid`), or None if dropped.
     pub t_applied: Option<f64>,
+    /// The sampled y1.
     pub y: Vec<f64>,
 }
 
