@@ -12,32 +12,54 @@ use serde::{Deserialize, Serialize};
 /// The JSON report of one check (also the content of a certificate file).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
+    /// Certified, infeasible or undecided.
     pub verdict: Verdict,
+    /// Local (Hessian at the equilibrium) or global (every vertex of the Hessian polytope).
     pub condition: Condition,
     /// What a certificate proves for this loop and condition.
     pub proves: String,
+    /// The inequality imposed: `xi` (ν-eliminated Ξ) or `schur`.
     pub form: Form,
+    /// Trigger threshold σ.
     pub sigma: f64,
+    /// Sampling period h (s).
     pub h: f64,
+    /// Minimum network delay τm (s); informative only, the LMI depends on δ_M alone.
     pub tau_min: f64,
+    /// Maximum network delay τM (s).
     pub tau_max: f64,
+    /// δ_M = h + τM (s), the bound the LMI is checked at.
     pub delta_max: f64,
     /// Worst re-verified eigenvalue margin (present when the solver returned a point).
     pub margin: Option<f64>,
+    /// Clarabel's final status (`Solved`, `PrimalInfeasible`, …); in a failed Schur search, the
+    /// last λ's.
     pub solver_status: String,
+    /// Solver wall time (s), summed over the Schur form's λ search.
     pub solve_time_s: f64,
+    /// Interior-point iterations, summed over the Schur form's λ search.
     pub iterations: u32,
+    /// One sentence explaining the verdict.
     pub reason: String,
+    /// Number of Hessians the LMI was imposed at (1 for the local condition).
     pub vertices: usize,
+    /// The Schur form's λ that certified (absent in the xi form or when not certified).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lambda: Option<f64>,
+    /// P of the Lyapunov–Krasovskii functional (V₁ = H + ∇Hᵀ P ∇H), row by row; only when
+    /// certified.
     #[serde(rename = "P", skip_serializing_if = "Option::is_none")]
     pub p: Option<Vec<Vec<f64>>>,
+    /// Q of the functional's double-integral term V₂ (the one bounded with Wirtinger's
+    /// inequality), row by row; only when certified.
     #[serde(rename = "Q", skip_serializing_if = "Option::is_none")]
     pub q: Option<Vec<Vec<f64>>>,
+    /// Trigger weight Ω, row by row; only when certified.
     #[serde(rename = "Omega", skip_serializing_if = "Option::is_none")]
     pub omega: Option<Vec<Vec<f64>>>,
+    /// SHA-256 of the scenario's canonical TOML: what a launch compares with the scenario it runs.
     pub scenario_hash: hamnet::ScenarioHash,
+    /// Version of hamnet that wrote the report.
     pub hamnet_version: String,
 }
 
@@ -82,6 +104,7 @@ pub fn check_scenario(
     Ok(report(s, &pb, &r))
 }
 
+/// Builds the report of a check of scenario `s`; P, Q, Ω are included only when certified.
 pub fn report(s: &Scenario, pb: &Problem, r: &CheckResult) -> Report {
     let (tau_min, tau_max) = s.delay_bounds();
     let certified = r.verdict == Verdict::Certified;
@@ -114,16 +137,26 @@ pub fn report(s: &Scenario, pb: &Problem, r: &CheckResult) -> Report {
 /// Why a certificate does not cover a scenario.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CertificateMismatch {
+    /// The certificate's verdict (named) is not `certified`.
     #[error("the certificate's verdict is {0}, not certified")]
     NotCertified(&'static str),
+    /// The certificate was made for a scenario with another hash.
     #[error("the certificate is for scenario {cert}, not {scenario} (the scenario changed)")]
-    Scenario { cert: String, scenario: String },
+    Scenario {
+        /// Hash the certificate was made for.
+        cert: String,
+        /// Hash of the scenario about to run.
+        scenario: String,
+    },
+    /// P, Q or Ω is absent, ragged or of the wrong size for this loop.
     #[error("the certificate has no P, Q, Ω")]
     Missing,
+    /// P, Q, Ω fail re-verification for this scenario; carries the worst (non-positive) margin.
     #[error(
         "the certificate's P, Q, Ω do not pass re-verification for this scenario (margin {0:e})"
     )]
     Rejected(f64),
+    /// The scenario cannot be put to the theorem (bad input).
     #[error("{0}")]
     Certify(#[from] CertifyError),
 }

@@ -25,6 +25,7 @@ pub enum Verdict {
 }
 
 impl Verdict {
+    /// The name reports use: `certified`, `infeasible` or `undecided`.
     pub fn name(self) -> &'static str {
         match self {
             Verdict::Certified => "certified",
@@ -46,6 +47,7 @@ pub enum Form {
 }
 
 impl Form {
+    /// The name the command line and reports use: `xi` or `schur`.
     pub fn name(self) -> &'static str {
         match self {
             Form::Xi => "xi",
@@ -75,20 +77,29 @@ pub fn schur_lambdas() -> Vec<f64> {
 /// Why a loop cannot be put to the theorem at all (bad input, exit 2).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CertifyError {
+    /// The scenario's plant or controller does not build.
     #[error("scenario error: {0}")]
     Scenario(#[from] hamnet::ScenarioError),
+    /// The loop is outside the theorem (e.g. state-dependent J, R or G: Assumption 3).
     #[error("the theorem does not apply: {0}")]
     Interconnection(#[from] InterconnectionError),
+    /// Assumption 2 fails: ∇²H(0) is not positive definite; carries its smallest eigenvalue.
     #[error("Assumption 2 fails: the Hessian of the total energy at ξ = 0 is not positive definite (smallest eigenvalue {0})")]
     NotPositiveDefinite(f64),
+    /// Clarabel refused the SDP: a bug, not a verdict (exit 70).
     #[error(transparent)]
     Internal(#[from] crate::solve::SolverSetupError),
+    /// A search tolerance finer than the solver's resolution.
     #[error(transparent)]
     Tolerance(#[from] crate::bisect::BadTolerance),
+    /// σ, δ_M or h out of range.
     #[error("{name} must be {requirement}, got {value}")]
     Parameter {
+        /// The parameter as the user knows it (`sigma`, `h`, …).
         name: &'static str,
+        /// What it must satisfy ("finite and > 0").
         requirement: &'static str,
+        /// The value given.
         value: f64,
     },
 }
@@ -96,14 +107,20 @@ pub enum CertifyError {
 /// The loop and the condition being certified.
 #[derive(Debug, Clone)]
 pub struct Problem {
+    /// The interconnected loop Σ12: A, A_d, A_e, 𝒢 and its Hessians.
     pub ic: Interconnection,
+    /// Local or global: which Hessians are in `vertices`.
     pub condition: Condition,
+    /// The Hessians the LMI is imposed at: ∇²H(0) alone (local) or every vertex of the
+    /// Hessian polytope (global).
     pub vertices: Vec<DMatrix<f64>>,
     /// The Hessian is constant, so the local condition is already global.
     pub constant_hessian: bool,
 }
 
 impl Problem {
+    /// Poses the loop under `condition`; refuses it when ∇²H(0) is not positive definite
+    /// (Assumption 2).
     pub fn new(ic: Interconnection, condition: Condition) -> Result<Self, CertifyError> {
         let lmin = min_eigenvalue(&ic.hessian_at_equilibrium);
         if lmin <= 0.0 {
@@ -136,21 +153,30 @@ impl Problem {
 /// The result of one check, with its evidence.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CheckResult {
+    /// Certified, infeasible or undecided.
     pub verdict: Verdict,
+    /// The (σ, δ_M) checked.
     pub params: Params,
+    /// The inequality imposed.
     pub form: Form,
+    /// Clarabel's final status, as its Debug name; in a failed Schur search, the last λ's.
     pub solver_status: String,
+    /// Solver wall time (s), summed over the Schur form's λ search.
     pub solve_time_s: f64,
+    /// Interior-point iterations, summed over the Schur form's λ search.
     pub iterations: u32,
     /// Present when the solver returned a point.
     pub decision: Option<Decision>,
+    /// The independent re-check of `decision`.
     pub verification: Option<Verification>,
     /// The Schur form's λ that certified.
     pub lambda: Option<f64>,
+    /// One sentence explaining the verdict.
     pub reason: String,
 }
 
 impl CheckResult {
+    /// The re-verified worst eigenvalue margin, when a point was re-checked.
     pub fn margin(&self) -> Option<f64> {
         self.verification.as_ref().map(|v| v.margin)
     }

@@ -14,6 +14,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// The parsed `certify` command line.
 #[derive(Debug, Parser)]
 #[command(
     name = "certify",
@@ -21,13 +22,17 @@ use std::process::ExitCode;
     about = "LMI certification of (σ, h, τM) for hamnet loops"
 )]
 pub struct Cli {
+    /// The subcommand to run.
     #[command(subcommand)]
     pub command: Command,
 }
 
+/// `--condition`: which Hessians the LMI is imposed at.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ConditionArg {
+    /// Hessian at the equilibrium only: local asymptotic stability.
     Local,
+    /// Every vertex of the Hessian polytope: global asymptotic stability.
     Global,
 }
 
@@ -40,6 +45,7 @@ impl From<ConditionArg> for Condition {
     }
 }
 
+/// What every scenario command reads: the scenario, its overrides, the condition and the form.
 #[derive(Debug, Clone, Args)]
 pub struct ScenarioArgs {
     /// Scenario file (TOML).
@@ -60,10 +66,12 @@ pub struct ScenarioArgs {
     pub json: bool,
 }
 
+/// The subcommands of `certify`.
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Is the scenario's (σ, h, τM) certified?
     Check {
+        /// The scenario and how to pose it.
         #[command(flatten)]
         common: ScenarioArgs,
         /// Write the certificate (report with P, Q, Ω and the scenario hash) here.
@@ -72,6 +80,7 @@ pub enum Command {
     },
     /// Largest certified σ for each δ_M.
     MaxSigma {
+        /// The scenario and how to pose it.
         #[command(flatten)]
         common: ScenarioArgs,
         /// Comma-separated δ_M values, e.g. 0.1,0.2,0.3.
@@ -88,8 +97,10 @@ pub enum Command {
     },
     /// Largest certified τM for the scenario's h and the given σ.
     MaxDelay {
+        /// The scenario and how to pose it.
         #[command(flatten)]
         common: ScenarioArgs,
+        /// Trigger threshold σ to find the largest τM for.
         #[arg(long, allow_negative_numbers = true)]
         sigma: f64,
         /// Bisection tolerance in τM.
@@ -98,10 +109,13 @@ pub enum Command {
     },
     /// The paper's Table I with hamnet's local and global σ_max.
     Table1 {
+        /// Print JSON.
         #[arg(long)]
         json: bool,
+        /// xi (Ξ at the vertices, exact) or schur (the paper's Schur form with a λ search).
         #[arg(long, default_value = "xi")]
         form: Form,
+        /// Bisection tolerance in σ.
         #[arg(long, default_value_t = 1e-3)]
         tol: f64,
     },
@@ -110,10 +124,13 @@ pub enum Command {
 /// Why the command failed, with its exit status.
 #[derive(Debug, thiserror::Error)]
 pub enum CliError {
+    /// Bad scenario, flags or a loop the theorem does not cover (exit 2).
     #[error("{0}")]
     BadInput(String),
+    /// The certificate or the output could not be written (exit 2).
     #[error("{0}")]
     Io(String),
+    /// A bug in hamnet, such as Clarabel refusing the SDP (exit 70).
     #[error("internal error: {0}")]
     Internal(String),
 }
@@ -162,6 +179,8 @@ fn short(x: f64) -> String {
     }
 }
 
+/// The human-readable report: verdict and parameters on one line, the reason and solver
+/// statistics on the next.
 pub fn report_text(r: &Report) -> String {
     let mut s = format!(
         "{}: sigma = {}, h = {}, tauM = {} (delta_max = {}), condition {} ({}), form {}\n",

@@ -13,15 +13,20 @@ use nalgebra::DMatrix;
 /// The parameters a condition is checked at.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Params {
+    /// Trigger threshold σ ≥ 0.
     pub sigma: f64,
+    /// δ_M = h + τM (s): sampling period plus maximum network delay.
     pub delta_max: f64,
 }
 
 /// The decision matrices.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Decision {
+    /// P ≻ 0 of the Lyapunov–Krasovskii functional's V₁ = H + ∇Hᵀ P ∇H (n×n).
     pub p: DMatrix<f64>,
+    /// Q ≻ 0 of its double-integral term V₂, bounded with Wirtinger's inequality (n×n).
     pub q: DMatrix<f64>,
+    /// Ω ≻ 0, the trigger weight (m×m).
     pub omega: DMatrix<f64>,
 }
 

@@ -11,11 +11,13 @@ use serde::Serialize;
 /// The largest certified σ for one δ_M.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SigmaMax {
+    /// The δ_M = h + τM searched at (s).
     pub delta_max: f64,
     /// None when not even σ = 0 is certified.
     pub sigma_max: Option<f64>,
     /// Smallest σ known not to be certified (the bracket's upper end).
     pub sigma_upper: f64,
+    /// Checks made for this δ_M (in the Schur form each is a whole λ search).
     pub solves: u32,
     /// Solves whose verdict was undecided (treated as not certified).
     pub undecided: u32,
@@ -210,16 +212,24 @@ pub fn max_sigma_with_bounds(
 /// The largest certified τM for σ and h (δ_M = h + τM), bisection to `tol` in τM.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DelayMax {
+    /// Trigger threshold σ searched at.
     pub sigma: f64,
+    /// Sampling period h (s).
     pub h: f64,
     /// None when not even τM = 0 is certified.
     pub tau_max: Option<f64>,
+    /// h + tau_max (s); None with it.
     pub delta_max: Option<f64>,
+    /// Checks made (in the Schur form each is a whole λ search).
     pub solves: u32,
+    /// Checks whose verdict was undecided (treated as not certified).
     pub undecided: u32,
+    /// Re-verified margin of the certificate at tau_max.
     pub margin: Option<f64>,
 }
 
+/// The largest certified τM for σ and h: τM = 0 first, then a bracket doubled from
+/// max(h, 0.05) until a τM fails, then bisection to `tol`. A non-positive h is bad input.
 pub fn max_delay(
     pb: &Problem,
     sigma: f64,

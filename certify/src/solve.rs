@@ -40,18 +40,24 @@ pub enum Constrained {
     /// show that the reduction changes nothing).
     FullXi,
     /// The Schur form with the −2λI + λ²δ²Q bound, sufficient only.
-    Schur { lambda: f64 },
+    Schur {
+        /// λ > 0 of the bound −(δ²Q)⁻¹ ⪯ −2λI + λ²δ²Q.
+        lambda: f64,
+    },
 }
 
 /// What one solve returned.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolveOutcome {
+    /// Clarabel's final status.
     pub status: SolverStatus,
     /// The decision matrices when the solver returned a (possibly inaccurate) point.
     pub decision: Option<Decision>,
     /// The solver's margin t.
     pub margin: f64,
+    /// Wall time of Clarabel's setup and solve (s).
     pub solve_time_s: f64,
+    /// Interior-point iterations.
     pub iterations: u32,
 }
 

@@ -7,18 +7,28 @@ use hamnet::interconnection::Interconnection;
 use hamnet::Condition;
 use serde::Serialize;
 
+/// The δ_M = h + τM columns of Table I (s).
 pub const TABLE1_DELTA: [f64; 7] = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7];
+/// σ_max as printed in Table I, one per column of [`TABLE1_DELTA`].
 pub const TABLE1_PAPER: [f64; 7] = [2.19, 1.41, 0.88, 0.54, 0.30, 0.13, 0.008];
 
+/// Table I recomputed: the printed σ_max row next to hamnet's local and global rows.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Table1 {
+    /// δ_M of each column (s).
     pub delta_max: Vec<f64>,
+    /// σ_max as printed in the paper.
     pub paper: Vec<f64>,
     /// None where not even σ = 0 is certified.
     pub sigma_max_local: Vec<Option<f64>>,
+    /// σ_max under the global condition (every vertex of the Hessian polytope); None where
+    /// not even σ = 0 is certified.
     pub sigma_max_global: Vec<Option<f64>>,
+    /// Bisection tolerance in σ.
     pub tol: f64,
+    /// The inequality imposed.
     pub form: Form,
+    /// Checks made for both rows.
     pub solves: u32,
 }
 
@@ -34,6 +44,8 @@ pub fn paper_interconnection() -> Interconnection {
     .expect("the paper's loop has constant structure")
 }
 
+/// Computes Table I for the paper's loop: the local row first, whose failing σ bound the
+/// global row's search from above.
 pub fn table1(form: Form, tol: f64) -> Result<Table1, CertifyError> {
     let ic = paper_interconnection();
     let mut solves = 0;

@@ -9,12 +9,17 @@ use hamnet::ph::{max_eigenvalue, min_eigenvalue};
 use nalgebra::DMatrix;
 use serde::Serialize;
 
+/// The independent re-check of a certificate: eigenvalues of the full Ξ at every vertex
+/// and of P, Q, Ω.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Verification {
     /// λ_max(Ξ_v) for every vertex.
     pub xi_max_eigenvalues: Vec<f64>,
+    /// λ_min(P).
     pub p_min_eigenvalue: f64,
+    /// λ_min(Q).
     pub q_min_eigenvalue: f64,
+    /// λ_min(Ω).
     pub omega_min_eigenvalue: f64,
     /// min(−λ_max(Ξ_v), λ_min(P), λ_min(Q), λ_min(Ω)).
     pub margin: f64,
@@ -22,6 +27,8 @@ pub struct Verification {
     pub confirmed: bool,
 }
 
+/// Re-verifies P, Q, Ω at (σ, δ_M) at every Hessian in `vertices`, taking nothing from
+/// the solver but the matrices.
 pub fn verify(
     ic: &Interconnection,
     vertices: &[DMatrix<f64>],

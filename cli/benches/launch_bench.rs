@@ -328,6 +328,7 @@ fn session(role: Role) -> Session {
         scenario_hash: hamnet::ScenarioHash::of("bench"),
         stall_timeout: Duration::from_secs(10),
         barrier_timeout: Duration::from_secs(20),
+        trace_every: 1,
     };
     let mut s = Session::open(role, spec).expect("session");
     s.barrier(Default::default()).expect("barrier");

@@ -2,7 +2,9 @@
 //! drive every subcommand in-process. Exit status: 0 success, 1 the run failed, 2 bad
 //! input, 3 `launch` refused an uncertified configuration.
 
+pub mod export_cmd;
 pub mod launch;
+pub mod recording_io;
 pub mod report_cmd;
 pub mod run_dir;
 mod sim_cmd;
@@ -39,6 +41,8 @@ pub enum Command {
     Sweep(sweep_cmd::SweepArgs),
     /// Certified σ_max versus δ_M next to the paper and to the simulated stable region.
     Tradeoff(tradeoff_cmd::TradeoffArgs),
+    /// The CSV files of a run, from its recording (trace, plant, controller, packets).
+    Export(export_cmd::ExportArgs),
 }
 
 /// Why a command failed; the variant decides the exit status.
@@ -103,6 +107,7 @@ where
         Command::Report(a) => report_cmd::run_report(&a, &mut std::io::stdout()),
         Command::Sweep(a) => sweep_cmd::run_sweep(&a, &mut std::io::stdout()),
         Command::Tradeoff(a) => tradeoff_cmd::run_tradeoff(&a, &mut std::io::stdout()),
+        Command::Export(a) => export_cmd::run_export(&a, &mut std::io::stdout()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 
 use crate::CliError;
 use hamnet::sim::{Trace, TraceLayout};
+use hamnet_io::recording::{Entry, PacketEntry, PacketFate, RecordingReader, RECORDING_FILE};
 use std::path::Path;
 
 /// One transmitted packet, as either writer logs it.
@@ -61,42 +62,12 @@ pub fn read_trace(path: &Path) -> Result<Trace, CliError> {
     Ok(Trace { columns, rows })
 }
 
-fn read_packets(path: &Path) -> Result<Vec<PacketRow>, CliError> {
-    let text = read(path)?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let col = |name: &str| {
-        header.iter().position(|h| *h == name).ok_or_else(|| {
-            CliError::BadInput(format!("`{}` has no `{name}` column", path.display()))
-        })
-    };
-    let (ts, d, ta) = (col("t_sample")?, col("delay")?, col("t_arrival")?);
-    let fate = header.iter().position(|h| *h == "fate");
-    let applied_at = header.iter().position(|h| *h == "t_applied");
-    let num = |s: &str| {
-        s.parse::<f64>()
-            .map_err(|e| CliError::BadInput(format!("`{}`: `{s}`: {e}", path.display())))
-    };
-    lines
-        .filter(|l| !l.is_empty())
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let applied = match (fate, applied_at) {
-                (Some(i), _) => f.get(i) == Some(&"applied"),
-                (None, Some(i)) => f.get(i).is_some_and(|v| *v != "dropped" && !v.is_empty()),
-                _ => true,
-            };
-            Ok(PacketRow {
-                t_sample: num(f.get(ts).copied().unwrap_or(""))?,
-                delay: num(f.get(d).copied().unwrap_or(""))?,
-                t_arrival: num(f.get(ta).copied().unwrap_or(""))?,
-                applied,
-            })
-        })
-        .collect()
-}
+/// At most this many rows of a recording are kept for figures (a longer run is read
+/// with a stride: figures of a run of any length take bounded memory).
+pub const MAX_FIGURE_ROWS: u64 = 50_000;
 
 impl RunDir {
+    /// Reads a run directory (`recording.mcap`, and `run.json` or `metrics.json`).
     pub fn open(dir: &Path) -> Result<Self, CliError> {
         if !dir.is_dir() {
             return Err(CliError::BadInput(format!(
@@ -104,26 +75,7 @@ impl RunDir {
                 dir.display()
             )));
         }
-        let scenario_path = dir.join("scenario.toml");
-        let scenario = hamnet::Scenario::from_toml_str(&read(&scenario_path)?, &[])
-            .map_err(|e| CliError::BadInput(format!("`{}`: {e}", scenario_path.display())))?;
-        let layout = TraceLayout::new(&scenario.build_plant()?, &scenario.build_controller()?);
-        let trace = read_trace(&dir.join("trace.csv"))?;
-        if trace.columns != layout.merged() {
-            return Err(CliError::BadInput(format!(
-                "`{}/trace.csv` has the columns {:?}, its scenario's layout is {:?}",
-                dir.display(),
-                trace.columns,
-                layout.merged()
-            )));
-        }
-        let packets = if dir.join("network.csv").exists() {
-            read_packets(&dir.join("network.csv"))?
-        } else if dir.join("packets.csv").exists() {
-            read_packets(&dir.join("packets.csv"))?
-        } else {
-            Vec::new()
-        };
+        let rec = Recording::read(dir, MAX_FIGURE_ROWS)?;
         let manifest = if dir.join("run.json").exists() {
             Some(
                 serde_json::from_str::<serde_json::Value>(&read(&dir.join("run.json"))?)
@@ -138,11 +90,90 @@ impl RunDir {
                 .map_err(|e| CliError::BadInput(format!("metrics.json: {e}")))?,
         };
         Ok(Self {
-            trace,
-            layout,
-            packets,
+            trace: rec.trace,
+            layout: rec.layout,
+            packets: rec
+                .packets
+                .iter()
+                .map(|p| PacketRow {
+                    t_sample: p.t_sample,
+                    delay: p.delay,
+                    t_arrival: p.t_arrival,
+                    applied: p.fate == PacketFate::Applied,
+                })
+                .collect(),
             metrics,
             manifest,
+        })
+    }
+}
+
+/// A recording read into memory, its rows thinned to a bounded number.
+pub struct Recording {
+    /// The rows kept (every `stride`-th, and the last).
+    pub trace: Trace,
+    /// The loop's layout (from the recorded scenario).
+    pub layout: TraceLayout,
+    /// The recorded scenario.
+    pub scenario: hamnet::Scenario,
+    /// Every packet.
+    pub packets: Vec<PacketEntry>,
+    /// `sim` or `launch`.
+    pub kind: String,
+}
+
+impl Recording {
+    /// Reads `dir/recording.mcap`, keeping at most about `max_rows` rows.
+    pub fn read(dir: &Path, max_rows: u64) -> Result<Self, CliError> {
+        let path = dir.join(RECORDING_FILE);
+        let bad = |e: hamnet_io::recording::RecordingError| CliError::BadInput(e.to_string());
+        let mut r = RecordingReader::open(&path).map_err(bad)?;
+        let meta = r.metadata().clone();
+        let scenario = hamnet::Scenario::from_toml_str(
+            meta.get("scenario").map(String::as_str).unwrap_or(""),
+            &[],
+        )
+        .map_err(|e| CliError::BadInput(format!("`{}`: its scenario: {e}", path.display())))?;
+        let layout = TraceLayout::new(&scenario.build_plant()?, &scenario.build_controller()?);
+        if r.columns() != layout.merged().as_slice() {
+            return Err(CliError::BadInput(format!(
+                "`{}` has the columns {:?}, its scenario's layout is {:?}",
+                path.display(),
+                r.columns(),
+                layout.merged()
+            )));
+        }
+        let every: u64 = meta.get("every").and_then(|e| e.parse().ok()).unwrap_or(1);
+        let expected_rows = scenario.ticks() / every.max(1) + 1;
+        let stride = expected_rows.div_ceil(max_rows.max(1)).max(1);
+        let mut trace = Trace {
+            columns: layout.merged(),
+            rows: Vec::new(),
+        };
+        let mut packets = Vec::new();
+        let mut n = 0u64;
+        let mut last: Option<Vec<f64>> = None;
+        while let Some(e) = r.next_entry().map_err(bad)? {
+            match e {
+                Entry::Row(row) => {
+                    if n % stride == 0 {
+                        trace.rows.push(row);
+                        last = None;
+                    } else {
+                        last = Some(row);
+                    }
+                    n += 1;
+                }
+                Entry::Packet(p) => packets.push(p),
+            }
+        }
+        trace.rows.extend(last);
+        Ok(Self {
+            trace,
+            layout,
+            scenario,
+            packets,
+            kind: meta.get("kind").cloned().unwrap_or_default(),
         })
     }
 }

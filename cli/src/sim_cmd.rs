@@ -77,10 +77,10 @@ pub fn run_sim(args: &SimArgs, out: &mut dyn Write) -> Result<(), CliError> {
                 ));
             };
             let scenario = load_scenario(path, &args.set)?;
-            let result = simulate(&scenario, opts).map_err(|e| CliError::Failed(e.to_string()))?;
-            if let Some(dir) = &args.out {
-                write_run_dir(dir, &scenario, &result).map_err(io)?;
-            }
+            let result = match &args.out {
+                Some(dir) => write_run_dir(dir, &scenario, opts)?,
+                None => simulate(&scenario, opts).map_err(|e| CliError::Failed(e.to_string()))?,
+            };
             if args.json {
                 let mut v = serde_json::to_value(&result.metrics).expect("json");
                 v["scenario_hash"] = scenario.hash().to_string().into();
@@ -100,37 +100,65 @@ fn table_error(e: tables::TableError) -> CliError {
     }
 }
 
-/// A run directory: what `hamnet report` (and a person) reads.
+/// Runs the scenario into a run directory: `recording.mcap` (rows streamed as they are
+/// made for `grid`; kept until the end for the piecewise integrators, whose rows are
+/// interpolated per piece), `metrics.json`, `scenario.toml`.
 fn write_run_dir(
     dir: &std::path::Path,
     scenario: &Scenario,
-    r: &hamnet::SimResult,
-) -> std::io::Result<()> {
-    std::fs::create_dir_all(dir)?;
-    std::fs::write(dir.join("scenario.toml"), scenario.to_canonical_toml())?;
+    opts: SimOptions,
+) -> Result<hamnet::SimResult, CliError> {
+    let io = |e: std::io::Error| CliError::Failed(format!("`{}`: {e}", dir.display()));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    std::fs::write(dir.join("scenario.toml"), scenario.to_canonical_toml()).map_err(io)?;
+    let path = dir.join(hamnet_io::recording::RECORDING_FILE);
+    let mut sink = crate::recording_io::RecordingSink::create(&path, scenario, "sim")?;
+    let result = if opts.integrator == Integrator::Grid {
+        hamnet::sim::run_grid_into(scenario, &mut sink)
+    } else {
+        simulate(
+            scenario,
+            SimOptions {
+                trace: true,
+                ..opts
+            },
+        )
+        .map(|mut r| {
+            if let Some(tr) = r.trace.take() {
+                for (k, row) in tr.rows.iter().enumerate() {
+                    if hamnet::sim::RowSink::row(&mut sink, k as u64, row).is_break() {
+                        break;
+                    }
+                }
+            }
+            r
+        })
+    };
+    let result = match (result, sink.error.take()) {
+        (_, Some(e)) => Err(CliError::Failed(e)),
+        (Err(e), None) => Err(CliError::Failed(e.to_string())),
+        (Ok(r), None) => Ok(r),
+    };
+    let result = match result {
+        Ok(r) => r,
+        Err(e) => {
+            sink.writer.abandon();
+            return Err(e);
+        }
+    };
+    let t_end = scenario.experiment.duration;
+    for p in &result.packets {
+        sink.writer
+            .packet(&crate::recording_io::packet_entry(p, t_end))
+            .map_err(|e| CliError::Failed(e.to_string()))?;
+    }
+    sink.writer
+        .finish()
+        .map_err(|e| CliError::Failed(e.to_string()))?;
     std::fs::write(
         dir.join("metrics.json"),
-        serde_json::to_string_pretty(&r.metrics).expect("json"),
-    )?;
-    if let Some(tr) = &r.trace {
-        std::fs::write(dir.join("trace.csv"), tr.to_csv())?;
-    }
-    let mut packets = String::from("seq,sample_index,t_sample,delay,t_arrival,t_applied,y\n");
-    for p in &r.packets {
-        let applied = p
-            .t_applied
-            .map_or("dropped".to_string(), |t| format!("{t:e}"));
-        let y: Vec<String> = p.y.iter().map(|v| format!("{v:e}")).collect();
-        packets.push_str(&format!(
-            "{},{},{:e},{:e},{:e},{},{}\n",
-            p.seq,
-            p.sample_index,
-            p.t_sample,
-            p.delay,
-            p.t_arrival,
-            applied,
-            y.join(";")
-        ));
-    }
-    std::fs::write(dir.join("packets.csv"), packets)
+        serde_json::to_string_pretty(&result.metrics).expect("json"),
+    )
+    .map_err(io)?;
+    Ok(result)
 }

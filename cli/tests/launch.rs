@@ -152,8 +152,35 @@ fn a_lockstep_launch_of_the_paper_is_bit_identical_to_the_grid_simulation() {
     ] {
         assert!(manifest.get(key).is_some(), "run.json lacks {key}");
     }
+    // The recording exports to exactly the CSV of the in-process grid simulation.
+    let o = Command::new(env!("CARGO_BIN_EXE_hamnet"))
+        .args(["export", "--csv"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
     assert_eq!(trace.lines().count(), 20_002);
+    let s =
+        hamnet::Scenario::from_toml_str(&std::fs::read_to_string(paper()).unwrap(), &[]).unwrap();
+    let grid = hamnet::simulate(
+        &s,
+        hamnet::SimOptions {
+            trace: true,
+            ..hamnet::SimOptions::with(hamnet::Integrator::Grid)
+        },
+    )
+    .unwrap();
+    assert!(
+        trace == grid.trace.unwrap().to_csv(),
+        "the exported trace differs"
+    );
+    for f in ["plant.csv", "controller.csv", "network.csv"] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+    for f in ["plant.rows", "controller.rows", "reference.rows"] {
+        assert!(!dir.join(f).exists(), "{f} left behind");
+    }
     assert_no_leftovers(&run);
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -222,7 +249,7 @@ fn pids(dir: &Path) -> serde_json::Value {
 /// Waits until the run is past its barrier (the plant has written trace rows).
 fn wait_until_running(dir: &Path) {
     let started = Instant::now();
-    while std::fs::metadata(dir.join("plant.csv")).map_or(0, |m| m.len()) < 10_000 {
+    while std::fs::metadata(dir.join("plant.rows")).map_or(0, |m| m.len()) < 10_000 {
         assert!(
             started.elapsed() < Duration::from_secs(30),
             "the run never started"
@@ -477,14 +504,14 @@ fn ctrl_c_in_one_process_stops_all_three_cleanly_with_their_traces() {
         let summary = std::fs::read_to_string(dir.join(format!("{name}.json"))).unwrap();
         assert!(summary.contains("interrupted"), "{summary}");
     }
-    // Nothing lost: every trace line is complete and the plant trace has many rows.
-    let plant_csv = std::fs::read_to_string(dir.join("plant.csv")).unwrap();
-    assert!(plant_csv.ends_with('\n'));
-    assert!(plant_csv.lines().count() > 100);
-    assert!(
-        plant_csv.lines().skip(1).all(|l| l.split(',').count() == 6),
-        "a torn line"
-    );
+    // Nothing lost: the plant's row file has many rows, every one of them whole.
+    let mut rows = hamnet_io::rows::RowReader::open(&dir.join("plant.rows")).unwrap();
+    let (mut row, mut n) = (Vec::new(), 0);
+    while rows.next_row(&mut row).unwrap() {
+        n += 1;
+    }
+    assert!(n > 100, "{n} rows");
+    assert!(!rows.truncated(), "a torn row");
     assert_only_the_management_segment_left(&run);
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -636,4 +663,37 @@ fn lockstep_runs_with_overtaking_packets_are_bit_identical_to_the_grid_simulatio
         inverted >= 4,
         "the cases lost their same-tick inversions: {inverted}"
     );
+}
+
+#[test]
+fn a_long_lockstep_run_keeps_every_process_in_bounded_memory() {
+    // 600 simulated seconds (600 001 ticks): memory must not grow with the duration.
+    let run = run_id("long");
+    let _guard = guard(&run);
+    let dir = scratch(&run);
+    let o = launch(
+        &run,
+        &dir,
+        &["--allow-cpu-idle", "--set", "experiment.duration=600"],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v = json(&o);
+    assert_eq!(v["comparison"]["bit_identical"], true);
+    assert_eq!(v["recording"]["rows"], 600_001);
+    // 64 MiB: a run that kept its rows in memory would need several hundred.
+    let bound_kb = 64 * 1024;
+    let launcher = v["peak_rss_kb"].as_u64().expect("the launcher's peak RSS");
+    assert!(launcher < bound_kb, "launcher {launcher} KiB");
+    let manifest = json_file(&dir.join("run.json"));
+    for p in manifest["processes"].as_array().unwrap() {
+        let kb = p["peak_rss_kb"].as_u64().expect("a process's peak RSS");
+        assert!(kb < bound_kb, "{} {kb} KiB", p["role"]);
+    }
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
 }

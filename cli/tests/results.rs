@@ -85,6 +85,7 @@ fn a_report_of_a_delayed_simulation_has_all_figures_and_a_summary() {
         md.contains("| ISE |") && md.contains("| transmissions N |"),
         "{md}"
     );
+    assert!(hamnet(&["export", "--csv", d]).status.success());
     let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
     assert!(trace.starts_with("t,q,p,x2,u1,u2,H1\n"));
     std::fs::remove_dir_all(dir).unwrap();
@@ -110,10 +111,10 @@ fn an_undelayed_run_has_no_delay_figure_and_bad_directories_are_refused() {
     let o = hamnet(&["report", "/nonexistent/run"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not a run directory"));
-    std::fs::remove_file(dir.join("trace.csv")).unwrap();
+    std::fs::remove_file(dir.join("recording.mcap")).unwrap();
     let o = hamnet(&["report", d]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("trace.csv"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("recording.mcap"));
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -175,6 +175,14 @@ fn out_writes_a_run_directory() {
         dir.to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(0));
+    assert!(dir.join("recording.mcap").exists());
+    let o = hamnet(&["export", "--csv", dir.to_str().unwrap()]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
     assert!(trace.starts_with("t,q,p,x2,u1,u2,H1\n"));
     assert!(trace.lines().count() > 1000);

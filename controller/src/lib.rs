@@ -15,7 +15,7 @@ use transport::session::{Publisher, Subscriber};
 use transport::summary::{ControllerFigures, CsvWriter, ProcessSummary};
 use transport::{ProcessArgs, Role, RunError, Session};
 
-/// Runs the controller of a run to its end; writes `controller.csv` and `controller.json`.
+/// Runs the controller of a run to its end; writes `controller.rows` and `controller.json`.
 pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
     transport::run_role(Role::Controller, args, run_in)
 }
@@ -33,6 +33,8 @@ struct ControllerPorts {
     ipc_latency: Vec<i64>,
     excess: Vec<i64>,
     last_tick: u64,
+    /// Record every N-th tick's row (and the last).
+    trace_every: u64,
 }
 
 impl ControllerPorts {
@@ -116,17 +118,19 @@ impl Ports for ControllerPorts {
     }
 
     fn record(&mut self, k: u64, role: &ControllerRole) -> Result<(), RunError> {
+        self.last_tick = k;
+        if k % self.steps_per_sample == 0 {
+            self.csv.flush()?;
+        }
+        if k % self.trace_every != 0 && k != role.last_tick() {
+            return Ok(());
+        }
         self.row.clear();
         self.row.push(k as f64);
         self.row.push(k as f64 * self.dt);
         self.row.extend_from_slice(role.x2());
         self.row.extend_from_slice(role.u2());
-        self.last_tick = k;
-        self.csv.row(&self.row)?;
-        if k % self.steps_per_sample == 0 {
-            self.csv.flush()?;
-        }
-        Ok(())
+        self.csv.row(&self.row)
     }
 }
 
@@ -136,6 +140,7 @@ fn run_in(
     out: &std::path::Path,
     summary: &mut ProcessSummary,
 ) -> Result<(), RunError> {
+    let session_trace_every = session.spec.trace_every;
     let controller = s.build_controller()?;
     let (n2, m) = (controller.state_dim(), controller.port_dim());
     let columns = TraceLayout::controller_file_columns(&controller);
@@ -155,7 +160,7 @@ fn run_in(
             .subscriber_builder()
             .create()
             .map_err(ipc("network subscriber"))?,
-        csv: CsvWriter::create(&out.join("controller.csv"), &columns)?,
+        csv: CsvWriter::binary(&out.join("controller.rows"), &columns)?,
         row: Vec::new(),
         dt: s.experiment.dt,
         steps_per_sample: s.steps_per_sample(),
@@ -164,6 +169,7 @@ fn run_in(
         ipc_latency: Vec::new(),
         excess: Vec::new(),
         last_tick: 0,
+        trace_every: session_trace_every,
     };
 
     // The plant holds y2(0), H2(0) until the first output arrives.

@@ -1,6 +1,9 @@
 //! The file side of hamnet, kept out of the core library (which does no IO): reading a
-//! scenario and the delay trace it names.
+//! scenario and the delay trace it names, the row files the processes stream their traces
+//! into, and the run recording (MCAP).
 
+pub mod recording;
+pub mod rows;
 pub mod scenario_file;
 
 pub use scenario_file::load_scenario;

@@ -15,7 +15,7 @@ use transport::stats::CycleStats;
 use transport::summary::{CsvWriter, PlantFigures, ProcessSummary};
 use transport::{ProcessArgs, Role, RunError, Session};
 
-/// Runs the plant of a run to its end; writes `plant.csv` and `plant.json`.
+/// Runs the plant of a run to its end; writes `plant.rows` and `plant.json`.
 pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
     transport::run_role(Role::Plant, args, run_in)
 }
@@ -30,6 +30,8 @@ struct PlantPorts {
     steps_per_sample: u64,
     status_path: PathBuf,
     last_tick: u64,
+    /// Record every N-th tick's row (and the last).
+    trace_every: u64,
 }
 
 impl Ports for PlantPorts {
@@ -79,13 +81,16 @@ impl Ports for PlantPorts {
     }
 
     fn record(&mut self, k: u64, role: &PlantRole) -> Result<(), RunError> {
+        self.last_tick = k;
+        if k % self.trace_every != 0 && k != role.last_tick() {
+            return Ok(());
+        }
         self.row.clear();
         self.row.push(k as f64);
         self.row.push(k as f64 * self.dt);
         self.row.extend_from_slice(role.x1());
         self.row.extend_from_slice(role.u1());
         self.row.push(role.energy());
-        self.last_tick = k;
         self.csv.row(&self.row)
     }
 
@@ -105,6 +110,7 @@ fn run_in(
     out: &std::path::Path,
     summary: &mut ProcessSummary,
 ) -> Result<(), RunError> {
+    let session_trace_every = session.spec.trace_every;
     let plant = s.build_plant()?;
     let n1 = plant.state_dim();
     let samples = session.pubsub::<SampleMsg>(&session.names.samples(), 64)?;
@@ -122,8 +128,8 @@ fn run_in(
             .subscriber_builder()
             .create()
             .map_err(ipc("output subscriber"))?,
-        csv: CsvWriter::create(
-            &out.join("plant.csv"),
+        csv: CsvWriter::binary(
+            &out.join("plant.rows"),
             &TraceLayout::plant_file_columns(&plant),
         )?,
         row: Vec::new(),
@@ -131,6 +137,7 @@ fn run_in(
         steps_per_sample: sps,
         status_path: out.join("plant.status"),
         last_tick: 0,
+        trace_every: session_trace_every,
     };
 
     session.barrier(Default::default())?;

@@ -9,6 +9,7 @@ use hamnet::Scenario;
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// The command line every process of a run takes (flattened into each binary's `Cli`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct ProcessArgs {
     /// Scenario file (TOML); all three processes must run the same one.
@@ -40,18 +41,19 @@ pub struct ProcessArgs {
     /// (`/dev/cpu_dma_latency`, needs root).
     #[arg(long)]
     pub allow_cpu_idle: bool,
+    /// Record every N-th tick's row in the trace (and the last tick's).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub trace_every: u64,
 }
 
 impl ProcessArgs {
+    /// Directory for this process's trace and summary: `--out`, or `runs/<run id>`.
     pub fn out_dir(&self) -> PathBuf {
         self.out
             .clone()
             .unwrap_or_else(|| PathBuf::from("runs").join(&self.run))
     }
 
-    /// Loads the scenario and derives the run spec. The stall timeout is three sampling
-    /// periods of wall time (at least 0.5 s in realtime, 2 s in lock-step, where a
-    /// period takes microseconds and only a hang is that slow).
     /// Applies `--rt-priority` (realtime mode only).
     pub fn apply_priority(&self) -> Result<(), RunError> {
         match (self.mode, self.rt_priority) {
@@ -77,6 +79,9 @@ impl ProcessArgs {
         r
     }
 
+    /// Loads the scenario and derives the run spec. The stall timeout is three sampling
+    /// periods of wall time (at least 0.5 s in realtime, 2 s in lock-step, where a
+    /// period takes microseconds and only a hang is that slow).
     pub fn load(&self) -> Result<(Scenario, RunSpec), RunError> {
         if !(self.speed.is_finite() && self.speed > 0.0) {
             return Err(RunError::BadInput(format!(
@@ -111,6 +116,7 @@ impl ProcessArgs {
             scenario_hash: s.hash(),
             stall_timeout: Duration::from_secs_f64(stall),
             barrier_timeout: Duration::from_secs_f64(self.barrier_timeout),
+            trace_every: self.trace_every,
         };
         Ok((s, spec))
     }

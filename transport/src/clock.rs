@@ -18,7 +18,9 @@ pub fn monotonic_ns() -> u64 {
 /// The wall clock of a realtime run: virtual time t ↦ origin + t / speed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RealClock {
+    /// Wall time of virtual time 0 (CLOCK_MONOTONIC, ns), agreed at the start barrier.
     pub origin_ns: u64,
+    /// Virtual seconds per wall-clock second (`--speed`).
     pub speed: f64,
     /// How long before a deadline sleeping stops and spinning starts.
     pub spin_ns: u64,

@@ -33,6 +33,7 @@ pub enum CpuLatencyState {
 #[derive(Debug)]
 pub struct CpuLatencyRequest {
     _device: Option<File>,
+    /// Whether the request is in force (recorded in the summary).
     pub state: CpuLatencyState,
     /// Why the request is not held, when it is not.
     pub reason: Option<String>,

@@ -30,6 +30,7 @@ pub fn run_role(
     let mut session = Session::open(role, spec)?;
     let result = body(&mut session, &scenario, &out, &mut summary);
     summary.wall_time_s = started.elapsed().as_secs_f64();
+    summary.peak_rss_kb = crate::summary::peak_rss_kb();
     match result {
         Ok(()) => {
             session.announce_done();

@@ -6,35 +6,89 @@ use crate::role::Role;
 /// ([`RunError::exit_code`]).
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum RunError {
+    /// Unusable command line, scenario or run id, or a refused `--rt-priority`; exit
+    /// status 2.
     #[error("bad input: {0}")]
     BadInput(String),
+    /// SIGINT/SIGTERM reached this process (or its role was cancelled); exit status 130.
     #[error("interrupted (SIGINT/SIGTERM)")]
     Interrupted,
+    /// A peer sent an interrupted stop message; exit status 130.
     #[error("stopped because the {role} was interrupted")]
-    PeerInterrupted { role: Role },
+    PeerInterrupted {
+        /// The interrupted peer.
+        role: Role,
+    },
+    /// A peer sent a failed stop message; exit status 1.
     #[error("stopped because the {role} failed: {reason}")]
-    PeerFailed { role: Role, reason: String },
+    PeerFailed {
+        /// The failed peer.
+        role: Role,
+        /// The reason from its stop message.
+        reason: String,
+    },
+    /// A peer's pid is gone without its done message; exit status 1.
     #[error("the {role} (pid {pid}) died")]
-    PeerDied { role: Role, pid: u32 },
+    PeerDied {
+        /// The dead peer.
+        role: Role,
+        /// Its pid, as announced at the start barrier.
+        pid: u32,
+    },
+    /// The awaited peer was silent for longer than the stall timeout; exit status 1.
     #[error("no progress from the {role} for {waited_s:.2} s (hung?)")]
-    PeerHung { role: Role, waited_s: f64 },
+    PeerHung {
+        /// The peer being waited on.
+        role: Role,
+        /// Silence so far, s.
+        waited_s: f64,
+    },
+    /// A peer announced a different scenario hash, mode or speed at the start barrier;
+    /// exit status 1.
     #[error("the {role} (pid {pid}) runs a different {what}: {theirs}, this process: {ours}")]
     Mismatch {
+        /// The peer that differs.
         role: Role,
+        /// Its pid.
         pid: u32,
+        /// What differs: the scenario (hash), the mode or the speed.
         what: &'static str,
+        /// The peer's value.
         theirs: String,
+        /// This process's value.
         ours: String,
     },
+    /// Two processes announced the same role at the start barrier (two launches with
+    /// one run id); exit status 1.
     #[error("two processes claim the role {role} (pids {first} and {second})")]
-    DuplicateRole { role: Role, first: u32, second: u32 },
+    DuplicateRole {
+        /// The role claimed twice.
+        role: Role,
+        /// Pid of the process admitted first.
+        first: u32,
+        /// Pid of the later claimant.
+        second: u32,
+    },
+    /// A start-barrier announcement with a role number that is no [`Role`]; exit status 1.
     #[error("a process (pid {pid}) announced an unknown role {role} at the start barrier")]
-    Stranger { pid: u32, role: u32 },
+    Stranger {
+        /// The announcer's pid.
+        pid: u32,
+        /// The role number it sent.
+        role: u32,
+    },
+    /// Not all three roles joined within the barrier timeout; exit status 1.
     #[error("start barrier: no {missing} joined within {timeout_s} s")]
-    BarrierTimeout { missing: String, timeout_s: f64 },
+    BarrierTimeout {
+        /// The roles that did not join ("network and controller").
+        missing: String,
+        /// The barrier timeout (`--barrier-timeout`), s.
+        timeout_s: f64,
+    },
+    /// The role computed a NaN or infinity (which value is said); exit status 1.
     #[error("non-finite value: {0}")]
     NonFinite(String),
-    /// An iceoryx2 operation failed; `source` is iceoryx2's own error.
+    /// An iceoryx2 operation failed; `source` is iceoryx2's own error. Exit status 1.
     #[error("iceoryx2: {op}: {source}")]
     Ipc {
         /// What this process was doing.
@@ -42,8 +96,16 @@ pub enum RunError {
         /// iceoryx2's error.
         source: std::sync::Arc<dyn std::error::Error + Send + Sync>,
     },
+    /// A peer sent a message the role cannot accept; exit status 1.
     #[error("the {peer} broke the protocol: {what}")]
-    Protocol { peer: Role, what: String },
+    Protocol {
+        /// The sender.
+        peer: Role,
+        /// What was wrong with the message.
+        what: String,
+    },
+    /// A trace or summary file could not be written (the message names it); exit
+    /// status 1.
     #[error("trace files: {0}")]
     Io(String),
 }
@@ -74,6 +136,7 @@ impl RunError {
         match e {
             hamnet::roles::RoleError::NonFinite(what) => RunError::NonFinite(what),
             hamnet::roles::RoleError::Protocol(what) => RunError::Protocol { peer, what },
+            hamnet::roles::RoleError::Cancelled => RunError::Interrupted,
         }
     }
 }

@@ -34,21 +34,27 @@ impl Names {
     fn name(&self, leaf: &str) -> String {
         format!("hamnet/{}/{leaf}", self.run_id)
     }
+    /// Start-barrier announcements, every role to all ([`crate::payloads::Hello`]).
     pub fn hello(&self) -> String {
         self.name("hello")
     }
+    /// Stop and done messages, every role to all ([`crate::payloads::Control`]).
     pub fn control(&self) -> String {
         self.name("control")
     }
+    /// plant → network: y1 sampled every h ([`crate::payloads::SampleMsg`]).
     pub fn samples(&self) -> String {
         self.name("samples")
     }
+    /// network → controller: deliveries and horizons ([`crate::payloads::NetMsg`]).
     pub fn net(&self) -> String {
         self.name("net")
     }
+    /// controller → plant: batches of y2 and H2 ([`crate::payloads::OutputBatch`]).
     pub fn outputs(&self) -> String {
         self.name("outputs")
     }
+    /// The wake-up event `role` listens on; peers notify it when they have sent it data.
     pub fn wake(&self, role: Role) -> String {
         self.name(&format!("wake/{}", role.name()))
     }

@@ -14,6 +14,7 @@ pub const BATCH: usize = 64;
 pub struct Hello {
     /// [`crate::Role`] as u32.
     pub role: u32,
+    /// Pid of the announcing process (watched for liveness by its peers).
     pub pid: u32,
     /// SHA-256 of the canonical scenario.
     pub scenario_hash: [u8; 32],
@@ -45,14 +46,19 @@ pub struct Offer {
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct SampleMsg {
+    /// Index ℓ of the sampling instant ℓh.
     pub sample_index: u64,
+    /// Grid tick of the sampling instant (ticks of dt).
     pub tick: u64,
+    /// Time of the sampling instant ℓh, s.
     pub t: f64,
     /// CLOCK_MONOTONIC at publication, ns (for IPC latency).
     pub sent_ns: u64,
+    /// Port dimension: how many entries of `y1` are in use.
     pub m: u32,
     /// Explicit padding (always 0), so that no byte of the message is uninitialised.
     pub _pad: u32,
+    /// The sampled plant output y1, zero-padded to [`MAX_PORT`].
     pub y1: [f64; MAX_PORT],
 }
 
@@ -68,21 +74,30 @@ pub mod net_kind {
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct NetMsg {
+    /// What the message carries: a [`net_kind`] constant.
     pub kind: u32,
+    /// Port dimension: how many entries of `y` are in use (0 in a horizon).
     pub m: u32,
+    /// Index of the transmission (0 for the first packet).
     pub seq: u64,
+    /// Index ℓ of the sampling instant ℓh the packet carries.
     pub sample_index: u64,
     /// Lock-step: the grid tick at which the controller applies it.
     pub apply_tick: u64,
+    /// Horizon: every delivery with an earlier apply tick has been sent (0 in a delivery;
+    /// a horizon of 0 is the realtime network's heartbeat).
     pub horizon_tick: u64,
+    /// Time of the sampling instant, s.
     pub t_sample: f64,
-    /// Requested delay τ.
+    /// Requested delay τ, s.
     pub delay: f64,
+    /// Requested delivery time t_sample + τ, s.
     pub t_arrival: f64,
     /// CLOCK_MONOTONIC at publication, ns.
     pub sent_ns: u64,
     /// CLOCK_MONOTONIC when the sample behind it was published by the plant, ns.
     pub sample_sent_ns: u64,
+    /// The sampled y1, zero-padded to [`MAX_PORT`].
     pub y: [f64; MAX_PORT],
 }
 
@@ -90,15 +105,22 @@ pub struct NetMsg {
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct OutputBatch {
+    /// Grid tick of the first entry.
     pub first_tick: u64,
+    /// Entries in use (at most [`BATCH`]).
     pub count: u32,
+    /// Port dimension: how many entries of each `y2` are in use.
     pub m: u32,
+    /// CLOCK_MONOTONIC at publication, ns.
     pub sent_ns: u64,
+    /// Controller output y2 of tick `first_tick + i`, zero-padded to [`MAX_PORT`].
     pub y2: [[f64; MAX_PORT]; BATCH],
+    /// Controller energy H2 of tick `first_tick + i`.
     pub h2: [f64; BATCH],
 }
 
 impl OutputBatch {
+    /// A batch with no entries yet, from `first_tick`, for port dimension `m`.
     pub fn empty(first_tick: u64, m: usize) -> Self {
         Self {
             first_tick,
@@ -126,13 +148,19 @@ pub mod control_kind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
 pub struct Control {
+    /// What the message says: a [`control_kind`] constant.
     pub kind: u32,
+    /// The sender's [`crate::Role`] as u32.
     pub role: u32,
+    /// Bytes of `reason` in use.
     pub reason_len: u32,
+    /// Why (UTF-8), cut at a char boundary to fit 200 bytes.
     pub reason: [u8; 200],
 }
 
 impl Control {
+    /// A message of `kind` from `role` (as u32); `reason` is cut to at most 200 bytes, at
+    /// a char boundary.
     pub fn new(kind: u32, role: u32, reason: &str) -> Self {
         let mut buf = [0u8; 200];
         let bytes = reason.as_bytes();
@@ -149,6 +177,7 @@ impl Control {
         }
     }
 
+    /// The reason as text.
     pub fn reason(&self) -> String {
         String::from_utf8_lossy(&self.reason[..self.reason_len as usize]).into_owned()
     }

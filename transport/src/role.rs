@@ -2,16 +2,22 @@
 
 use std::fmt;
 
+/// The part a process plays in a run; its number (`as u32`) goes into messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Role {
+    /// The plant Σ1: steps with dt, samples y1 every h, holds u1 = −y2.
     Plant = 0,
+    /// The network: runs the trigger and injects the delay between plant and controller.
     Network = 1,
+    /// The controller Σ2: steps with dt on delivered samples, sends y2 and H2 back.
     Controller = 2,
 }
 
 impl Role {
+    /// The three roles of a run, in number order.
     pub const ALL: [Role; 3] = [Role::Plant, Role::Network, Role::Controller];
 
+    /// Lower-case name, as in file, node and service names.
     pub fn name(self) -> &'static str {
         match self {
             Role::Plant => "plant",
@@ -20,6 +26,7 @@ impl Role {
         }
     }
 
+    /// The role with number `v`, if any.
     pub fn from_u32(v: u32) -> Option<Self> {
         Self::ALL.into_iter().find(|r| *r as u32 == v)
     }
@@ -44,12 +51,14 @@ pub enum Mode {
 }
 
 impl Mode {
+    /// Lower-case name, as on the command line.
     pub fn name(self) -> &'static str {
         match self {
             Mode::Lockstep => "lockstep",
             Mode::Realtime => "realtime",
         }
     }
+    /// The mode with number `v` (as sent at the start barrier), if any.
     pub fn from_u32(v: u32) -> Option<Self> {
         match v {
             0 => Some(Mode::Lockstep),

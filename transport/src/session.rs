@@ -19,14 +19,20 @@ use std::time::{Duration, Instant};
 /// What every process of a run must agree on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunSpec {
+    /// The run id: names the run's services and iceoryx2 resources.
     pub run_id: RunId,
+    /// Lock-step (virtual time) or realtime (wall clock).
     pub mode: Mode,
+    /// Realtime speed factor: virtual seconds per wall-clock second.
     pub speed: f64,
     /// SHA-256 of the canonical scenario.
     pub scenario_hash: hamnet::ScenarioHash,
     /// No progress for this long from the peer being waited on means it hung.
     pub stall_timeout: Duration,
+    /// How long to wait at the start barrier for the other two processes.
     pub barrier_timeout: Duration,
+    /// Every how many ticks plant and controller record a trace row (they must agree).
+    pub trace_every: u64,
 }
 
 type Ipc = ipc::Service;
@@ -39,9 +45,13 @@ pub type Subscriber<T> = iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>;
 /// How often a wait wakes up to check signals, stop messages and peer liveness.
 const SLICE: Duration = Duration::from_millis(5);
 
+/// One process's membership in a run: its node, the run's common services, its peers.
 pub struct Session {
+    /// The role this process plays.
     pub role: Role,
+    /// What the run's processes agree on.
     pub spec: RunSpec,
+    /// The run's service names.
     pub names: Names,
     node: Node<Ipc>,
     hello_pub: Publisher<Hello>,
@@ -157,6 +167,7 @@ impl Session {
         })
     }
 
+    /// This process's iceoryx2 node.
     pub fn node(&self) -> &Node<Ipc> {
         &self.node
     }
@@ -492,6 +503,7 @@ mod tests {
                 scenario_hash: hamnet::ScenarioHash::of("test"),
                 stall_timeout: Duration::from_secs(30),
                 barrier_timeout: Duration::from_secs(1),
+                trace_every: 1,
             };
             let plant = Session::open(Role::Plant, spec.clone()).expect("plant session");
             let network = Session::open(Role::Network, spec).expect("network session");

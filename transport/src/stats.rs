@@ -5,9 +5,13 @@ use serde::{Deserialize, Serialize};
 /// p50 / p99 / max of a set of samples, in microseconds.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Percentiles {
+    /// Number of samples.
     pub count: u64,
+    /// Median, µs.
     pub p50_us: f64,
+    /// 99th percentile, µs.
     pub p99_us: f64,
+    /// Largest sample, µs.
     pub max_us: f64,
 }
 
@@ -32,6 +36,7 @@ impl Percentiles {
 /// Timing of one periodic process.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct CycleStats {
+    /// Cycles run (one per tick).
     pub cycles: u64,
     /// Cycles that started later than one period after their deadline.
     pub deadline_misses: u64,

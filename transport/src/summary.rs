@@ -18,6 +18,15 @@ use std::path::Path;
 /// Rows per batch handed to the writer thread.
 pub const BATCH_ROWS: usize = 256;
 
+/// Messages (batches, flushes) that may wait for the writer thread.
+pub const WRITER_BACKLOG: usize = 4;
+
+/// Where the writer thread puts rows.
+enum Sink {
+    Csv(BufWriter<std::fs::File>),
+    Rows(hamnet_io::rows::RowWriter),
+}
+
 /// What the realtime loop hands to the writer thread.
 enum WriterMsg {
     /// Rows of equal width, flattened.
@@ -37,7 +46,7 @@ pub struct CsvWriter {
     /// per batch, not per tick.
     pending: Vec<f64>,
     width: usize,
-    tx: Option<std::sync::mpsc::Sender<WriterMsg>>,
+    tx: Option<std::sync::mpsc::SyncSender<WriterMsg>>,
     thread: Option<std::thread::JoinHandle<Result<(), RunError>>>,
     path: std::path::PathBuf,
 }
@@ -64,6 +73,7 @@ fn write_row(out: &mut BufWriter<std::fs::File>, values: &[f64]) -> std::io::Res
 }
 
 impl CsvWriter {
+    /// A CSV file with this header (numbers in shortest round-trip form).
     pub fn create(path: &Path, header: &[String]) -> Result<Self, RunError> {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir)
@@ -74,28 +84,55 @@ impl CsvWriter {
         let mut out = BufWriter::with_capacity(1 << 16, f);
         writeln!(out, "{}", header.join(","))
             .map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
-        let (tx, rx) = std::sync::mpsc::channel::<WriterMsg>();
+        Self::start(path, header, Sink::Csv(out))
+    }
+
+    /// A row file (`hamnet_io::rows`: binary f64 rows, no formatting) with these columns:
+    /// the per-tick traces, which the launcher merges into the run's recording.
+    pub fn binary(path: &Path, header: &[String]) -> Result<Self, RunError> {
+        let w = hamnet_io::rows::RowWriter::create(path, header)
+            .map_err(|e| RunError::Io(e.to_string()))?;
+        Self::start(path, header, Sink::Rows(w))
+    }
+
+    fn start(path: &Path, header: &[String], mut sink: Sink) -> Result<Self, RunError> {
+        // Bounded: when the writer falls behind, the loop waits for it instead of piling
+        // rows up in memory (a SIGKILL then loses at most this backlog and what the
+        // writer holds, and memory stays flat for runs of any length).
+        let (tx, rx) = std::sync::mpsc::sync_channel::<WriterMsg>(WRITER_BACKLOG);
         let p = path.to_path_buf();
         let thread = std::thread::Builder::new()
-            .name("csv-writer".into())
+            .name("trace-writer".into())
             .spawn(move || {
                 background_priority();
                 let err = |e: std::io::Error| RunError::Io(format!("{}: {e}", p.display()));
+                let rows_err = |e: hamnet_io::rows::RowFileError| RunError::Io(e.to_string());
                 for msg in rx {
-                    match msg {
-                        WriterMsg::Rows(v, width) => {
+                    match (msg, &mut sink) {
+                        (WriterMsg::Rows(v, width), Sink::Csv(out)) => {
                             for r in v.chunks(width.max(1)) {
-                                write_row(&mut out, r).map_err(err)?;
+                                write_row(out, r).map_err(err)?;
                             }
                         }
-                        WriterMsg::Raw(s) => writeln!(out, "{s}").map_err(err)?,
-                        WriterMsg::Flush => out.flush().map_err(err)?,
-                        WriterMsg::SideFile(path, text) => {
+                        (WriterMsg::Rows(v, _), Sink::Rows(w)) => w.rows(&v).map_err(rows_err)?,
+                        (WriterMsg::Raw(s), Sink::Csv(out)) => writeln!(out, "{s}").map_err(err)?,
+                        (WriterMsg::Raw(_), Sink::Rows(_)) => {
+                            return Err(RunError::Io(format!(
+                                "{}: text rows in a binary row file",
+                                p.display()
+                            )))
+                        }
+                        (WriterMsg::Flush, Sink::Csv(out)) => out.flush().map_err(err)?,
+                        (WriterMsg::Flush, Sink::Rows(w)) => w.flush().map_err(rows_err)?,
+                        (WriterMsg::SideFile(path, text), _) => {
                             let _ = std::fs::write(path, text);
                         }
                     }
                 }
-                out.flush().map_err(err)
+                match &mut sink {
+                    Sink::Csv(out) => out.flush().map_err(err),
+                    Sink::Rows(w) => w.flush().map_err(rows_err),
+                }
             })
             .map_err(|e| RunError::Io(format!("cannot start the trace writer: {e}")))?;
         Ok(Self {
@@ -186,19 +223,34 @@ impl Drop for CsvWriter {
     }
 }
 
+/// This process's peak resident memory (VmHWM of /proc/self/status, KiB).
+pub fn peak_rss_kb() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+}
+
 /// The plant's figures.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlantFigures {
+    /// ISE = ∫₀ᵀ s(t)² dt of the run's metric signal s.
     pub ise: f64,
+    /// IAE = ∫₀ᵀ |s(t)| dt.
     pub iae: f64,
+    /// ITAE = ∫₀ᵀ t·|s(t)| dt.
     pub itae: f64,
+    /// Plant state x1 at the last tick.
     pub final_x1: Vec<f64>,
+    /// Plant energy H1(x1) at the last tick.
     pub final_h1: f64,
 }
 
 /// The network's figures.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NetworkFigures {
+    /// The link's counters: samples offered, transmissions, deliveries, stale drops.
     pub link: LinkStats,
     /// Realtime: actual − requested delivery time, over the packets whose requested time
     /// was after the network received their sample.
@@ -213,6 +265,7 @@ pub struct NetworkFigures {
 /// The controller's figures.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ControllerFigures {
+    /// Controller state x2 at the last tick.
     pub final_x2: Vec<f64>,
     /// One-way IPC latency network → controller.
     pub ipc_delivery_latency: Percentiles,
@@ -223,25 +276,41 @@ pub struct ControllerFigures {
 /// `<role>.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProcessSummary {
+    /// The role's name (plant, network or controller).
     pub role: String,
+    /// Pid of the process.
     pub pid: u32,
+    /// The run id.
     pub run_id: crate::run_id::RunId,
+    /// Lock-step or realtime.
     pub mode: Mode,
+    /// SHA-256 of the canonical scenario.
     pub scenario_hash: hamnet::ScenarioHash,
+    /// Whether the process reached the end of the run.
     pub completed: bool,
     /// Last grid tick reached.
     pub ticks: u64,
+    /// Why the process stopped early, when it did.
     pub error: Option<String>,
+    /// Realtime: timing of the periodic loop (plant and controller; None in lock-step).
     pub timing: Option<CycleStats>,
     /// Whether the CPU wake-up latency request was in force (see `cpu_latency`).
     pub cpu_latency: CpuLatencyState,
+    /// Wall time from joining the run to the end of the role's loop, s.
     pub wall_time_s: f64,
+    /// Peak resident memory of the process (VmHWM, KiB), when the OS tells.
+    #[serde(default)]
+    pub peak_rss_kb: Option<u64>,
+    /// The plant's figures (plant only).
     pub plant: Option<PlantFigures>,
+    /// The network's figures (network only).
     pub network: Option<NetworkFigures>,
+    /// The controller's figures (controller only).
     pub controller: Option<ControllerFigures>,
 }
 
 impl ProcessSummary {
+    /// An empty summary of `role` in the run `spec`: not completed, no figures yet.
     pub fn new(role: Role, spec: &crate::session::RunSpec) -> Self {
         Self {
             role: role.name().into(),
@@ -255,12 +324,14 @@ impl ProcessSummary {
             timing: None,
             cpu_latency: CpuLatencyState::Declined,
             wall_time_s: 0.0,
+            peak_rss_kb: None,
             plant: None,
             network: None,
             controller: None,
         }
     }
 
+    /// Writes `<role>.json` into `dir` (created if missing).
     pub fn write(&self, dir: &Path) -> Result<(), RunError> {
         std::fs::create_dir_all(dir).map_err(|e| RunError::Io(e.to_string()))?;
         let path = dir.join(format!("{}.json", self.role));

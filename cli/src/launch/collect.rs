@@ -1,15 +1,80 @@
-//! Reading a finished run directory back: the three CSV traces joined on the grid tick
-//! into the simulator's trace format, the metrics assembled from the summaries, and the
-//! comparison with the in-process reference.
+//! Collecting a finished run in one streaming pass: the plant's and the controller's row
+//! files joined on the grid tick, compared row by row with the reference's row file and
+//! written into the run's recording (`recording.mcap`) with the network's packet log;
+//! the metrics assembled from the summaries. Memory does not grow with the run's length.
 
 use crate::CliError;
 use hamnet::metrics::Metrics;
-use hamnet::sim::{Trace, TraceLayout};
+use hamnet::sim::{RowSink, TraceLayout};
 use hamnet::{Scenario, SimResult};
+use hamnet_io::recording::{PacketEntry, PacketFate, RecordingWriter, RECORDING_FILE};
+use hamnet_io::rows::{RowReader, RowWriter};
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 use transport::summary::ProcessSummary;
 use transport::Mode;
+
+/// The reference's row file in the run directory (removed after collection).
+pub const REFERENCE_ROWS: &str = "reference.rows";
+
+/// Streams the reference simulation's rows into a row file, keeping every `every`-th
+/// tick (and the last); stops when `cancel` is set (the run it is the reference of
+/// ended without a result).
+pub struct ReferenceSink<'a> {
+    writer: RowWriter,
+    every: u64,
+    last: u64,
+    cancel: &'a AtomicBool,
+    error: Option<String>,
+}
+
+impl<'a> ReferenceSink<'a> {
+    /// A sink writing `path`.
+    pub fn create(
+        path: &Path,
+        layout: &TraceLayout,
+        s: &Scenario,
+        every: u64,
+        cancel: &'a AtomicBool,
+    ) -> Result<Self, CliError> {
+        Ok(Self {
+            writer: RowWriter::create(path, &layout.merged())
+                .map_err(|e| CliError::Failed(e.to_string()))?,
+            every: every.max(1),
+            last: s.ticks(),
+            cancel,
+            error: None,
+        })
+    }
+
+    /// Flushes the file; the first write error, if any.
+    pub fn finish(mut self) -> Result<(), CliError> {
+        if let Some(e) = self.error {
+            return Err(CliError::Failed(e));
+        }
+        self.writer
+            .flush()
+            .map_err(|e| CliError::Failed(e.to_string()))
+    }
+}
+
+impl RowSink for ReferenceSink<'_> {
+    fn wants(&self, tick: u64) -> bool {
+        tick % self.every == 0 || tick == self.last
+    }
+    fn row(&mut self, _tick: u64, row: &[f64]) -> std::ops::ControlFlow<()> {
+        if self.cancel.load(Ordering::Relaxed) {
+            return std::ops::ControlFlow::Break(());
+        }
+        if let Err(e) = self.writer.rows(row) {
+            self.error = Some(e.to_string());
+            return std::ops::ControlFlow::Break(());
+        }
+        std::ops::ControlFlow::Continue(())
+    }
+}
 
 /// How a distributed run compares with the reference grid simulation.
 #[derive(Debug, Clone, Serialize)]
@@ -37,8 +102,12 @@ pub struct Timing {
     pub ipc_delivery_latency: Option<transport::stats::Percentiles>,
 }
 
+/// What collection found.
 pub struct Collected {
-    pub trace: Trace,
+    /// Rows in the recording.
+    pub rows: u64,
+    /// Size of the recording (bytes).
+    pub recording_bytes: u64,
     pub metrics: Metrics,
     pub comparison: Comparison,
     pub summaries: Vec<ProcessSummary>,
@@ -50,12 +119,6 @@ pub struct Collected {
 /// plus IPC latency and scheduling jitter), and a late trigger decision can flip near
 /// the threshold, which changes one held value for a sampling period.
 pub const REALTIME_TOLERANCE: f64 = 0.05;
-
-/// A process CSV as (header, rows): the same reader `hamnet report` uses.
-fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), CliError> {
-    let t = crate::run_dir::read_trace(path).map_err(|e| CliError::Failed(e.to_string()))?;
-    Ok((t.columns, t.rows))
-}
 
 fn summary(dir: &Path, role: &str) -> Result<ProcessSummary, CliError> {
     let path = dir.join(format!("{role}.json"));
@@ -72,49 +135,120 @@ fn rel(a: f64, b: f64) -> f64 {
     }
 }
 
+fn failed(e: impl std::fmt::Display) -> CliError {
+    CliError::Failed(e.to_string())
+}
+
+/// How the rows of a run compare with the reference's, accumulated row by row.
+#[derive(Debug, Default)]
+struct RowComparison {
+    rows: u64,
+    reference_rows: u64,
+    identical: bool,
+    max_abs_state: f64,
+}
+
+/// Joins `plant.rows` and `controller.rows` on the tick, compares each row with
+/// `reference.rows`, writes the recording (rows and the packets of `network.csv`), and
+/// removes the row files once the recording is complete.
 pub fn collect(
     dir: &Path,
     s: &Scenario,
     reference: &SimResult,
     mode: Mode,
+    every: u64,
 ) -> Result<Collected, CliError> {
-    let (ph, plant) = read_csv(&dir.join("plant.csv"))?;
-    let (ch, ctrl) = read_csv(&dir.join("controller.csv"))?;
-    if plant.len() != ctrl.len() {
-        return Err(CliError::Failed(format!(
-            "plant.csv has {} rows, controller.csv {}",
-            plant.len(),
-            ctrl.len()
-        )));
-    }
-    let ref_trace = reference.trace.as_ref().expect("the reference is traced");
     let layout = TraceLayout::new(&s.build_plant()?, &s.build_controller()?);
+    let open = |name: &str| RowReader::open(&dir.join(name)).map_err(failed);
+    let mut plant = open("plant.rows")?;
+    let mut ctrl = open("controller.rows")?;
+    let mut refr = open(REFERENCE_ROWS)?;
     for (file, header, expected) in [
-        ("plant.csv", &ph, layout.plant_columns()),
-        ("controller.csv", &ch, layout.controller_columns()),
+        ("plant.rows", plant.columns(), layout.plant_columns()),
+        (
+            "controller.rows",
+            ctrl.columns(),
+            layout.controller_columns(),
+        ),
+        (REFERENCE_ROWS, refr.columns(), layout.merged()),
     ] {
-        if *header != expected {
+        if header != expected.as_slice() {
             return Err(CliError::Failed(format!(
                 "{file} has the columns {header:?}, this scenario's layout is {expected:?}"
             )));
         }
     }
-    let mut rows = Vec::with_capacity(plant.len());
-    for (p, c) in plant.iter().zip(&ctrl) {
-        if p[0] != c[0] {
-            return Err(CliError::Failed(format!(
-                "tick mismatch: plant {} vs controller {}",
-                p[0], c[0]
-            )));
-        }
-        let mut r = Vec::with_capacity(ref_trace.columns.len());
-        layout.merge_file_rows(&mut r, p, c);
-        rows.push(r);
-    }
-    let trace = Trace {
-        columns: ref_trace.columns.clone(),
-        rows,
+    let mut meta = BTreeMap::new();
+    meta.insert("kind".to_string(), "launch".to_string());
+    meta.insert("scenario".to_string(), s.to_canonical_toml());
+    meta.insert("every".to_string(), every.to_string());
+    meta.insert("mode".to_string(), mode.name().to_string());
+    let path = dir.join(RECORDING_FILE);
+    let mut rec = RecordingWriter::create(&path, &layout.merged(), meta).map_err(failed)?;
+    let states = layout.merged_state_range();
+    let mut cmp = RowComparison {
+        identical: true,
+        ..Default::default()
     };
+    let (mut p, mut c, mut r, mut merged) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let written = (|| -> Result<(), CliError> {
+        loop {
+            let (has_p, has_c) = (
+                plant.next_row(&mut p).map_err(failed)?,
+                ctrl.next_row(&mut c).map_err(failed)?,
+            );
+            if has_p != has_c {
+                return Err(CliError::Failed(format!(
+                    "plant.rows and controller.rows end at different ticks (after {} rows)",
+                    cmp.rows
+                )));
+            }
+            if !has_p {
+                break;
+            }
+            if p[0] != c[0] {
+                return Err(CliError::Failed(format!(
+                    "tick mismatch: plant {} vs controller {}",
+                    p[0], c[0]
+                )));
+            }
+            layout.merge_file_rows(&mut merged, &p, &c);
+            if refr.next_row(&mut r).map_err(failed)? {
+                cmp.reference_rows += 1;
+                cmp.identical &= merged.len() == r.len()
+                    && merged
+                        .iter()
+                        .zip(&r)
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                for i in states.clone() {
+                    cmp.max_abs_state = cmp.max_abs_state.max((merged[i] - r[i]).abs());
+                }
+            } else {
+                cmp.identical = false;
+                cmp.max_abs_state = f64::INFINITY;
+            }
+            rec.row(&merged).map_err(failed)?;
+            cmp.rows += 1;
+        }
+        while refr.next_row(&mut r).map_err(failed)? {
+            cmp.reference_rows += 1;
+            cmp.identical = false;
+            cmp.max_abs_state = f64::INFINITY;
+        }
+        for packet in network_packets(&dir.join("network.csv"), s.experiment.dt)? {
+            rec.packet(&packet).map_err(failed)?;
+        }
+        Ok(())
+    })();
+    if let Err(e) = written {
+        rec.abandon();
+        return Err(e);
+    }
+    rec.finish().map_err(failed)?;
+    for f in ["plant.rows", "controller.rows", REFERENCE_ROWS] {
+        let _ = std::fs::remove_file(dir.join(f));
+    }
+    let recording_bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
     let plant_s = summary(dir, "plant")?;
     let net_s = summary(dir, "network")?;
     let ctrl_s = summary(dir, "controller")?;
@@ -149,30 +283,9 @@ pub fn collect(
         final_h1: pf.final_h1,
     };
     let r = &reference.metrics;
-    let same_len = trace.rows.len() == ref_trace.rows.len();
-    let states = layout.merged_state_range();
-    let max_abs = if same_len {
-        trace
-            .rows
-            .iter()
-            .zip(&ref_trace.rows)
-            .flat_map(|(a, b)| {
-                a[states.clone()]
-                    .iter()
-                    .zip(&b[states.clone()])
-                    .map(|(x, y)| (x - y).abs())
-            })
-            .fold(0.0, f64::max)
-    } else {
-        f64::INFINITY
-    };
     let bits = |a: f64, b: f64| a.to_bits() == b.to_bits();
-    let bit_identical = same_len
-        && trace
-            .rows
-            .iter()
-            .zip(&ref_trace.rows)
-            .all(|(a, b)| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| bits(*x, *y)))
+    let bit_identical = cmp.identical
+        && cmp.rows == cmp.reference_rows
         && bits(metrics.ise, r.ise)
         && bits(metrics.iae, r.iae)
         && bits(metrics.itae, r.itae)
@@ -201,7 +314,7 @@ pub fn collect(
     };
     let comparison = Comparison {
         bit_identical,
-        max_abs_state_difference: max_abs,
+        max_abs_state_difference: cmp.max_abs_state,
         ise_relative_difference: ise_d,
         iae_relative_difference: iae_d,
         itae_relative_difference: itae_d,
@@ -219,12 +332,49 @@ pub fn collect(
         ipc_delivery_latency: (mode == Mode::Realtime).then_some(cf.ipc_delivery_latency),
     };
     Ok(Collected {
-        trace,
+        rows: cmp.rows,
+        recording_bytes,
         metrics,
         comparison,
         summaries: vec![plant_s, net_s, ctrl_s],
         timing,
     })
+}
+
+/// The packets of a `network.csv`, as recorded.
+fn network_packets(path: &Path, dt: f64) -> Result<Vec<PacketEntry>, CliError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::Failed(format!("cannot read `{}`: {e}", path.display())))?;
+    let bad = |line: usize, what: &str| {
+        CliError::Failed(format!("`{}` line {line}: {what}", path.display()))
+    };
+    let mut out = Vec::new();
+    for (i, l) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        if f.len() != 8 {
+            return Err(bad(i + 1, "not 8 fields"));
+        }
+        let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad(i + 1, "not a number"));
+        let int = |k: usize| {
+            f[k].parse::<u64>()
+                .map_err(|_| bad(i + 1, "not an integer"))
+        };
+        let fate = PacketFate::from_word(f[6]).ok_or_else(|| bad(i + 1, "unknown fate"))?;
+        let (t_sample, delay, apply_tick) = (num(2)?, num(3)?, int(5)?);
+        out.push(PacketEntry {
+            seq: int(0)?,
+            sample_index: int(1)?,
+            t_sample,
+            delay,
+            t_arrival: num(4)?,
+            apply_tick: Some(apply_tick),
+            t_applied: (fate == PacketFate::Applied).then_some(apply_tick as f64 * dt),
+            fate,
+            delivery_error_us: if f[7].is_empty() { None } else { Some(num(7)?) },
+            y: Vec::new(),
+        });
+    }
+    Ok(out)
 }
 
 /// The human-readable report of a launch.
@@ -306,8 +456,37 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
     }
     let _ = writeln!(
         s,
-        "wall time         {:.3} s ({:.0}× real time)",
-        m.wall_time_s, m.simulated_per_wall
+        "recording         {} ({} rows{}, {:.1} MB)",
+        m.recording.file,
+        m.recording.rows,
+        if m.recording.every > 1 {
+            format!(", every {} ticks", m.recording.every)
+        } else {
+            String::new()
+        },
+        m.recording.bytes as f64 / 1e6
+    );
+    let _ = writeln!(
+        s,
+        "peak memory       launcher {:.0} MB, processes {}",
+        m.peak_rss_kb.unwrap_or(0) as f64 / 1024.0,
+        c.summaries
+            .iter()
+            .map(|p| format!(
+                "{} {:.0} MB",
+                p.role,
+                p.peak_rss_kb.unwrap_or(0) as f64 / 1024.0
+            ))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let _ = writeln!(
+        s,
+        "wall time         {:.3} s for the whole command ({:.0}× real time); the processes ran {:.3} s ({:.0}×)",
+        m.wall_time_s,
+        m.simulated_per_wall,
+        m.processes_wall_time_s,
+        m.duration / m.processes_wall_time_s.max(1e-9)
     );
     s
 }

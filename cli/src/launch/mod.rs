@@ -12,7 +12,6 @@ use crate::CliError;
 use certify::certificate::{check_scenario, Report};
 use certify::{Form, Verdict};
 use collect::{collect, Comparison};
-use hamnet::sim::{simulate, Integrator, SimOptions};
 use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -50,6 +49,10 @@ pub struct LaunchArgs {
     /// Realtime: run the three processes under SCHED_FIFO with this priority (1–99).
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
     pub rt_priority: Option<u8>,
+    /// Record every N-th tick's row (and the last); packets and events are always all
+    /// recorded. 1 records every tick.
+    #[arg(long, default_value_t = 1)]
+    pub trace_every: u64,
     /// Let idle CPUs enter deep idle states during the run (saves power, slows
     /// wake-ups). By default each process requests a 0 µs CPU wake-up latency.
     #[arg(long)]
@@ -84,10 +87,33 @@ pub struct Manifest {
     pub reference: hamnet::metrics::Metrics,
     pub comparison: Comparison,
     pub processes: Vec<transport::summary::ProcessSummary>,
+    /// The whole command: start-up, certify, run, collection, comparison (s).
     pub wall_time_s: f64,
+    /// Simulated seconds per wall second of the whole command.
     pub simulated_per_wall: f64,
+    /// From starting the three processes to the last one's exit (s).
+    pub processes_wall_time_s: f64,
+    /// Simulated duration T (s).
+    pub duration: f64,
+    /// The recording written.
+    pub recording: RecordingInfo,
+    /// Peak resident memory of the launcher (KiB).
+    pub peak_rss_kb: Option<u64>,
     pub versions: serde_json::Value,
     pub scenario: String,
+}
+
+/// The run's recording in run.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingInfo {
+    /// File name in the run directory.
+    pub file: String,
+    /// Per-tick rows recorded.
+    pub rows: u64,
+    /// Every how many ticks a row was recorded.
+    pub every: u64,
+    /// Size (bytes).
+    pub bytes: u64,
 }
 
 fn new_run_id() -> RunId {
@@ -122,7 +148,11 @@ fn bin_dir(args: &LaunchArgs) -> Result<PathBuf, CliError> {
 }
 
 pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    let command_started = std::time::Instant::now();
     let scenario = hamnet_io::load_scenario(&args.scenario, &args.set)?;
+    if args.trace_every == 0 {
+        return Err(CliError::BadInput("--trace-every must be ≥ 1".into()));
+    }
     if !(args.speed.is_finite() && args.speed > 0.0) {
         return Err(CliError::BadInput(format!(
             "--speed must be > 0, got {}",
@@ -169,7 +199,6 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         CliError::Failed(format!("cannot write `{}`: {e}", scenario_file.display()))
     })?;
 
-    let started = std::time::Instant::now();
     let plan = supervise::Plan {
         bin_dir: bins,
         scenario_file,
@@ -179,6 +208,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         dir: dir.clone(),
         rt_priority: args.rt_priority,
         allow_cpu_idle: args.allow_cpu_idle,
+        trace_every: args.trace_every,
         status_line: args.mode == Mode::Realtime
             && !args.quiet
             && std::io::IsTerminal::is_terminal(&std::io::stderr()),
@@ -191,37 +221,58 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
             }
         },
     };
-    let reference_sim = || {
-        simulate(
+    // The reference streams its rows into a row file of the run directory (never a whole
+    // run in memory) and is cancelled when the run ends without a result.
+    let layout =
+        hamnet::sim::TraceLayout::new(&scenario.build_plant()?, &scenario.build_controller()?);
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let reference_sim = || -> Result<hamnet::SimResult, CliError> {
+        let mut sink = collect::ReferenceSink::create(
+            &dir.join(collect::REFERENCE_ROWS),
+            &layout,
             &scenario,
-            SimOptions {
-                trace: true,
-                ..SimOptions::with(Integrator::Grid)
-            },
-        )
+            args.trace_every,
+            &cancel,
+        )?;
+        let r = hamnet::sim::run_grid_into(&scenario, &mut sink)
+            .map_err(|e| CliError::Failed(format!("reference simulation: {e}")));
+        sink.finish()?;
+        r
     };
+    let cancel_reference = || cancel.store(true, std::sync::atomic::Ordering::Relaxed);
     // Lock-step: the reference runs on the other core while the processes run. Realtime:
     // afterwards, so that it cannot disturb the processes' deadlines.
-    let (outcome, reference) = match args.mode {
+    let processes_started = std::time::Instant::now();
+    let (outcome, processes_wall, reference) = match args.mode {
         Mode::Lockstep => std::thread::scope(|scope| {
             let reference = scope.spawn(reference_sim);
             let outcome = supervise::run(&plan);
-            (outcome, reference.join())
+            let wall = processes_started.elapsed().as_secs_f64();
+            if outcome.is_err() {
+                cancel_reference();
+            }
+            (outcome, wall, reference.join())
         }),
         Mode::Realtime => {
             let outcome = supervise::run(&plan);
-            (outcome, Ok(reference_sim()))
+            let wall = processes_started.elapsed().as_secs_f64();
+            let reference = if outcome.is_ok() {
+                Ok(reference_sim())
+            } else {
+                Ok(Err(CliError::Failed("not run".into())))
+            };
+            (outcome, wall, reference)
         }
     };
     transport::cleanup::remove_run_files(&run_id);
-    outcome?;
-    let wall = started.elapsed().as_secs_f64();
-    let reference = reference
-        .map_err(|_| CliError::Failed("the reference simulation panicked".into()))?
-        .map_err(|e| CliError::Failed(format!("reference simulation: {e}")))?;
-    let collected = collect(&dir, &scenario, &reference, args.mode)?;
-    std::fs::write(dir.join("trace.csv"), collected.trace.to_csv())
-        .map_err(|e| CliError::Failed(e.to_string()))?;
+    if let Err(e) = outcome {
+        let _ = std::fs::remove_file(dir.join(collect::REFERENCE_ROWS));
+        return Err(e);
+    }
+    let reference =
+        reference.map_err(|_| CliError::Failed("the reference simulation panicked".into()))??;
+    let collected = collect(&dir, &scenario, &reference, args.mode, args.trace_every)?;
+    let wall = command_started.elapsed().as_secs_f64();
     let manifest = Manifest {
         run_id,
         mode: args.mode,
@@ -235,6 +286,15 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         processes: collected.summaries.clone(),
         wall_time_s: wall,
         simulated_per_wall: scenario.experiment.duration / wall,
+        processes_wall_time_s: processes_wall,
+        duration: scenario.experiment.duration,
+        recording: RecordingInfo {
+            file: hamnet_io::recording::RECORDING_FILE.into(),
+            rows: collected.rows,
+            every: args.trace_every,
+            bytes: collected.recording_bytes,
+        },
+        peak_rss_kb: transport::summary::peak_rss_kb(),
         versions: serde_json::json!({
             "hamnet": env!("CARGO_PKG_VERSION"),
             "iceoryx2": "0.10",
@@ -269,6 +329,9 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
             .into();
         v["wall_time_s"] = wall.into();
         v["simulated_per_wall"] = manifest.simulated_per_wall.into();
+        v["processes_wall_time_s"] = manifest.processes_wall_time_s.into();
+        v["recording"] = serde_json::to_value(&manifest.recording).expect("json");
+        v["peak_rss_kb"] = serde_json::to_value(manifest.peak_rss_kb).expect("json");
         crate::print_json(out, &v).map_err(io)?;
     } else {
         write!(out, "{}", collect::text(&manifest, &collected)).map_err(io)?;

@@ -18,6 +18,8 @@ pub struct Plan {
     pub dir: PathBuf,
     pub rt_priority: Option<u8>,
     pub allow_cpu_idle: bool,
+    /// Record every N-th tick.
+    pub trace_every: u64,
     pub timeout: Duration,
     /// Show a live status line (realtime, on a terminal).
     pub status_line: bool,
@@ -104,6 +106,7 @@ fn spawn(plan: &Plan, role: Role) -> Result<Child, CliError> {
         .arg("--out")
         .arg(&plan.dir)
         .args(["--barrier-timeout", "30"])
+        .args(["--trace-every", &plan.trace_every.to_string()])
         .stdin(Stdio::null())
         .stdout(Stdio::from(log))
         .stderr(Stdio::from(log2))

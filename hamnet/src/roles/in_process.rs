@@ -8,7 +8,7 @@ use super::{
 };
 use crate::link::Fate;
 use crate::ph::PortHamiltonian;
-use crate::sim::{PacketRecord, Trace, TraceLayout};
+use crate::sim::{PacketRecord, RowSink, TraceLayout};
 use crate::Scenario;
 
 /// What an in-process run leaves behind besides its metrics.
@@ -22,12 +22,14 @@ pub struct InProcessRun {
     pub network: NetworkRole,
     /// Every transmitted packet, by seq.
     pub packets: Vec<PacketRecord>,
-    /// Per-tick rows, when asked for.
-    pub trace: Option<Trace>,
+    /// The trace layout of the rows handed to the sink.
+    pub layout: TraceLayout,
 }
 
-/// Runs the loop of `s` to its end, recording per-tick rows when `trace`.
-pub fn run_in_process(s: &Scenario, trace: bool) -> Result<InProcessRun, RoleError> {
+/// Runs the loop of `s` to its end, handing the rows `sink` wants to it as they are made
+/// (nothing of the run is kept but its packets). A sink that breaks cancels the run
+/// ([`RoleError::Cancelled`]).
+pub fn run_in_process(s: &Scenario, sink: &mut dyn RowSink) -> Result<InProcessRun, RoleError> {
     let plant_model = s
         .build_plant()
         .map_err(|e| RoleError::Protocol(e.to_string()))?;
@@ -48,10 +50,6 @@ pub fn run_in_process(s: &Scenario, trace: bool) -> Result<InProcessRun, RoleErr
     let mut events = Vec::new();
     let mut outputs: Vec<Output> = Vec::with_capacity(1);
     let mut packets: Vec<PacketRecord> = Vec::new();
-    let mut trace = trace.then(|| Trace {
-        columns: layout.merged(),
-        rows: Vec::new(),
-    });
     let mut row = Vec::new();
     for k in 0..=last {
         plant.begin(k, &mut samples)?;
@@ -75,7 +73,7 @@ pub fn run_in_process(s: &Scenario, trace: bool) -> Result<InProcessRun, RoleErr
         }
         plant.apply(k, &mut samples)?;
         controller.apply(k, &mut outputs)?;
-        if let Some(tr) = trace.as_mut() {
+        if sink.wants(k) {
             layout.merged_row(
                 &mut row,
                 k as f64 * dt,
@@ -85,7 +83,9 @@ pub fn run_in_process(s: &Scenario, trace: bool) -> Result<InProcessRun, RoleErr
                 controller.u2(),
                 plant.energy(),
             );
-            tr.rows.push(row.clone());
+            if sink.row(k, &row).is_break() {
+                return Err(RoleError::Cancelled);
+            }
         }
         if k < last {
             plant.step(k)?;
@@ -99,6 +99,6 @@ pub fn run_in_process(s: &Scenario, trace: bool) -> Result<InProcessRun, RoleErr
         controller,
         network,
         packets,
-        trace,
+        layout,
     })
 }

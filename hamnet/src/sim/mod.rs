@@ -17,7 +17,7 @@ mod trace;
 
 pub use crate::link::arrival_tick;
 pub use closed_loop::{ClosedLoop, ControllerStepper, PlantStepper};
-pub use trace::{Column, PacketRecord, Plotted, SignalKind, Trace, TraceLayout};
+pub use trace::{Column, NoRows, PacketRecord, Plotted, RowSink, SignalKind, Trace, TraceLayout};
 
 use crate::delay::DelayGenerator;
 use crate::link::{Fate, LinkStats, NetworkLink, Timing};
@@ -126,6 +126,9 @@ pub enum SimError {
     /// non-finite values become [`SimError::NonFinite`]).
     #[error(transparent)]
     Role(RoleError),
+    /// The caller's row sink cancelled the run.
+    #[error("the simulation was cancelled")]
+    Cancelled,
     /// The adaptive integrator of `exact` failed.
     #[error(transparent)]
     Ode(#[from] ode::OdeError),
@@ -362,8 +365,26 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
 /// The grid semantics: the three roles stepped together in process
 /// ([`crate::roles::run_in_process`]), exactly as the processes of a lock-step run.
 fn run_grid(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
-    let run = crate::roles::run_in_process(s, opts.trace).map_err(|e| match e {
+    let mut trace = Trace::default();
+    let mut result = if opts.trace {
+        run_grid_into(s, &mut trace)?
+    } else {
+        run_grid_into(s, &mut NoRows)?
+    };
+    if opts.trace {
+        trace.columns = TraceLayout::new(&s.build_plant()?, &s.build_controller()?).merged();
+        result.trace = Some(trace);
+    }
+    Ok(result)
+}
+
+/// The grid semantics with the rows streamed into `sink` as they are made (the result
+/// has no trace): the reference of a launch of any length, in bounded memory.
+pub fn run_grid_into(s: &Scenario, sink: &mut dyn RowSink) -> Result<SimResult, SimError> {
+    s.validate()?;
+    let run = crate::roles::run_in_process(s, sink).map_err(|e| match e {
         RoleError::NonFinite(what) => SimError::NonFinite { what },
+        RoleError::Cancelled => SimError::Cancelled,
         e => SimError::Role(e),
     })?;
     let mut final_state = run.plant.x1().to_vec();
@@ -379,7 +400,7 @@ fn run_grid(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
     Ok(SimResult {
         metrics,
         packets: run.packets,
-        trace: run.trace,
+        trace: None,
     })
 }
 

@@ -58,6 +58,38 @@ pub struct PacketRecord {
     pub y: Vec<f64>,
 }
 
+/// Where a simulation puts its per-tick rows as it goes: a run of any length streams
+/// them out instead of keeping them.
+pub trait RowSink {
+    /// Whether the row of tick `tick` is wanted (rows that are not are never built).
+    fn wants(&self, _tick: u64) -> bool {
+        true
+    }
+    /// Takes the row of tick `tick`; [`std::ops::ControlFlow::Break`] cancels the run.
+    fn row(&mut self, tick: u64, row: &[f64]) -> std::ops::ControlFlow<()>;
+}
+
+/// Keeps every row (what `--out` of a short run and the tests use).
+impl RowSink for Trace {
+    fn row(&mut self, _tick: u64, row: &[f64]) -> std::ops::ControlFlow<()> {
+        self.rows.push(row.to_vec());
+        std::ops::ControlFlow::Continue(())
+    }
+}
+
+/// Wants no rows.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoRows;
+
+impl RowSink for NoRows {
+    fn wants(&self, _tick: u64) -> bool {
+        false
+    }
+    fn row(&mut self, _tick: u64, _row: &[f64]) -> std::ops::ControlFlow<()> {
+        std::ops::ControlFlow::Continue(())
+    }
+}
+
 impl PacketRecord {
     /// A packet released from the delay line at `t` (applied then, or dropped).
     pub fn released(p: &Packet, fate: Fate, t: f64) -> Self {

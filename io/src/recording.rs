@@ -1,0 +1,561 @@
+//! The run recording: one MCAP file (`recording.mcap`) per run, the primary trace of both
+//! `hamnet sim --out` and `hamnet launch`. MCAP because it is the standard container for
+//! timestamped messages on channels (the ROS 2 bag default): Foxglove and PlotJuggler open
+//! it as it is, it is written and read as a stream (bounded memory for runs of any
+//! length), and its chunks are zstd-compressed.
+//!
+//! Channels (messages in ROS 2 `ros2msg` schemas, CDR-encoded, log time = simulated time):
+//! - `/loop`: one message per recorded tick with every trace column (t, x1…, x2…, u1…,
+//!   u2…, H1 — field names are the column names in lower case; the exact column names are
+//!   in the channel's `columns` metadata);
+//! - `/packets`: one message per transmitted packet: seq, sampling instant, requested
+//!   delay, arrival, apply tick / time, fate, delivery error, the sample y.
+//!
+//! A `hamnet` metadata record carries the run's kind (`sim` or `launch`), its scenario
+//! (canonical TOML) and the recording's decimation. The file is written under a temporary
+//! name and renamed when complete, so a file named `recording.mcap` is never cut short.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Read};
+use std::path::{Path, PathBuf};
+
+/// The topic of per-tick rows.
+pub const LOOP_TOPIC: &str = "/loop";
+/// The topic of packets.
+pub const PACKET_TOPIC: &str = "/packets";
+/// The file name of a run's recording.
+pub const RECORDING_FILE: &str = "recording.mcap";
+
+/// A problem with a recording, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    /// Writing or reading failed (e.g. no space left on the device).
+    #[error("`{path}`: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The MCAP layer failed or the file is not a hamnet recording.
+    #[error("`{path}`: {problem}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+/// What became of a packet, as recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PacketFate {
+    /// The controller applied it.
+    Applied,
+    /// Dropped as stale (overtaken).
+    Dropped,
+    /// Still in flight when the run ended.
+    InFlight,
+}
+
+impl PacketFate {
+    fn code(self) -> u64 {
+        match self {
+            PacketFate::Applied => 0,
+            PacketFate::Dropped => 1,
+            PacketFate::InFlight => 2,
+        }
+    }
+
+    fn from_code(c: u64) -> Option<Self> {
+        match c {
+            0 => Some(PacketFate::Applied),
+            1 => Some(PacketFate::Dropped),
+            2 => Some(PacketFate::InFlight),
+            _ => None,
+        }
+    }
+
+    /// The word of `network.csv` (`applied`, `dropped`, `in-flight-at-end`).
+    pub fn word(self) -> &'static str {
+        match self {
+            PacketFate::Applied => "applied",
+            PacketFate::Dropped => "dropped",
+            PacketFate::InFlight => "in-flight-at-end",
+        }
+    }
+
+    /// From a word of `network.csv`.
+    pub fn from_word(w: &str) -> Option<Self> {
+        [
+            PacketFate::Applied,
+            PacketFate::Dropped,
+            PacketFate::InFlight,
+        ]
+        .into_iter()
+        .find(|f| f.word() == w)
+    }
+}
+
+/// One packet of the recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PacketEntry {
+    /// Transmission index.
+    pub seq: u64,
+    /// Index ℓ of the sampling instant.
+    pub sample_index: u64,
+    /// ℓh (s).
+    pub t_sample: f64,
+    /// Requested delay τ (s).
+    pub delay: f64,
+    /// t_sample + τ (s).
+    pub t_arrival: f64,
+    /// Grid tick of application (distributed runs and `grid`), if known.
+    pub apply_tick: Option<u64>,
+    /// When the controller applied it (s), if it did.
+    pub t_applied: Option<f64>,
+    /// What became of it.
+    pub fate: PacketFate,
+    /// Realtime: actual − requested delivery time (µs), when measured.
+    pub delivery_error_us: Option<f64>,
+    /// The sample y1.
+    pub y: Vec<f64>,
+}
+
+/// One entry of a recording, in file order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Entry {
+    /// A per-tick row (t first), in the recording's column order.
+    Row(Vec<f64>),
+    /// A packet.
+    Packet(PacketEntry),
+}
+
+const CDR_LE: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
+const NONE_U64: u64 = u64::MAX;
+
+fn field_name(column: &str) -> String {
+    column.to_ascii_lowercase()
+}
+
+/// Writes a recording.
+pub struct RecordingWriter {
+    mcap: mcap::Writer<BufWriter<File>>,
+    loop_channel: u16,
+    packet_channel: u16,
+    width: usize,
+    sequence: u32,
+    buf: Vec<u8>,
+    tmp: PathBuf,
+    path: PathBuf,
+}
+
+impl std::fmt::Debug for RecordingWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecordingWriter")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
+
+fn seconds_to_ns(t: f64) -> u64 {
+    if t.is_finite() && t > 0.0 {
+        (t * 1e9).round() as u64
+    } else {
+        0
+    }
+}
+
+impl RecordingWriter {
+    /// Starts `path` (written as `path.partial` until [`RecordingWriter::finish`]) with
+    /// the per-tick `columns` (t first) and `metadata` (kind, scenario, …).
+    pub fn create(
+        path: &Path,
+        columns: &[String],
+        metadata: BTreeMap<String, String>,
+    ) -> Result<Self, RecordingError> {
+        let tmp = path.with_extension("mcap.partial");
+        let fmt = |e: mcap::McapError| RecordingError::Format {
+            path: path.to_path_buf(),
+            problem: e.to_string(),
+        };
+        let f = File::create(&tmp).map_err(|source| RecordingError::Io {
+            path: tmp.clone(),
+            source,
+        })?;
+        let mut mcap = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
+            .profile("ros2")
+            .library(concat!("hamnet ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::with_capacity(1 << 16, f))
+            .map_err(fmt)?;
+        mcap.write_metadata(&mcap::records::Metadata {
+            name: "hamnet".into(),
+            metadata,
+        })
+        .map_err(fmt)?;
+        let loop_schema: String = columns
+            .iter()
+            .map(|c| format!("float64 {}\n", field_name(c)))
+            .collect();
+        let loop_schema_id = mcap
+            .add_schema(
+                "hamnet_msgs/msg/LoopState",
+                "ros2msg",
+                loop_schema.as_bytes(),
+            )
+            .map_err(fmt)?;
+        let mut meta = BTreeMap::new();
+        meta.insert("columns".to_string(), columns.join(","));
+        let loop_channel = mcap
+            .add_channel(loop_schema_id, LOOP_TOPIC, "cdr", &meta)
+            .map_err(fmt)?;
+        let packet_schema = "uint64 seq\nuint64 sample_index\nfloat64 t_sample\nfloat64 delay\n\
+            float64 t_arrival\nuint64 apply_tick\nfloat64 t_applied\nuint64 fate\n\
+            float64 delivery_error_us\nfloat64[] y\n\
+            # apply_tick = 2^64-1 and NaN times mean unknown; fate: 0 applied, 1 dropped, 2 in flight at the end\n";
+        let packet_schema_id = mcap
+            .add_schema(
+                "hamnet_msgs/msg/Packet",
+                "ros2msg",
+                packet_schema.as_bytes(),
+            )
+            .map_err(fmt)?;
+        let packet_channel = mcap
+            .add_channel(packet_schema_id, PACKET_TOPIC, "cdr", &BTreeMap::new())
+            .map_err(fmt)?;
+        Ok(Self {
+            mcap,
+            loop_channel,
+            packet_channel,
+            width: columns.len(),
+            sequence: 0,
+            buf: Vec::with_capacity(4 + 8 * columns.len()),
+            tmp,
+            path: path.to_path_buf(),
+        })
+    }
+
+    fn fmt_err(&self, e: mcap::McapError) -> RecordingError {
+        match e {
+            mcap::McapError::Io(source) => RecordingError::Io {
+                path: self.tmp.clone(),
+                source,
+            },
+            e => RecordingError::Format {
+                path: self.path.clone(),
+                problem: e.to_string(),
+            },
+        }
+    }
+
+    fn write(&mut self, channel: u16, t: f64) -> Result<(), RecordingError> {
+        let time = seconds_to_ns(t);
+        self.sequence = self.sequence.wrapping_add(1);
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: self.sequence,
+            log_time: time,
+            publish_time: time,
+        };
+        let r = self.mcap.write_to_known_channel(&header, &self.buf);
+        r.map_err(|e| self.fmt_err(e))
+    }
+
+    /// Records one per-tick row (t first, the recording's columns).
+    pub fn row(&mut self, row: &[f64]) -> Result<(), RecordingError> {
+        if row.len() != self.width {
+            return Err(RecordingError::Format {
+                path: self.path.clone(),
+                problem: format!("a row of {} values for {} columns", row.len(), self.width),
+            });
+        }
+        self.buf.clear();
+        self.buf.extend_from_slice(&CDR_LE);
+        for v in row {
+            self.buf.extend_from_slice(&v.to_le_bytes());
+        }
+        self.write(self.loop_channel, row[0])
+    }
+
+    /// Records one packet (logged at its sampling instant).
+    pub fn packet(&mut self, p: &PacketEntry) -> Result<(), RecordingError> {
+        self.buf.clear();
+        self.buf.extend_from_slice(&CDR_LE);
+        let b = &mut self.buf;
+        b.extend_from_slice(&p.seq.to_le_bytes());
+        b.extend_from_slice(&p.sample_index.to_le_bytes());
+        b.extend_from_slice(&p.t_sample.to_le_bytes());
+        b.extend_from_slice(&p.delay.to_le_bytes());
+        b.extend_from_slice(&p.t_arrival.to_le_bytes());
+        b.extend_from_slice(&p.apply_tick.unwrap_or(NONE_U64).to_le_bytes());
+        b.extend_from_slice(&p.t_applied.unwrap_or(f64::NAN).to_le_bytes());
+        b.extend_from_slice(&p.fate.code().to_le_bytes());
+        b.extend_from_slice(&p.delivery_error_us.unwrap_or(f64::NAN).to_le_bytes());
+        // A CDR sequence: u32 length (at a 4-aligned offset), then 8-aligned f64s.
+        b.extend_from_slice(&(p.y.len() as u32).to_le_bytes());
+        b.extend_from_slice(&[0u8; 4]);
+        for v in &p.y {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        self.write(self.packet_channel, p.t_sample)
+    }
+
+    /// Completes the file (summary, footer) and gives it its final name.
+    pub fn finish(mut self) -> Result<(), RecordingError> {
+        let r = self.mcap.finish();
+        r.map_err(|e| self.fmt_err(e))?;
+        std::fs::rename(&self.tmp, &self.path).map_err(|source| RecordingError::Io {
+            path: self.path.clone(),
+            source,
+        })
+    }
+
+    /// Abandons the file (removes the partial one).
+    pub fn abandon(self) {
+        let tmp = self.tmp.clone();
+        drop(self);
+        let _ = std::fs::remove_file(tmp);
+    }
+}
+
+/// Reads a recording from the start, entry by entry, in bounded memory.
+pub struct RecordingReader {
+    file: File,
+    reader: mcap::sans_io::linear_reader::LinearReader,
+    path: PathBuf,
+    loop_channel: Option<u16>,
+    packet_channel: Option<u16>,
+    columns: Vec<String>,
+    metadata: BTreeMap<String, String>,
+    /// Entries read ahead while looking for the channels and the metadata.
+    ahead: std::collections::VecDeque<Entry>,
+}
+
+impl std::fmt::Debug for RecordingReader {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecordingReader")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
+
+fn u64_at(d: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(d[at..at + 8].try_into().expect("8 bytes"))
+}
+
+fn f64_at(d: &[u8], at: usize) -> f64 {
+    f64::from_le_bytes(d[at..at + 8].try_into().expect("8 bytes"))
+}
+
+impl RecordingReader {
+    /// Opens `path` and reads up to its first entry (metadata and channels come first).
+    pub fn open(path: &Path) -> Result<Self, RecordingError> {
+        let file = File::open(path).map_err(|source| RecordingError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut r = Self {
+            file,
+            reader: mcap::sans_io::linear_reader::LinearReader::new(),
+            path: path.to_path_buf(),
+            loop_channel: None,
+            packet_channel: None,
+            columns: Vec::new(),
+            metadata: BTreeMap::new(),
+            ahead: Default::default(),
+        };
+        while r.loop_channel.is_none() || r.packet_channel.is_none() || r.metadata.is_empty() {
+            match r.read_entry()? {
+                Some(e) => r.ahead.push_back(e),
+                None => break,
+            }
+        }
+        if r.loop_channel.is_none() || r.metadata.is_empty() {
+            return Err(r.bad("not a hamnet recording (no /loop channel or no hamnet metadata)"));
+        }
+        Ok(r)
+    }
+
+    fn bad(&self, problem: &str) -> RecordingError {
+        RecordingError::Format {
+            path: self.path.clone(),
+            problem: problem.to_string(),
+        }
+    }
+
+    /// The per-tick columns (t first).
+    pub fn columns(&self) -> &[String] {
+        &self.columns
+    }
+
+    /// The `hamnet` metadata (kind, scenario, every).
+    pub fn metadata(&self) -> &BTreeMap<String, String> {
+        &self.metadata
+    }
+
+    /// The next entry, or None at the end.
+    pub fn next_entry(&mut self) -> Result<Option<Entry>, RecordingError> {
+        if let Some(e) = self.ahead.pop_front() {
+            return Ok(Some(e));
+        }
+        self.read_entry()
+    }
+
+    fn read_entry(&mut self) -> Result<Option<Entry>, RecordingError> {
+        use mcap::sans_io::linear_reader::LinearReadEvent;
+        loop {
+            let Some(event) = self.reader.next_event() else {
+                return Ok(None);
+            };
+            let event = event.map_err(|e| RecordingError::Format {
+                path: self.path.clone(),
+                problem: e.to_string(),
+            })?;
+            match event {
+                LinearReadEvent::ReadRequest(need) => {
+                    let buf = self.reader.insert(need);
+                    let n = self.file.read(buf).map_err(|source| RecordingError::Io {
+                        path: self.path.clone(),
+                        source,
+                    })?;
+                    self.reader.notify_read(n);
+                }
+                LinearReadEvent::Record { opcode, data } => {
+                    let rec =
+                        mcap::parse_record(opcode, data).map_err(|e| RecordingError::Format {
+                            path: self.path.clone(),
+                            problem: e.to_string(),
+                        })?;
+                    match rec {
+                        mcap::records::Record::Channel(c) => {
+                            if c.topic == LOOP_TOPIC {
+                                self.loop_channel = Some(c.id);
+                                self.columns = c
+                                    .metadata
+                                    .get("columns")
+                                    .map(|s| s.split(',').map(str::to_string).collect())
+                                    .unwrap_or_default();
+                            } else if c.topic == PACKET_TOPIC {
+                                self.packet_channel = Some(c.id);
+                            }
+                        }
+                        mcap::records::Record::Metadata(m) if m.name == "hamnet" => {
+                            self.metadata = m.metadata;
+                        }
+                        mcap::records::Record::Message { header, data } => {
+                            let d = &data[..];
+                            if Some(header.channel_id) == self.loop_channel {
+                                let n = self.columns.len();
+                                if d.len() != 4 + 8 * n {
+                                    return Err(RecordingError::Format {
+                                        path: self.path.clone(),
+                                        problem: "a /loop message of the wrong size".into(),
+                                    });
+                                }
+                                return Ok(Some(Entry::Row(
+                                    (0..n).map(|i| f64_at(d, 4 + 8 * i)).collect(),
+                                )));
+                            }
+                            if Some(header.channel_id) == self.packet_channel {
+                                return decode_packet(d).map(|p| Some(Entry::Packet(p))).map_err(
+                                    |problem| RecordingError::Format {
+                                        path: self.path.clone(),
+                                        problem: problem.into(),
+                                    },
+                                );
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Decodes a `/packets` message (CDR, see the schema written by the writer).
+fn decode_packet(d: &[u8]) -> Result<PacketEntry, &'static str> {
+    let fixed = 4 + 9 * 8 + 8;
+    if d.len() < fixed {
+        return Err("a /packets message too short");
+    }
+    let n = u32::from_le_bytes(d[4 + 72..4 + 76].try_into().expect("4 bytes")) as usize;
+    if d.len() != fixed + 8 * n {
+        return Err("a /packets message of the wrong size");
+    }
+    let opt_f = |v: f64| (!v.is_nan()).then_some(v);
+    let apply = u64_at(d, 4 + 40);
+    Ok(PacketEntry {
+        seq: u64_at(d, 4),
+        sample_index: u64_at(d, 12),
+        t_sample: f64_at(d, 20),
+        delay: f64_at(d, 28),
+        t_arrival: f64_at(d, 36),
+        apply_tick: (apply != NONE_U64).then_some(apply),
+        t_applied: opt_f(f64_at(d, 52)),
+        fate: PacketFate::from_code(u64_at(d, 60)).ok_or("a packet with an unknown fate")?,
+        delivery_error_us: opt_f(f64_at(d, 68)),
+        y: (0..n).map(|i| f64_at(d, fixed + 8 * i)).collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recording_reads_back_its_rows_and_packets_bit_for_bit() {
+        let path = std::env::temp_dir().join(format!("hamnet-rec-{}.mcap", std::process::id()));
+        let cols: Vec<String> = ["t", "q", "p", "H1"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let mut meta = BTreeMap::new();
+        meta.insert("kind".to_string(), "sim".to_string());
+        let mut w = RecordingWriter::create(&path, &cols, meta).unwrap();
+        let rows: Vec<Vec<f64>> = (0..5000)
+            .map(|k| {
+                let t = k as f64 * 1e-3;
+                vec![t, t.sin(), t.cos() * 1e-300, f64::MIN_POSITIVE * k as f64]
+            })
+            .collect();
+        for r in &rows {
+            w.row(r).unwrap();
+        }
+        let p = PacketEntry {
+            seq: 3,
+            sample_index: 7,
+            t_sample: 1.4,
+            delay: 0.05,
+            t_arrival: 1.45,
+            apply_tick: Some(1450),
+            t_applied: None,
+            fate: PacketFate::Dropped,
+            delivery_error_us: Some(-3.5),
+            y: vec![0.25, -1.0],
+        };
+        w.packet(&p).unwrap();
+        assert!(!path.exists(), "the final name appears only when complete");
+        w.finish().unwrap();
+        let mut r = RecordingReader::open(&path).unwrap();
+        assert_eq!(r.columns(), cols.as_slice());
+        assert_eq!(r.metadata()["kind"], "sim");
+        let mut got = Vec::new();
+        let mut packets = Vec::new();
+        while let Some(e) = r.next_entry().unwrap() {
+            match e {
+                Entry::Row(row) => got.push(row),
+                Entry::Packet(p) => packets.push(p),
+            }
+        }
+        assert_eq!(got.len(), rows.len());
+        for (a, b) in got.iter().zip(&rows) {
+            assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
+        assert_eq!(packets, vec![p]);
+        std::fs::remove_file(path).unwrap();
+    }
+}

@@ -1,0 +1,238 @@
+//! Row files: how a process streams its per-tick trace to disk while it runs. A text
+//! header (`hamnet-rows 1`, then the column names as one JSON array) and then rows of
+//! little-endian f64, nothing else: writing one costs a memcpy, no formatting, and a
+//! file cut short by a SIGKILL is still readable up to its last whole row. The launcher
+//! merges them into the run's recording and removes them.
+
+use std::fs::File;
+use std::io::{BufRead, BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+const MAGIC: &str = "hamnet-rows 1";
+
+/// An IO problem with a row file, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum RowFileError {
+    /// Creating, writing or reading failed (e.g. no space left on the device).
+    #[error("`{path}`: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The file is not a row file of this version.
+    #[error("`{path}` is not a hamnet row file: {problem}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        problem: String,
+    },
+}
+
+fn io_err(path: &Path) -> impl Fn(std::io::Error) -> RowFileError + '_ {
+    move |source| RowFileError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes a row file.
+#[derive(Debug)]
+pub struct RowWriter {
+    out: BufWriter<File>,
+    width: usize,
+    path: PathBuf,
+    bytes: Vec<u8>,
+}
+
+impl RowWriter {
+    /// Creates `path` (and its directory) with these columns.
+    pub fn create(path: &Path, columns: &[String]) -> Result<Self, RowFileError> {
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        }
+        let f = File::create(path).map_err(io_err(path))?;
+        let mut out = BufWriter::with_capacity(1 << 16, f);
+        let names = format!(
+            "[{}]",
+            columns
+                .iter()
+                .map(|c| format!("{c:?}"))
+                .collect::<Vec<_>>()
+                .join(",")
+        );
+        writeln!(out, "{MAGIC}\n{names}").map_err(io_err(path))?;
+        Ok(Self {
+            out,
+            width: columns.len(),
+            path: path.to_path_buf(),
+            bytes: Vec::with_capacity(8 * columns.len()),
+        })
+    }
+
+    /// Number of values per row.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Appends rows (a multiple of the width, flattened).
+    pub fn rows(&mut self, values: &[f64]) -> Result<(), RowFileError> {
+        if values.len() % self.width.max(1) != 0 {
+            return Err(RowFileError::Format {
+                path: self.path.clone(),
+                problem: format!("{} values for rows of {}", values.len(), self.width),
+            });
+        }
+        self.bytes.clear();
+        for v in values {
+            self.bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        self.out.write_all(&self.bytes).map_err(io_err(&self.path))
+    }
+
+    /// Hands what is buffered to the OS (a SIGKILL then loses nothing written so far).
+    pub fn flush(&mut self) -> Result<(), RowFileError> {
+        self.out.flush().map_err(io_err(&self.path))
+    }
+}
+
+/// Reads a row file from the start, one row at a time, in bounded memory.
+#[derive(Debug)]
+pub struct RowReader {
+    input: BufReader<File>,
+    columns: Vec<String>,
+    path: PathBuf,
+    buf: Vec<u8>,
+    /// Bytes of a partial last row (the writer was killed mid-row).
+    trailing: usize,
+}
+
+impl RowReader {
+    /// Opens `path` and reads its header.
+    pub fn open(path: &Path) -> Result<Self, RowFileError> {
+        let f = File::open(path).map_err(io_err(path))?;
+        let mut input = BufReader::with_capacity(1 << 16, f);
+        let bad = |problem: &str| RowFileError::Format {
+            path: path.to_path_buf(),
+            problem: problem.to_string(),
+        };
+        let mut line = String::new();
+        input.read_line(&mut line).map_err(io_err(path))?;
+        if line.trim_end() != MAGIC {
+            return Err(bad("no `hamnet-rows 1` header"));
+        }
+        line.clear();
+        input.read_line(&mut line).map_err(io_err(path))?;
+        let columns = parse_names(line.trim_end()).ok_or_else(|| bad("no column list"))?;
+        let width = columns.len();
+        Ok(Self {
+            input,
+            columns,
+            path: path.to_path_buf(),
+            buf: vec![0u8; 8 * width],
+            trailing: 0,
+        })
+    }
+
+    /// The column names.
+    pub fn columns(&self) -> &[String] {
+        &self.columns
+    }
+
+    /// Whether the file ended in the middle of a row (its writer was killed).
+    pub fn truncated(&self) -> bool {
+        self.trailing > 0
+    }
+
+    /// The next row into `row`; false at the end of the file.
+    pub fn next_row(&mut self, row: &mut Vec<f64>) -> Result<bool, RowFileError> {
+        let mut filled = 0;
+        while filled < self.buf.len() {
+            match self.input.read(&mut self.buf[filled..]) {
+                Ok(0) => break,
+                Ok(n) => filled += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(io_err(&self.path)(e)),
+            }
+        }
+        if filled < self.buf.len() {
+            self.trailing = filled;
+            return Ok(false);
+        }
+        row.clear();
+        row.extend(
+            self.buf
+                .chunks_exact(8)
+                .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))),
+        );
+        Ok(true)
+    }
+}
+
+/// The JSON array of strings written by [`RowWriter::create`] (names are Rust-escaped,
+/// which for column names — ASCII letters, digits, `_` — is plain JSON).
+fn parse_names(line: &str) -> Option<Vec<String>> {
+    let inner = line.strip_prefix('[')?.strip_suffix(']')?;
+    if inner.is_empty() {
+        return Some(Vec::new());
+    }
+    inner
+        .split(',')
+        .map(|s| {
+            s.strip_prefix('"')
+                .and_then(|s| s.strip_suffix('"'))
+                .map(str::to_string)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        std::env::temp_dir().join(format!("hamnet-rows-{name}-{}", std::process::id()))
+    }
+
+    #[test]
+    fn rows_come_back_bit_for_bit_and_a_cut_file_reads_to_its_last_whole_row() {
+        let path = scratch("roundtrip");
+        let cols = vec!["tick".to_string(), "t".to_string(), "q".to_string()];
+        let mut w = RowWriter::create(&path, &cols).unwrap();
+        let values = [0.0, 0.0, 1.0, 1.0, 1e-3, f64::MIN_POSITIVE, 2.0, 2e-3, -0.1];
+        w.rows(&values).unwrap();
+        w.flush().unwrap();
+        drop(w);
+        // Cut the last row in half, as a SIGKILL mid-write would.
+        let len = std::fs::metadata(&path).unwrap().len();
+        let f = std::fs::OpenOptions::new().write(true).open(&path).unwrap();
+        f.set_len(len - 12).unwrap();
+        let mut r = RowReader::open(&path).unwrap();
+        assert_eq!(r.columns(), cols.as_slice());
+        let mut row = Vec::new();
+        let mut got = Vec::new();
+        while r.next_row(&mut row).unwrap() {
+            got.extend_from_slice(&row);
+        }
+        assert!(r.truncated());
+        assert_eq!(got.len(), 6);
+        for (a, b) in got.iter().zip(&values) {
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
+        std::fs::remove_file(path).unwrap();
+    }
+
+    #[test]
+    fn a_file_that_is_not_a_row_file_is_named_in_the_error() {
+        let path = scratch("bad");
+        std::fs::write(&path, "t,q\n1,2\n").unwrap();
+        let e = RowReader::open(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("not a hamnet row file") && e.contains("hamnet-rows"),
+            "{e}"
+        );
+        std::fs::remove_file(path).unwrap();
+    }
+}
