@@ -57,6 +57,15 @@ pub enum CliError {
     /// `launch` refused an uncertified configuration: exit 3.
     #[error("{0}")]
     Refused(String),
+    /// `launch` was stopped by a signal (Ctrl-C, SIGTERM, SIGHUP): exit 128 + the signal
+    /// (130, 143, 129), after the run was stopped and its processes' traces written.
+    #[error("{why}")]
+    Signalled {
+        /// The signal number.
+        signal: i32,
+        /// What happened.
+        why: String,
+    },
 }
 
 impl CliError {
@@ -65,6 +74,7 @@ impl CliError {
             CliError::BadInput(_) => 2,
             CliError::Failed(_) => 1,
             CliError::Refused(_) => 3,
+            CliError::Signalled { signal, .. } => (128 + signal).clamp(0, 255) as u8,
         }
     }
 }

@@ -697,3 +697,78 @@ fn a_long_lockstep_run_keeps_every_process_in_bounded_memory() {
     assert_no_leftovers(&run);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// A realtime launch of 60 simulated seconds at speed 2, started in the background.
+fn start_realtime_launch(run: &str, dir: &Path) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_hamnet"))
+        .args(["launch", "--scenario", &paper(), "--run", run])
+        .args(["--mode", "realtime", "--speed", "2", "--allow-cpu-idle", "--quiet"])
+        .args(["--set", "experiment.duration=60"])
+        .arg("--out")
+        .arg(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn alive(pid: u64) -> bool {
+    transport::cleanup::pid_alive(pid as u32)
+        && !std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .is_ok_and(|s| s.split_whitespace().nth(2) == Some("Z"))
+}
+
+#[test]
+fn sigterm_or_sighup_to_the_launcher_stops_the_run_like_ctrl_c() {
+    for (sig, name, code) in [(libc::SIGTERM, "term", 143), (libc::SIGHUP, "hup", 129)] {
+        let run = run_id(&format!("sig{name}"));
+        let _guard = guard(&run);
+        let dir = scratch(&run);
+        let mut child = start_realtime_launch(&run, &dir);
+        let p = pids(&dir);
+        wait_until_running(&dir);
+        // SAFETY: a signal to the launcher this test started.
+        unsafe { libc::kill(child.id() as i32, sig) };
+        let st = wait_or_kill(&mut child, periods(25.0), "launcher after the signal");
+        let err = stderr_of(&mut child);
+        assert_eq!(st.code(), Some(code), "{name}: {err}");
+        assert!(err.contains(&format!("SIG{}", name.to_uppercase())), "{err}");
+        for role in ["plant", "network", "controller"] {
+            assert!(!alive(p[role].as_u64().unwrap()), "the {role} runs on");
+            let s = json_file(&dir.join(format!("{role}.json")));
+            assert!(s["error"].as_str().unwrap_or("").contains("interrupted"), "{s}");
+        }
+        let manifest = json_file(&dir.join("run.json"));
+        assert_eq!(manifest["completed"], false);
+        assert!(manifest["error"].as_str().unwrap().contains("SIG"), "{manifest}");
+        assert_no_leftovers(&run);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+#[test]
+fn a_sigkilled_launcher_takes_its_processes_with_it() {
+    let run = run_id("sigkill-launcher");
+    let _guard = guard(&run);
+    let dir = scratch(&run);
+    let mut child = start_realtime_launch(&run, &dir);
+    let p = pids(&dir);
+    wait_until_running(&dir);
+    child.kill().unwrap();
+    let killed = Instant::now();
+    let _ = child.wait();
+    // The kernel sends each process SIGTERM (PR_SET_PDEATHSIG): they stop as on Ctrl-C.
+    for role in ["plant", "network", "controller"] {
+        let pid = p[role].as_u64().unwrap();
+        while alive(pid) {
+            assert!(killed.elapsed() < periods(15.0), "the {role} runs on");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let s = json_file(&dir.join(format!("{role}.json")));
+        assert_eq!(s["completed"], false, "{s}");
+    }
+    // The launcher could not clean up; the processes removed their services, only
+    // iceoryx2's management segment of the run is left (as for runs started by hand).
+    assert_only_the_management_segment_left(&run);
+    let _ = std::fs::remove_dir_all(dir);
+}

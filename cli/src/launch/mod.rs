@@ -267,6 +267,26 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
     transport::cleanup::remove_run_files(&run_id);
     if let Err(e) = outcome {
         let _ = std::fs::remove_file(dir.join(collect::REFERENCE_ROWS));
+        // The manifest of a run that did not complete: why, and what each process said.
+        let processes: Vec<serde_json::Value> = Role::ALL
+            .iter()
+            .filter_map(|r| std::fs::read_to_string(dir.join(format!("{}.json", r.name()))).ok())
+            .filter_map(|t| serde_json::from_str(&t).ok())
+            .collect();
+        let manifest = serde_json::json!({
+            "run_id": run_id.to_string(),
+            "mode": args.mode.name(),
+            "completed": false,
+            "error": e.to_string(),
+            "certificate": gate,
+            "processes": processes,
+            "wall_time_s": command_started.elapsed().as_secs_f64(),
+            "scenario": scenario.to_canonical_toml(),
+        });
+        let _ = std::fs::write(
+            dir.join("run.json"),
+            serde_json::to_string_pretty(&manifest).expect("json"),
+        );
         return Err(e);
     }
     let reference =

@@ -110,8 +110,19 @@ fn spawn(plan: &Plan, role: Role) -> Result<Child, CliError> {
         .stdin(Stdio::null())
         .stdout(Stdio::from(log))
         .stderr(Stdio::from(log2))
-        .kill_on_drop(true)
-        .spawn()
+        .kill_on_drop(true);
+    // If the launcher itself is killed (SIGKILL: no chance to stop the run), each process
+    // gets SIGTERM from the kernel and stops as on Ctrl-C, with its traces.
+    // SAFETY: the closure runs in the child between fork and exec and only calls prctl.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    cmd.spawn()
         .map_err(|e| CliError::Failed(format!("cannot start the {role}: {e}")))
 }
 
@@ -165,6 +176,12 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
     let mut done: Vec<Role> = Vec::new();
     let mut failure: Option<String> = None;
     let mut interrupted = false;
+    use tokio::signal::unix::{signal as unix_signal, SignalKind};
+    let mut sigterm = unix_signal(SignalKind::terminate())
+        .map_err(|e| CliError::Failed(format!("cannot watch SIGTERM: {e}")))?;
+    let mut sighup = unix_signal(SignalKind::hangup())
+        .map_err(|e| CliError::Failed(format!("cannot watch SIGHUP: {e}")))?;
+    let mut stopped_by: Option<i32> = None;
     while done.len() < children.len() && failure.is_none() {
         let waits = children
             .iter_mut()
@@ -197,7 +214,28 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
             }
             _ = tokio::signal::ctrl_c() => {
                 interrupted = true;
+                stopped_by = Some(libc::SIGINT);
                 failure = Some("interrupted (Ctrl-C): all processes stopped".into());
+                for (r, pid) in &pid_of {
+                    if !done.contains(r) {
+                        signal(*pid, libc::SIGINT);
+                    }
+                }
+            }
+            _ = sigterm.recv() => {
+                interrupted = true;
+                stopped_by = Some(libc::SIGTERM);
+                failure = Some("stopped by SIGTERM: all processes stopped".into());
+                for (r, pid) in &pid_of {
+                    if !done.contains(r) {
+                        signal(*pid, libc::SIGINT);
+                    }
+                }
+            }
+            _ = sighup.recv() => {
+                interrupted = true;
+                stopped_by = Some(libc::SIGHUP);
+                failure = Some("stopped by SIGHUP: all processes stopped".into());
                 for (r, pid) in &pid_of {
                     if !done.contains(r) {
                         signal(*pid, libc::SIGINT);
@@ -226,7 +264,11 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
             let _ = c.wait().await;
         }
     }
-    Err(CliError::Failed(failure.expect("set above")))
+    let why = failure.expect("set above");
+    Err(match stopped_by {
+        Some(sig) => CliError::Signalled { signal: sig, why },
+        None => CliError::Failed(why),
+    })
 }
 
 /// The output of whichever of several futures finishes first (a small `select_all`,
