@@ -375,7 +375,9 @@ where
     match run(&cli.command, &mut std::io::stdout()) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
-            eprintln!("certify: {e}");
+            // Not eprintln!: it panics when stderr cannot be written (a full disk).
+            use std::io::Write as _;
+            let _ = writeln!(std::io::stderr(), "certify: {e}");
             ExitCode::from(match e {
                 CliError::Internal(_) => 70,
                 _ => 2,

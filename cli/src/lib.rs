@@ -57,6 +57,10 @@ pub enum CliError {
     /// `launch` refused an uncertified configuration: exit 3.
     #[error("{0}")]
     Refused(String),
+    /// `launch` completed but the run is outside its stated tolerance (not bit-identical in
+    /// lock-step, indices off by more than 5 % in realtime): exit 4.
+    #[error("{0}")]
+    OutOfTolerance(String),
     /// `launch` was stopped by a signal (Ctrl-C, SIGTERM, SIGHUP): exit 128 + the signal
     /// (130, 143, 129), after the run was stopped and its processes' traces written.
     #[error("{why}")]
@@ -74,6 +78,7 @@ impl CliError {
             CliError::BadInput(_) => 2,
             CliError::Failed(_) => 1,
             CliError::Refused(_) => 3,
+            CliError::OutOfTolerance(_) => 4,
             CliError::Signalled { signal, .. } => (128 + signal).clamp(0, 255) as u8,
         }
     }
@@ -122,7 +127,9 @@ where
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("hamnet: {e}");
+            // Not eprintln!: it panics when stderr cannot be written (a full disk).
+            use std::io::Write as _;
+            let _ = writeln!(std::io::stderr(), "hamnet: {e}");
             ExitCode::from(e.exit_code())
         }
     }

@@ -10,6 +10,7 @@ use std::fmt::Write as _;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// `hamnet report`'s arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ReportArgs {
     /// Run directory written by `hamnet sim --out` or `hamnet launch`.
@@ -213,9 +214,16 @@ fn summary(run: &RunDir) -> String {
             }
         }
     }
+    let figures: Vec<String> = run
+        .layout
+        .plotted()
+        .iter()
+        .map(|p| format!("{}.png", p.column.name))
+        .collect();
     let _ = writeln!(
         s,
-        "\nFigures: q.png, p.png, u2.png, H1.png (and .svg){}.",
+        "\nFigures: {} (and .svg){}.",
+        figures.join(", "),
         if run.packets.iter().any(|p| p.delay > 0.0) {
             ", delay.png"
         } else {
@@ -225,6 +233,7 @@ fn summary(run: &RunDir) -> String {
     s
 }
 
+/// Runs `hamnet report`, printing the files written.
 pub fn run_report(args: &ReportArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let files = report(&args.dir)?;
     for f in files {

@@ -9,16 +9,23 @@ use std::path::Path;
 /// One transmitted packet, as either writer logs it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PacketRow {
+    /// Sampling instant t_k = ℓh of the transmitted sample [s].
     pub t_sample: f64,
+    /// Requested network delay τ_k [s].
     pub delay: f64,
+    /// t_sample + τ_k [s].
     pub t_arrival: f64,
+    /// The controller applied it (otherwise dropped as stale or in flight at the end).
     pub applied: bool,
 }
 
+/// A run directory read back for `report`: trace, packets, metrics and manifest.
 pub struct RunDir {
+    /// The rows of `recording.mcap`, thinned to at most [`MAX_FIGURE_ROWS`].
     pub trace: Trace,
     /// The trace layout of the run's loop (from its `scenario.toml`).
     pub layout: TraceLayout,
+    /// Every transmitted packet (applied, dropped or in flight).
     pub packets: Vec<PacketRow>,
     /// metrics.json (sim) or the `metrics` of run.json (launch).
     pub metrics: serde_json::Value,

@@ -8,6 +8,7 @@ use hamnet_io::load_scenario;
 use std::io::Write;
 use std::path::PathBuf;
 
+/// `hamnet sim`'s arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct SimArgs {
     /// Scenario file (TOML). Defaults to the embedded paper scenario for --table.
@@ -29,7 +30,7 @@ pub struct SimArgs {
     /// Seeds per column of Table 3 (seeds 1..=N).
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
     pub seeds: u64,
-    /// Write the run (metrics.json, trace.csv, packets.csv, scenario.toml) to this directory.
+    /// Write the run (recording.mcap, metrics.json, scenario.toml) to this directory.
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
@@ -43,6 +44,8 @@ fn scenario_text(args: &SimArgs) -> Result<String, CliError> {
     }
 }
 
+/// Runs `hamnet sim`: one run (metrics as text or JSON, the run directory with
+/// `--out`) or, with `--table`, Table II or III.
 pub fn run_sim(args: &SimArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let opts = SimOptions {
         trace: args.out.is_some(),

@@ -121,6 +121,27 @@ pub struct SweepOutput {
     pub traces: Vec<Trace>,
 }
 
+/// Refuses a key varied twice (the later values would silently win while the rows are
+/// labelled with both) and `network.seed` varied while `--seeds` sets it.
+fn check_keys(vary: &[(String, Vec<String>)], seeds: u64) -> Result<(), CliError> {
+    for (i, (k, _)) in vary.iter().enumerate() {
+        if vary[..i].iter().any(|(earlier, _)| earlier == k) {
+            return Err(CliError::BadInput(format!(
+                "--vary {k} is given twice; list all its values in one --vary {k}=v1,v2,…"
+            )));
+        }
+        if k == "network.seed" && seeds > 1 {
+            return Err(CliError::BadInput(format!(
+                "--vary network.seed and --seeds {seeds} both set the seed; use one of them"
+            )));
+        }
+    }
+    if seeds == 0 {
+        return Err(CliError::BadInput("--seeds must be ≥ 1".into()));
+    }
+    Ok(())
+}
+
 /// Runs the sweep (no IO but reading the base scenario file).
 pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
     let base = std::fs::read_to_string(&args.scenario).map_err(|e| {
@@ -134,6 +155,7 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
         .iter()
         .map(|v| parse_vary(v))
         .collect::<Result<_, _>>()?;
+    check_keys(&vary, args.seeds)?;
     let points = grid(&vary);
     // Validate every point before running any.
     let mut jobs: Vec<(usize, u64, Scenario)> = Vec::new();

@@ -5,6 +5,7 @@ use hamnet::sim::Integrator;
 use hamnet::tables::{table2_matching_cells, two_decimals, Table2Column, Table3Column};
 use std::fmt::Write;
 
+/// The metrics of one run, one per line: ISE/IAE/ITAE, transmissions N, T/N, packets.
 pub fn metrics_text(m: &Metrics) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "integrator        {}", m.integrator);
@@ -44,6 +45,8 @@ fn mark(ours: f64, paper: f64) -> String {
     }
 }
 
+/// Table II (σ sweep, no delay), hamnet's cells next to the paper's, `*` where they
+/// differ at two decimals.
 pub fn table2_text(cols: &[Table2Column], integ: Integrator) -> String {
     let mut s = String::new();
     let _ = writeln!(
@@ -100,6 +103,8 @@ pub fn table2_text(cols: &[Table2Column], integ: Integrator) -> String {
     s
 }
 
+/// Table III (τM sweep): mean [min, max] over the seeds next to the paper's value, and
+/// whether that value lies in the range.
 pub fn table3_text(cols: &[Table3Column], integ: Integrator) -> String {
     let mut s = String::new();
     let seeds = cols.first().map_or(0, |c| c.seeds);

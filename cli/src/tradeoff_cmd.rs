@@ -15,11 +15,13 @@ use serde::Serialize;
 use std::io::Write;
 use std::path::PathBuf;
 
+/// `hamnet tradeoff`'s arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct TradeoffArgs {
     /// Scenario giving the loop (default: the paper's pendulum).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
+    /// Override a scenario key: --set controller.k=2.0 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// δ_M values (default: Table I's 0.1 … 0.7).
@@ -34,24 +36,36 @@ pub struct TradeoffArgs {
     /// Converged means H1(T) below this.
     #[arg(long, default_value_t = 1e-4)]
     pub threshold: f64,
+    /// Write the figure (PNG, SVG) and tradeoff.json to this directory.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
 }
 
+/// Per δ_M: the paper's σ, the certified σ_max (local and global) and the simulated
+/// stable region; what `--json` prints and `tradeoff.json` holds.
 #[derive(Debug, Clone, Serialize)]
 pub struct Tradeoff {
+    /// δ_M = h + τM of each point [s].
     pub delta_max: Vec<f64>,
+    /// σ printed in the paper's Table I, where δ_M is one of its values.
     pub paper: Vec<Option<f64>>,
+    /// Certified σ_max, local condition (Theorem 1); None when not even σ = 0 is certified.
     pub sigma_max_local: Vec<Option<f64>>,
+    /// Certified σ_max, global condition (Theorem 2); None when not even σ = 0 is certified.
     pub sigma_max_global: Vec<Option<f64>>,
     /// Largest σ with every seed converging (h = δ_M/2, τ uniform on (0, δ_M/2]).
     pub sigma_stable_empirical: Vec<Option<f64>>,
+    /// Delay seeds per simulated point.
     pub seeds: u64,
+    /// Horizon of the convergence runs [s].
     pub duration: f64,
+    /// Converged means H1(T) below this.
     pub threshold: f64,
 }
 
@@ -120,6 +134,8 @@ fn empirical(base: &toml::Table, delta: f64, args: &TradeoffArgs) -> Result<Opti
     Ok(Some(lo))
 }
 
+/// Certified σ_max (local and global, bisection to 1e-3) and the simulated stable region
+/// for each δ_M.
 pub fn tradeoff(args: &TradeoffArgs) -> Result<Tradeoff, CliError> {
     let base = match &args.scenario {
         Some(p) => hamnet_io::load_scenario(p, &args.set)?,
@@ -127,6 +143,15 @@ pub fn tradeoff(args: &TradeoffArgs) -> Result<Tradeoff, CliError> {
     };
     if !(args.duration.is_finite() && args.duration > 0.0) {
         return Err(CliError::BadInput("--duration must be > 0".into()));
+    }
+    if !(args.threshold.is_finite() && args.threshold > 0.0) {
+        return Err(CliError::BadInput(format!(
+            "--threshold must be a finite energy > 0, got {}",
+            args.threshold
+        )));
+    }
+    if args.seeds == 0 {
+        return Err(CliError::BadInput("--seeds must be ≥ 1".into()));
     }
     let deltas = args
         .delta_max
@@ -182,6 +207,8 @@ pub fn tradeoff(args: &TradeoffArgs) -> Result<Tradeoff, CliError> {
     })
 }
 
+/// Runs `hamnet tradeoff`: the table (or JSON) on `out`; with `--out`, the figure and
+/// tradeoff.json.
 pub fn run_tradeoff(args: &TradeoffArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let t = tradeoff(args)?;
     let io = |e: std::io::Error| CliError::Failed(e.to_string());

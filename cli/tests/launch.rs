@@ -702,7 +702,14 @@ fn a_long_lockstep_run_keeps_every_process_in_bounded_memory() {
 fn start_realtime_launch(run: &str, dir: &Path) -> Child {
     Command::new(env!("CARGO_BIN_EXE_hamnet"))
         .args(["launch", "--scenario", &paper(), "--run", run])
-        .args(["--mode", "realtime", "--speed", "2", "--allow-cpu-idle", "--quiet"])
+        .args([
+            "--mode",
+            "realtime",
+            "--speed",
+            "2",
+            "--allow-cpu-idle",
+            "--quiet",
+        ])
         .args(["--set", "experiment.duration=60"])
         .arg("--out")
         .arg(dir)
@@ -732,15 +739,24 @@ fn sigterm_or_sighup_to_the_launcher_stops_the_run_like_ctrl_c() {
         let st = wait_or_kill(&mut child, periods(25.0), "launcher after the signal");
         let err = stderr_of(&mut child);
         assert_eq!(st.code(), Some(code), "{name}: {err}");
-        assert!(err.contains(&format!("SIG{}", name.to_uppercase())), "{err}");
+        assert!(
+            err.contains(&format!("SIG{}", name.to_uppercase())),
+            "{err}"
+        );
         for role in ["plant", "network", "controller"] {
             assert!(!alive(p[role].as_u64().unwrap()), "the {role} runs on");
             let s = json_file(&dir.join(format!("{role}.json")));
-            assert!(s["error"].as_str().unwrap_or("").contains("interrupted"), "{s}");
+            assert!(
+                s["error"].as_str().unwrap_or("").contains("interrupted"),
+                "{s}"
+            );
         }
         let manifest = json_file(&dir.join("run.json"));
         assert_eq!(manifest["completed"], false);
-        assert!(manifest["error"].as_str().unwrap().contains("SIG"), "{manifest}");
+        assert!(
+            manifest["error"].as_str().unwrap().contains("SIG"),
+            "{manifest}"
+        );
         assert_no_leftovers(&run);
         let _ = std::fs::remove_dir_all(dir);
     }
@@ -770,5 +786,42 @@ fn a_sigkilled_launcher_takes_its_processes_with_it() {
     // The launcher could not clean up; the processes removed their services, only
     // iceoryx2's management segment of the run is left (as for runs started by hand).
     assert_only_the_management_segment_left(&run);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_stopped_network_in_lockstep_is_named_not_the_peer_that_waited_for_it() {
+    let run = run_id("stopped-net");
+    let _guard = guard(&run);
+    let dir = scratch(&run);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_hamnet"))
+        .args([
+            "launch",
+            "--scenario",
+            &paper(),
+            "--run",
+            &run,
+            "--allow-cpu-idle",
+        ])
+        .args(["--set", "experiment.duration=100000"])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let p = pids(&dir);
+    wait_until_running(&dir);
+    let network = p["network"].as_u64().unwrap() as i32;
+    // SAFETY: stopping the network process this test's launcher started.
+    unsafe { libc::kill(network, libc::SIGSTOP) };
+    let st = wait_or_kill(&mut child, Duration::from_secs(30), "launcher");
+    let err = stderr_of(&mut child);
+    assert_eq!(st.code(), Some(1), "{err}");
+    assert!(
+        err.contains("the network") && err.contains("stopped"),
+        "{err}"
+    );
+    assert_no_leftovers(&run);
     let _ = std::fs::remove_dir_all(dir);
 }

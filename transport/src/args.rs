@@ -83,14 +83,15 @@ impl ProcessArgs {
     /// periods of wall time (at least 0.5 s in realtime, 2 s in lock-step, where a
     /// period takes microseconds and only a hang is that slow).
     pub fn load(&self) -> Result<(Scenario, RunSpec), RunError> {
-        if !(self.speed.is_finite() && self.speed > 0.0) {
+        check_speed(self.speed).map_err(RunError::BadInput)?;
+        if !(self.barrier_timeout.is_finite()
+            && self.barrier_timeout > 0.0
+            && self.barrier_timeout <= MAX_BARRIER_TIMEOUT_S)
+        {
             return Err(RunError::BadInput(format!(
-                "--speed must be > 0, got {}",
-                self.speed
+                "--barrier-timeout must be in (0, {MAX_BARRIER_TIMEOUT_S}] s, got {}",
+                self.barrier_timeout
             )));
-        }
-        if !(self.barrier_timeout.is_finite() && self.barrier_timeout > 0.0) {
-            return Err(RunError::BadInput("--barrier-timeout must be > 0".into()));
         }
         let s = hamnet_io::load_scenario(&self.scenario, &self.set)
             .map_err(|e| RunError::BadInput(format!("scenario error: {e}")))?;
@@ -104,6 +105,7 @@ impl ProcessArgs {
                 crate::payloads::MAX_PORT
             )));
         }
+        check_period(s.experiment.dt, self.speed).map_err(RunError::BadInput)?;
         let h = s.trigger.h;
         let stall = match self.mode {
             Mode::Realtime => (3.0 * h / self.speed).max(0.5),
@@ -119,5 +121,39 @@ impl ProcessArgs {
             trace_every: self.trace_every,
         };
         Ok((s, spec))
+    }
+}
+
+/// Longest start-barrier wait accepted (s): a day.
+pub const MAX_BARRIER_TIMEOUT_S: f64 = 86_400.0;
+/// Realtime speed factors accepted.
+pub const SPEED_RANGE: (f64, f64) = (1e-3, 1e3);
+/// Shortest wall-clock period dt/speed a realtime run accepts (s): below it no sleeping
+/// loop on this kind of machine holds its deadlines (wake-ups take tens of µs).
+pub const MIN_PERIOD_S: f64 = 50e-6;
+
+/// Checks a `--speed`.
+pub fn check_speed(speed: f64) -> Result<(), String> {
+    let (lo, hi) = SPEED_RANGE;
+    if speed.is_finite() && (lo..=hi).contains(&speed) {
+        Ok(())
+    } else {
+        Err(format!("--speed must be in [{lo}, {hi}], got {speed}"))
+    }
+}
+
+/// Checks that the wall-clock period dt/speed of a realtime run can be held.
+pub fn check_period(dt: f64, speed: f64) -> Result<(), String> {
+    let period = dt / speed;
+    if period >= MIN_PERIOD_S {
+        Ok(())
+    } else {
+        Err(format!(
+            "--speed {speed} makes the period dt/speed = {:.3} µs, below the {:.0} µs a \
+             sleeping realtime loop can hold here; lower the speed (at most {:.0} for dt = {dt})",
+            period * 1e6,
+            MIN_PERIOD_S * 1e6,
+            (dt / MIN_PERIOD_S).floor()
+        ))
     }
 }

@@ -53,7 +53,9 @@ pub fn exit_code(role: Role, outcome: Result<ProcessSummary, RunError>) -> std::
     match outcome {
         Ok(_) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("{}: {e}", role.name());
+            // Not eprintln!: it panics when stderr cannot be written (a full disk).
+            use std::io::Write as _;
+            let _ = writeln!(std::io::stderr(), "{}: {e}", role.name());
             std::process::ExitCode::from(e.exit_code())
         }
     }

@@ -70,6 +70,16 @@ pub enum RunError {
         second: u32,
     },
     /// A start-barrier announcement with a role number that is no [`Role`]; exit status 1.
+    /// Another process already plays this role under this run id.
+    #[error("run id {run_id} is in use: its {role} is pid {pid} (pick another --run)")]
+    RunInUse {
+        /// The run id.
+        run_id: String,
+        /// The role already taken.
+        role: Role,
+        /// The process holding it.
+        pid: u32,
+    },
     #[error("a process (pid {pid}) announced an unknown role {role} at the start barrier")]
     Stranger {
         /// The announcer's pid.

@@ -79,6 +79,24 @@ impl Debug for Session {
     }
 }
 
+/// The pid of a live node of this run with the given name (another process already plays
+/// this role under this run id).
+fn live_node_named(config: &iceoryx2::config::Config, name: &NodeName) -> Option<u32> {
+    let mut found = None;
+    let _ = Node::<Ipc>::list(config, |state| {
+        if let NodeState::Alive(view) = &state {
+            if let Some(d) = iceoryx2::node::NodeView::details(view) {
+                if d.name() == name {
+                    found = Some(d.process_id().value() as u32);
+                    return CallbackProgression::Stop;
+                }
+            }
+        }
+        CallbackProgression::Continue
+    });
+    found
+}
+
 impl Session {
     /// Creates the node and the run's common services; cleans stale resources first.
     pub fn open(role: Role, spec: RunSpec) -> Result<Self, RunError> {
@@ -87,6 +105,13 @@ impl Session {
         let config = run_config(&spec.run_id);
         let node_name = NodeName::new(&format!("hamnet-{}-{}", spec.run_id, role.name()))
             .map_err(ipc("node name"))?;
+        if let Some(pid) = live_node_named(&config, &node_name) {
+            return Err(RunError::RunInUse {
+                run_id: spec.run_id.to_string(),
+                role,
+                pid,
+            });
+        }
         let node = NodeBuilder::new()
             .config(&config)
             .name(&node_name)

@@ -81,24 +81,36 @@ impl RowSink for ReferenceSink<'_> {
 pub struct Comparison {
     /// Lock-step: every trace value and index equal to the last bit.
     pub bit_identical: bool,
+    /// Largest |state − reference| over the recorded rows (∞ if the row counts differ).
     pub max_abs_state_difference: f64,
+    /// |ISE − ISE_ref| / ISE_ref (absolute if ISE_ref = 0).
     pub ise_relative_difference: f64,
+    /// |IAE − IAE_ref| / IAE_ref (absolute if IAE_ref = 0).
     pub iae_relative_difference: f64,
+    /// |ITAE − ITAE_ref| / ITAE_ref (absolute if ITAE_ref = 0).
     pub itae_relative_difference: f64,
+    /// Transmissions N of the run minus the reference's.
     pub transmissions_difference: i64,
     /// The stated tolerance for this mode and whether the run is within it.
     pub tolerance: String,
+    /// The run is within `tolerance`.
     pub within_tolerance: bool,
 }
 
 /// Timing of the three processes (realtime).
 #[derive(Debug, Clone, Serialize)]
 pub struct Timing {
+    /// The plant's cycles, deadline misses and wake-up jitter.
     pub plant: Option<transport::stats::CycleStats>,
+    /// The controller's cycles, deadline misses and wake-up jitter.
     pub controller: Option<transport::stats::CycleStats>,
+    /// Realtime: actual − requested delivery time of the packets [µs].
     pub delivery_error: Option<transport::stats::Percentiles>,
+    /// Realtime: packets due before the network had their sample (delivered at once).
     pub deliveries_due_before_reception: Option<u64>,
+    /// Realtime: one-way IPC latency plant → network [µs].
     pub ipc_sample_latency: Option<transport::stats::Percentiles>,
+    /// Realtime: one-way IPC latency network → controller [µs].
     pub ipc_delivery_latency: Option<transport::stats::Percentiles>,
 }
 
@@ -108,9 +120,13 @@ pub struct Collected {
     pub rows: u64,
     /// Size of the recording (bytes).
     pub recording_bytes: u64,
+    /// The run's metrics, from the processes' summaries.
     pub metrics: Metrics,
+    /// The run against the reference grid simulation.
     pub comparison: Comparison,
+    /// `plant.json`, `network.json`, `controller.json`, in that order.
     pub summaries: Vec<ProcessSummary>,
+    /// The processes' timing (realtime figures `None` in lock-step).
     pub timing: Timing,
 }
 

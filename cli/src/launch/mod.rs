@@ -153,11 +153,10 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
     if args.trace_every == 0 {
         return Err(CliError::BadInput("--trace-every must be ≥ 1".into()));
     }
-    if !(args.speed.is_finite() && args.speed > 0.0) {
-        return Err(CliError::BadInput(format!(
-            "--speed must be > 0, got {}",
-            args.speed
-        )));
+    transport::args::check_speed(args.speed).map_err(CliError::BadInput)?;
+    if args.mode == Mode::Realtime {
+        transport::args::check_period(scenario.experiment.dt, args.speed)
+            .map_err(CliError::BadInput)?;
     }
     let run_id = args.run.clone().unwrap_or_else(new_run_id);
     let bins = bin_dir(args)?;
@@ -181,7 +180,8 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
                 report.reason
             )));
         }
-        eprintln!(
+        let _ = writeln!(
+            std::io::stderr(),
             "hamnet: WARNING: launching an UNCERTIFIED configuration ({}: {}); stability is NOT guaranteed. This is recorded in run.json.",
             report.verdict.name(),
             report.reason
@@ -355,6 +355,12 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         crate::print_json(out, &v).map_err(io)?;
     } else {
         write!(out, "{}", collect::text(&manifest, &collected)).map_err(io)?;
+    }
+    if !manifest.comparison.within_tolerance {
+        return Err(CliError::OutOfTolerance(format!(
+            "the run completed but is outside its stated tolerance ({}); see the comparison above and run.json",
+            manifest.comparison.tolerance
+        )));
     }
     Ok(())
 }

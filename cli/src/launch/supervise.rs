@@ -196,7 +196,13 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
                     Ok(st) if st.success() => done.push(role),
                     Ok(st) => {
                         let why = last_line(&plan.dir.join(format!("{}.log", role.name())));
-                        failure = Some(if why.is_empty() { describe(role, st) } else { format!("{}: {why}", describe(role, st)) });
+                        let what = if why.is_empty() { describe(role, st) } else { format!("{}: {why}", describe(role, st)) };
+                        failure = Some(match stopped_process(&pid_of, role) {
+                            // A process that waited in vain names the peer it waited for,
+                            // which may itself be waiting: blame the one that is stopped.
+                            Some((stopped, pid)) => format!("the {stopped} (pid {pid}) is stopped (SIGSTOP?) and made no progress; {what}"),
+                            None => what,
+                        });
                         done.push(role);
                     }
                     Err(e) => {
@@ -268,6 +274,17 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
     Err(match stopped_by {
         Some(sig) => CliError::Signalled { signal: sig, why },
         None => CliError::Failed(why),
+    })
+}
+
+/// A process of the run (other than `except`) that is stopped (state T in /proc).
+fn stopped_process(pids: &[(Role, Option<u32>)], except: Role) -> Option<(Role, u32)> {
+    pids.iter().find_map(|(r, pid)| {
+        let pid = (*r != except).then_some((*pid)?)?;
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+        // The state follows the parenthesised command name.
+        let state = stat.rsplit_once(')')?.1.split_whitespace().next()?;
+        matches!(state, "T" | "t").then_some((*r, pid))
     })
 }
 

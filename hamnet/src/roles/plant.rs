@@ -143,6 +143,11 @@ impl TickRole for PlantRole {
     fn step(&mut self, k: u64) -> Result<(), RoleError> {
         let t = k as f64 * self.dt;
         self.stepper.step(t, &self.u1, self.held.h2, self.dt);
-        finite(self.stepper.x1(), "plant state", t + self.dt)
+        finite(self.stepper.x1(), "plant state", t + self.dt)?;
+        finite(
+            &self.stepper.indices(),
+            "performance indices (ISE, IAE, ITAE) =",
+            t + self.dt,
+        )
     }
 }

@@ -27,12 +27,16 @@ pub struct ScenarioError {
 }
 
 impl ScenarioError {
-    /// A `problem` with the value at dotted `key`.
+    /// A `problem` with the value at dotted `key`, on one line (parsers' multi-line
+    /// messages are folded; their trailing "in `key`" repeats the key and goes).
     pub fn new(key: impl Into<String>, problem: impl Into<String>) -> Self {
-        Self {
-            key: key.into(),
-            problem: problem.into(),
+        let key = key.into();
+        let problem: String = problem.into();
+        let mut one = problem.split_whitespace().collect::<Vec<_>>().join(" ");
+        if let Some(stripped) = one.strip_suffix(&format!(" in `{key}`")) {
+            one = stripped.to_string();
         }
+        Self { key, problem: one }
     }
 }
 

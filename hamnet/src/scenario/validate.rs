@@ -1,6 +1,10 @@
 //! Scenario validation: every check names the dotted key it is about.
 
 use super::{matrix, DelayKind, Scenario, ScenarioError};
+
+/// Most grid steps T/dt a scenario may ask for (1e10: 116 days at dt = 1 ms, hours of
+/// CPU): more is a typo, refused with the number before anything runs.
+pub const MAX_GRID_STEPS: f64 = 1e10;
 use crate::ph::{asymmetry, min_eigenvalue, PortHamiltonian};
 
 fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
@@ -157,6 +161,17 @@ impl Scenario {
             return Err(ScenarioError::new(
                 "experiment.dt",
                 format!("must be > 0, got {}", e.dt),
+            ));
+        }
+        let steps = e.duration / e.dt;
+        if steps > MAX_GRID_STEPS {
+            return Err(ScenarioError::new(
+                "experiment.duration",
+                format!(
+                    "T/dt = {steps:.3e} grid steps; at most {MAX_GRID_STEPS:.0e} are run \
+                     (T = {:e} s, dt = {:e} s)",
+                    e.duration, e.dt
+                ),
             ));
         }
         let ratio = t.h / e.dt;

@@ -1,0 +1,248 @@
+//! Hostile but fair input and faults, through the binaries: every case ends with a clear
+//! one-line error naming the problem and a documented exit status, never a panic, a hang
+//! or a success it did not earn. (Signals, dead and stopped peers are in `launch.rs`.)
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::Duration;
+use testkit::output_with_watchdog;
+
+fn paper() -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios/paper.toml")
+        .display()
+        .to_string()
+}
+
+fn bin(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_BIN_EXE_hamnet")).with_file_name(name)
+}
+
+/// Runs `name args` with a watchdog: nothing here may take long.
+fn run(name: &str, args: &[&str]) -> Output {
+    output_with_watchdog(Command::new(bin(name)).args(args), Duration::from_secs(60))
+}
+
+/// Exit status 2, one line on stderr containing every needle, no panic.
+fn refused(o: &Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
+    for n in needles {
+        assert!(err.contains(n), "`{n}` not in: {err}");
+    }
+}
+
+#[test]
+fn absurd_step_counts_are_refused_up_front_with_the_number() {
+    let p = paper();
+    let o = run(
+        "hamnet",
+        &["sim", "--scenario", &p, "--set", "experiment.duration=1e12"],
+    );
+    refused(&o, &["experiment.duration", "1.000e15", "grid steps"]);
+    let o = run(
+        "hamnet",
+        &[
+            "sim",
+            "--scenario",
+            &p,
+            "--set",
+            "trigger.h=1e-300",
+            "--set",
+            "experiment.dt=1e-300",
+        ],
+    );
+    refused(&o, &["experiment.duration", "grid steps"]);
+    let o = run(
+        "hamnet",
+        &[
+            "launch",
+            "--scenario",
+            &p,
+            "--set",
+            "experiment.duration=1e12",
+        ],
+    );
+    refused(&o, &["grid steps"]);
+}
+
+#[test]
+fn a_speed_whose_period_the_clock_cannot_hold_is_refused_before_start() {
+    let p = paper();
+    let o = run(
+        "hamnet",
+        &[
+            "launch",
+            "--scenario",
+            &p,
+            "--mode",
+            "realtime",
+            "--speed",
+            "1000",
+        ],
+    );
+    refused(&o, &["--speed 1000", "µs"]);
+    for speed in ["1e-300", "0", "-1", "nan", "inf", "1e300"] {
+        let arg = format!("--speed={speed}");
+        let o = run(
+            "hamnet",
+            &["launch", "--scenario", &p, "--mode", "realtime", &arg],
+        );
+        refused(&o, &["--speed"]);
+    }
+}
+
+#[test]
+fn out_of_range_process_arguments_are_one_line_errors_not_panics() {
+    let p = paper();
+    for role in ["plant", "network", "controller"] {
+        for t in ["1e300", "0", "-5", "nan"] {
+            let arg = format!("--barrier-timeout={t}");
+            let o = run(role, &["--scenario", &p, "--run", "faults", &arg]);
+            refused(&o, &["--barrier-timeout"]);
+        }
+        let o = run(
+            role,
+            &["--scenario", &p, "--run", "faults", "--speed", "1e-300"],
+        );
+        refused(&o, &["--speed"]);
+        let o = run(
+            role,
+            &["--scenario", &p, "--run", "faults", "--trace-every", "0"],
+        );
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
+
+#[test]
+fn bisections_refuse_tolerances_they_cannot_reach() {
+    let p = paper();
+    let cases: [&[&str]; 4] = [
+        &[
+            "max-sigma",
+            "--scenario",
+            &p,
+            "--delta-max",
+            "0.3",
+            "--tol",
+            "1e-17",
+        ],
+        &[
+            "max-delay",
+            "--scenario",
+            &p,
+            "--sigma",
+            "0.1",
+            "--tol",
+            "0",
+        ],
+        &["table1", "--tol", "1e-300"],
+        &[
+            "max-sigma",
+            "--scenario",
+            &p,
+            "--delta-max",
+            "0.3",
+            "--tol",
+            "nan",
+        ],
+    ];
+    for args in cases {
+        let o = run("certify", args);
+        refused(&o, &["--tol"]);
+    }
+}
+
+#[test]
+fn sweeps_refuse_keys_varied_twice_or_owned_by_seeds() {
+    let p = paper();
+    let o = run(
+        "hamnet",
+        &[
+            "sweep",
+            "--scenario",
+            &p,
+            "--vary",
+            "trigger.sigma=0.1,0.2",
+            "--vary",
+            "trigger.sigma=0.3",
+            "--quiet",
+        ],
+    );
+    refused(&o, &["trigger.sigma", "twice"]);
+    let o = run(
+        "hamnet",
+        &[
+            "sweep",
+            "--scenario",
+            &p,
+            "--vary",
+            "network.seed=1,2,3",
+            "--seeds",
+            "2",
+            "--quiet",
+        ],
+    );
+    refused(&o, &["network.seed", "--seeds"]);
+}
+
+#[test]
+fn tradeoff_refuses_a_threshold_that_is_not_a_positive_energy() {
+    for t in ["nan", "-1", "0", "inf"] {
+        let arg = format!("--threshold={t}");
+        let o = run("hamnet", &["tradeoff", &arg, "--delta-max", "0.3"]);
+        refused(&o, &["--threshold"]);
+    }
+}
+
+#[test]
+fn scenario_errors_take_one_line_and_name_the_key() {
+    let dir = std::env::temp_dir().join(format!("hamnet-faults-toml-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[plant\nkind = \"pendulum\"\n").unwrap();
+    let o = run("hamnet", &["sim", "--scenario", bad.to_str().unwrap()]);
+    refused(&o, &["TOML parse error", "line 1"]);
+    let o = run(
+        "hamnet",
+        &[
+            "sim",
+            "--scenario",
+            &paper(),
+            "--set",
+            "trigger.sigma=\"x\"",
+        ],
+    );
+    refused(&o, &["trigger.sigma"]);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_non_finite_energy_stops_a_linear_loop_naming_the_value() {
+    // A certified 2-state linear plant whose H overflows at x0: the indices become
+    // infinite at the first step; the run stops (exit 1) naming the non-finite value.
+    let o = run(
+        "hamnet",
+        &[
+            "sim",
+            "--scenario",
+            &paper(),
+            "--integrator",
+            "grid",
+            "--set",
+            "plant={kind=\"linear\",j=[[0.0,1.0],[-1.0,0.0]],r=[[0.0,0.0],[0.0,0.5]],g=[[0.0],[1.0]],m=[[1.0,0.0],[0.0,1.0]]}",
+            "--set",
+            "experiment.x0=[1e200,0.0,0.0]",
+        ],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("non-finite"), "{err}");
+}
