@@ -18,6 +18,7 @@ use clap::{Parser, Subcommand};
 use std::ffi::OsString;
 use std::process::ExitCode;
 
+/// Networked event-triggered control of port-Hamiltonian systems.
 #[derive(Debug, Parser)]
 #[command(
     name = "hamnet",
@@ -25,10 +26,12 @@ use std::process::ExitCode;
     about = "Networked event-triggered control of port-Hamiltonian systems"
 )]
 pub struct Cli {
+    /// The subcommand to run.
     #[command(subcommand)]
     pub command: Command,
 }
 
+/// The subcommands of `hamnet`.
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Run the in-process reference simulator, or reproduce the paper's Tables II/III.
@@ -73,6 +76,8 @@ pub enum CliError {
 }
 
 impl CliError {
+    /// The exit status: 1 failed, 2 bad input, 3 refused, 4 out of tolerance, 128 + the
+    /// signal when signalled.
     pub fn exit_code(&self) -> u8 {
         match self {
             CliError::BadInput(_) => 2,

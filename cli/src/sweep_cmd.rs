@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
+/// The reference simulator over a grid of scenario values and seeds.
 #[derive(Debug, Clone, clap::Args)]
 pub struct SweepArgs {
     /// Base scenario file (TOML).
@@ -30,6 +31,8 @@ pub struct SweepArgs {
     /// Seeds per grid point (network.seed = 1..=N); 1 keeps the scenario's seed.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub seeds: u64,
+    /// exact (piecewise Dormand–Prince, tol 1e-10), rk4 (piecewise RK4, step ≤ h/100) or
+    /// grid (fixed dt, the distributed emulator's semantics).
     #[arg(long, default_value = "exact")]
     pub integrator: Integrator,
     /// Output directory for sweep.csv, runs.csv, sweep.json and the figures.
@@ -38,6 +41,7 @@ pub struct SweepArgs {
     /// Worker threads (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Print the grid points as JSON instead of the table.
     #[arg(long)]
     pub json: bool,
     /// No progress bar.
@@ -50,12 +54,19 @@ pub struct SweepArgs {
 pub struct PointResult {
     /// (key, value as written) of the swept keys.
     pub values: Vec<(String, String)>,
+    /// Seeds the point was run with.
     pub seeds: u64,
+    /// Transmissions N in [0, T], over the seeds.
     pub transmissions: Spread,
+    /// Inter-event time T/N (s), over the seeds.
     pub inter_event_time: Spread,
+    /// ISE = ∫₀ᵀ s(t)² dt, over the seeds.
     pub ise: Spread,
+    /// IAE = ∫₀ᵀ |s(t)| dt, over the seeds.
     pub iae: Spread,
+    /// ITAE = ∫₀ᵀ t·|s(t)| dt, over the seeds.
     pub itae: Spread,
+    /// Packets dropped as stale, over the seeds.
     pub dropped: Spread,
     /// The individual runs, in seed order.
     pub runs: Vec<Metrics>,
@@ -113,7 +124,9 @@ fn grid(vary: &[(String, Vec<String>)]) -> Vec<Vec<(String, String)>> {
 /// What one run of a sweep keeps: its metrics and, for the first seed, its trace.
 type RunOutcome = (Metrics, Option<Trace>);
 
+/// What a sweep produced: the results of every grid point and the traces to overlay.
 pub struct SweepOutput {
+    /// One result per grid point, in grid order (the last `--vary` key varies fastest).
     pub points: Vec<PointResult>,
     /// The trace layout of the swept loop.
     pub layout: TraceLayout,
@@ -439,6 +452,8 @@ fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> 
     Ok(written)
 }
 
+/// Runs `hamnet sweep`: prints the table (or JSON) and, with `--out`, writes sweep.csv,
+/// runs.csv, sweep.json and one overlay figure per signal.
 pub fn run_sweep(args: &SweepArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let result = sweep(args)?;
     let io = |e: std::io::Error| CliError::Failed(e.to_string());

@@ -96,6 +96,7 @@ fn a_speed_whose_period_the_clock_cannot_hold_is_refused_before_start() {
 
 #[test]
 fn out_of_range_process_arguments_are_one_line_errors_not_panics() {
+    // Refused before any file is written (no --out needed).
     let p = paper();
     for role in ["plant", "network", "controller"] {
         for t in ["1e300", "0", "-5", "nan"] {
@@ -245,4 +246,140 @@ fn a_non_finite_energy_stops_a_linear_loop_naming_the_value() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("non-finite"), "{err}");
+}
+
+#[test]
+fn every_numeric_argument_takes_any_number_without_a_panic() {
+    // Each numeric flag of every command, with values at and beyond every edge: the
+    // answer is a result or a refusal (0, 1, 2, 3), never a crash (101) or a hang.
+    let p = paper();
+    let dir = std::env::temp_dir().join(format!("hamnet-faults-num-{}", std::process::id()));
+    let d = dir.to_str().unwrap().to_string();
+    assert!(run(
+        "hamnet",
+        &[
+            "sim",
+            "--scenario",
+            &p,
+            "--out",
+            &d,
+            "--set",
+            "experiment.duration=1"
+        ]
+    )
+    .status
+    .success());
+    let values = [
+        "nan",
+        "inf",
+        "-inf",
+        "-1",
+        "0",
+        "1e-308",
+        "1e308",
+        "18446744073709551616",
+        "x",
+    ];
+    type Case<'a> = (&'a str, Vec<&'a str>, &'a str);
+    let cases: Vec<Case> = vec![
+        (
+            "hamnet",
+            vec!["launch", "--scenario", &p, "--mode", "realtime"],
+            "--speed",
+        ),
+        ("hamnet", vec!["launch", "--scenario", &p], "--trace-every"),
+        ("hamnet", vec!["launch", "--scenario", &p], "--rt-priority"),
+        ("hamnet", vec!["sim", "--table", "3"], "--seeds"),
+        (
+            "hamnet",
+            vec![
+                "sweep",
+                "--scenario",
+                &p,
+                "--vary",
+                "trigger.sigma=0.1",
+                "--quiet",
+            ],
+            "--seeds",
+        ),
+        (
+            "hamnet",
+            vec![
+                "sweep",
+                "--scenario",
+                &p,
+                "--vary",
+                "trigger.sigma=0.1",
+                "--quiet",
+            ],
+            "--jobs",
+        ),
+        (
+            "hamnet",
+            vec!["tradeoff", "--delta-max", "0.3", "--seeds", "1"],
+            "--duration",
+        ),
+        (
+            "hamnet",
+            vec!["tradeoff", "--delta-max", "0.3", "--seeds", "1"],
+            "--threshold",
+        ),
+        ("hamnet", vec!["tradeoff", "--seeds", "1"], "--delta-max"),
+        ("hamnet", vec!["export", &d, "--csv"], "--every"),
+        ("hamnet", vec!["export", &d, "--csv"], "--from"),
+        ("hamnet", vec!["export", &d, "--csv"], "--to"),
+        (
+            "certify",
+            vec!["max-sigma", "--scenario", &p],
+            "--delta-max",
+        ),
+        (
+            "certify",
+            vec!["max-sigma", "--scenario", &p, "--delta-max", "0.3"],
+            "--tol",
+        ),
+        ("certify", vec!["max-delay", "--scenario", &p], "--sigma"),
+        ("certify", vec!["table1"], "--tol"),
+        (
+            "plant",
+            vec!["--scenario", &p, "--run", "faults-num"],
+            "--barrier-timeout",
+        ),
+        (
+            "network",
+            vec!["--scenario", &p, "--run", "faults-num"],
+            "--speed",
+        ),
+        (
+            "controller",
+            vec!["--scenario", &p, "--run", "faults-num"],
+            "--trace-every",
+        ),
+    ];
+    for (name, args, flag) in &cases {
+        for v in values {
+            let mut a = args.clone();
+            let arg = format!("{flag}={v}");
+            a.push(&arg);
+            // A value that is accepted would start a run that waits for peers or runs
+            // long: those cases get a barrier timeout / short horizon to end quickly.
+            if ["plant", "network", "controller"].contains(name) {
+                a.extend(["--out", &d]);
+                if *flag != "--barrier-timeout" {
+                    a.extend(["--barrier-timeout", "0.2"]);
+                }
+            }
+            if *name == "plant" {
+                a.extend(["--speed", "1"]);
+            }
+            let o = run(name, &a);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(
+                matches!(o.status.code(), Some(0..=3)) && !err.contains("panicked"),
+                "{name} {a:?}: {:?} {err}",
+                o.status.code()
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(dir);
 }

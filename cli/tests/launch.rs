@@ -825,3 +825,57 @@ fn a_stopped_network_in_lockstep_is_named_not_the_peer_that_waited_for_it() {
     assert_no_leftovers(&run);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// (rows, last tick) of a row file.
+fn last_tick(path: &Path) -> (u64, f64) {
+    let mut r = hamnet_io::rows::RowReader::open(path).unwrap();
+    let (mut row, mut n, mut last) = (Vec::new(), 0, f64::NAN);
+    while r.next_row(&mut row).unwrap() {
+        n += 1;
+        last = row[0];
+    }
+    (n, last)
+}
+
+#[test]
+fn a_sigkill_in_lockstep_loses_at_most_one_sampling_period_of_trace() {
+    let run = run_id("lost");
+    let _guard = guard(&run);
+    let dir = scratch(&run);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_hamnet"))
+        .args([
+            "launch",
+            "--scenario",
+            &paper(),
+            "--run",
+            &run,
+            "--allow-cpu-idle",
+        ])
+        .args(["--set", "experiment.duration=2000"])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let p = pids(&dir);
+    wait_until_running(&dir);
+    std::thread::sleep(Duration::from_millis(300));
+    let controller = p["controller"].as_u64().unwrap() as i32;
+    // SAFETY: killing the controller process this test's launcher started.
+    unsafe { libc::kill(controller, libc::SIGKILL) };
+    let st = wait_or_kill(&mut child, Duration::from_secs(30), "launcher");
+    assert_eq!(st.code(), Some(1));
+    let (rows, c_last) = last_tick(&dir.join("controller.rows"));
+    let (_, p_last) = last_tick(&dir.join("plant.rows"));
+    // The plant cannot run ahead of the controller's outputs, so what the controller
+    // computed reaches p_last; its file holds all but the last sampling period of it.
+    let sps = 200.0;
+    assert!(rows > 1000, "{rows} rows");
+    assert!(
+        p_last - c_last <= sps + 1.0,
+        "controller to {c_last}, plant to {p_last}"
+    );
+    assert_no_leftovers(&run);
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -35,6 +35,8 @@ struct ControllerPorts {
     last_tick: u64,
     /// Record every N-th tick's row (and the last).
     trace_every: u64,
+    /// Wait for the rows to reach the OS every sampling period (lock-step).
+    wait_for_rows: bool,
 }
 
 impl ControllerPorts {
@@ -119,8 +121,14 @@ impl Ports for ControllerPorts {
 
     fn record(&mut self, k: u64, role: &ControllerRole) -> Result<(), RunError> {
         self.last_tick = k;
+        // Every sampling period the rows so far reach the OS (in lock-step the process
+        // waits for it: a SIGKILL then loses at most one sampling period).
         if k % self.steps_per_sample == 0 {
-            self.csv.flush()?;
+            if self.wait_for_rows {
+                self.csv.flush_and_wait()?;
+            } else {
+                self.csv.flush()?;
+            }
         }
         if k % self.trace_every != 0 && k != role.last_tick() {
             return Ok(());
@@ -170,6 +178,7 @@ fn run_in(
         excess: Vec::new(),
         last_tick: 0,
         trace_every: session_trace_every,
+        wait_for_rows: session.spec.mode == transport::Mode::Lockstep,
     };
 
     // The plant holds y2(0), H2(0) until the first output arrives.

@@ -32,6 +32,8 @@ struct PlantPorts {
     last_tick: u64,
     /// Record every N-th tick's row (and the last).
     trace_every: u64,
+    /// Wait for the rows to reach the OS every sampling period (lock-step).
+    wait_for_rows: bool,
 }
 
 impl Ports for PlantPorts {
@@ -56,7 +58,13 @@ impl Ports for PlantPorts {
             })
             .map_err(ipc("cannot publish a sample"))?;
         session.notify(Role::Network)?;
-        self.csv.flush()
+        // Every sampling period the rows so far reach the OS (in lock-step the process
+        // waits for it: a SIGKILL then loses at most one sampling period).
+        if self.wait_for_rows {
+            self.csv.flush_and_wait()
+        } else {
+            self.csv.flush()
+        }
     }
 
     fn flush(&mut self, _session: &Session, _wake: bool) -> Result<(), RunError> {
@@ -138,6 +146,7 @@ fn run_in(
         status_path: out.join("plant.status"),
         last_tick: 0,
         trace_every: session_trace_every,
+        wait_for_rows: session.spec.mode == transport::Mode::Lockstep,
     };
 
     session.barrier(Default::default())?;

@@ -69,8 +69,7 @@ pub enum RunError {
         /// Pid of the later claimant.
         second: u32,
     },
-    /// A start-barrier announcement with a role number that is no [`Role`]; exit status 1.
-    /// Another process already plays this role under this run id.
+    /// Another process already plays this role under this run id; exit status 1.
     #[error("run id {run_id} is in use: its {role} is pid {pid} (pick another --run)")]
     RunInUse {
         /// The run id.
@@ -80,6 +79,7 @@ pub enum RunError {
         /// The process holding it.
         pid: u32,
     },
+    /// A start-barrier announcement with a role number that is no [`Role`]; exit status 1.
     #[error("a process (pid {pid}) announced an unknown role {role} at the start barrier")]
     Stranger {
         /// The announcer's pid.

@@ -33,6 +33,8 @@ enum WriterMsg {
     Rows(Vec<f64>, usize),
     Raw(String),
     Flush,
+    /// Flush, then say so on the channel (a caller that waits for the rows on disk).
+    FlushAck(std::sync::mpsc::SyncSender<()>),
     /// Replace a small side file (e.g. the plant's live status).
     SideFile(std::path::PathBuf, String),
 }
@@ -124,6 +126,13 @@ impl CsvWriter {
                         }
                         (WriterMsg::Flush, Sink::Csv(out)) => out.flush().map_err(err)?,
                         (WriterMsg::Flush, Sink::Rows(w)) => w.flush().map_err(rows_err)?,
+                        (WriterMsg::FlushAck(done), sink) => {
+                            match sink {
+                                Sink::Csv(out) => out.flush().map_err(err)?,
+                                Sink::Rows(w) => w.flush().map_err(rows_err)?,
+                            }
+                            let _ = done.send(());
+                        }
                         (WriterMsg::SideFile(path, text), _) => {
                             let _ = std::fs::write(path, text);
                         }
@@ -192,6 +201,17 @@ impl CsvWriter {
     pub fn flush(&mut self) -> Result<(), RunError> {
         self.ship()?;
         self.send(WriterMsg::Flush)
+    }
+
+    /// Hands over what is pending and waits until the writer thread has written it to
+    /// the OS: afterwards a SIGKILL loses none of it. For lock-step runs, where waiting
+    /// costs no deadline (a round trip per sampling period).
+    pub fn flush_and_wait(&mut self) -> Result<(), RunError> {
+        self.ship()?;
+        let (tx, rx) = std::sync::mpsc::sync_channel(1);
+        self.send(WriterMsg::FlushAck(tx))?;
+        rx.recv()
+            .map_err(|_| RunError::Io(format!("{}: the trace writer stopped", self.path.display())))
     }
 
     /// Has the writer thread replace a small side file.

@@ -17,6 +17,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use transport::{Mode, Role, RunId};
 
+/// Certify, then run plant, network and controller as three processes over iceoryx2.
 #[derive(Debug, Clone, clap::Args)]
 pub struct LaunchArgs {
     /// Scenario file (TOML).
@@ -66,26 +67,45 @@ pub struct LaunchArgs {
 /// The gate's record in run.json.
 #[derive(Debug, Clone, Serialize)]
 pub struct Gate {
+    /// The certificate's verdict: certified, infeasible or undecided.
     pub verdict: Verdict,
+    /// The stability condition checked: local (Hessian at the equilibrium) or global
+    /// (every vertex of the Hessian polytope).
     pub condition: hamnet::Condition,
+    /// What a certificate proves for this loop and condition.
     pub proves: String,
+    /// Worst re-verified eigenvalue margin of the LMI (dimensionless; positive when
+    /// certified); absent when the solver returned no point.
     pub margin: Option<f64>,
+    /// One sentence explaining the verdict.
     pub reason: String,
+    /// The run was started with `--uncertified` although the verdict is not certified.
     pub uncertified_launch: bool,
 }
 
 /// run.json.
 #[derive(Debug, Clone, Serialize)]
 pub struct Manifest {
+    /// The run id (`--run`, or generated); it names the run's iceoryx2 services and files.
     pub run_id: RunId,
+    /// `lockstep` (virtual time) or `realtime` (the wall clock scaled by `speed`).
     pub mode: Mode,
+    /// Realtime speed factor: simulated seconds per wall second (`--speed`).
     pub speed: f64,
+    /// SHA-256 of the scenario's canonical TOML (`scenario`).
     pub scenario_hash: hamnet::ScenarioHash,
+    /// Seed of the network's delay stream (`network.seed`).
     pub seed: u64,
+    /// The certificate gate's record.
     pub certificate: Gate,
+    /// Performance indices of the distributed run, from the processes' traces.
     pub metrics: hamnet::metrics::Metrics,
+    /// The same indices of the in-process reference grid simulation.
     pub reference: hamnet::metrics::Metrics,
+    /// The run against the reference: bit-identical in lock-step, indices within 5 % in
+    /// realtime.
     pub comparison: Comparison,
+    /// The summary each process wrote (`<role>.json`): plant, network and controller.
     pub processes: Vec<transport::summary::ProcessSummary>,
     /// The whole command: start-up, certify, run, collection, comparison (s).
     pub wall_time_s: f64,
@@ -99,7 +119,9 @@ pub struct Manifest {
     pub recording: RecordingInfo,
     /// Peak resident memory of the launcher (KiB).
     pub peak_rss_kb: Option<u64>,
+    /// Versions of hamnet and iceoryx2 the run was made with.
     pub versions: serde_json::Value,
+    /// The scenario as run: canonical TOML, `--set` overrides applied.
     pub scenario: String,
 }
 
@@ -147,6 +169,9 @@ fn bin_dir(args: &LaunchArgs) -> Result<PathBuf, CliError> {
     Ok(dir)
 }
 
+/// Runs `hamnet launch`: certifies, starts and supervises the three processes, compares
+/// the run with the reference grid simulation, writes run.json and recording.mcap into the
+/// run directory and prints a summary (or JSON) to `out`.
 pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let command_started = std::time::Instant::now();
     let scenario = hamnet_io::load_scenario(&args.scenario, &args.set)?;

@@ -9,17 +9,29 @@ use std::time::Duration;
 use tokio::process::{Child, Command};
 use transport::{Mode, Role};
 
+/// What to start and how: the command line the three processes share and the
+/// supervisor's time budget.
 pub struct Plan {
+    /// Directory of the plant, network and controller binaries.
     pub bin_dir: PathBuf,
+    /// The scenario file the processes load (the run directory's scenario.toml).
     pub scenario_file: PathBuf,
+    /// The run id passed to every process (`--run`).
     pub run_id: transport::RunId,
+    /// Lock-step or realtime.
     pub mode: Mode,
+    /// Realtime speed factor: simulated seconds per wall second.
     pub speed: f64,
+    /// The run directory, where the processes write their traces, logs and summaries.
     pub dir: PathBuf,
+    /// Realtime: SCHED_FIFO priority (1–99) of the processes.
     pub rt_priority: Option<u8>,
+    /// Let idle CPUs enter deep idle states instead of requesting a 0 µs CPU wake-up
+    /// latency.
     pub allow_cpu_idle: bool,
     /// Record every N-th tick.
     pub trace_every: u64,
+    /// Wall-clock budget of the run; processes still running after it are stopped.
     pub timeout: Duration,
     /// Show a live status line (realtime, on a terminal).
     pub status_line: bool,

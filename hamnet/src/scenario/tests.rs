@@ -145,3 +145,122 @@ fn a_trace_file_is_read_through_the_callers_reader() {
     let e = Scenario::from_toml_str_with_files(PAPER, &o, &|_| Ok("x".into())).unwrap_err();
     assert_eq!(e.key, "network.delay.file");
 }
+
+mod fuzz {
+    //! Random mutations of the paper scenario, through the two ways a user changes one:
+    //! `--set key=value` with any value, and edits of the TOML text itself. Never a panic;
+    //! either a scenario that builds (models, metric) or an error that names a key.
+
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Every dotted key of the paper scenario, and some that are not in it.
+    const KEYS: &[&str] = &[
+        "plant.kind",
+        "plant.zeta",
+        "controller.kind",
+        "controller.k",
+        "controller.zeta_c",
+        "trigger.h",
+        "trigger.sigma",
+        "trigger.omega",
+        "network.delay",
+        "network.delay.kind",
+        "network.delay.min",
+        "network.delay.max",
+        "network.delay.values",
+        "network.seed",
+        "network.first_packet_undelayed",
+        "network.drop_stale",
+        "experiment.x0",
+        "experiment.duration",
+        "experiment.metric",
+        "experiment.dt",
+        "certify.condition",
+        "plant",
+        "experiment",
+        "network.bogus",
+        "trigger.omega.0",
+    ];
+
+    /// TOML values a user might write, sensible or not.
+    const VALUES: &[&str] = &[
+        "0",
+        "-1",
+        "1",
+        "0.2",
+        "1e-300",
+        "1e300",
+        "nan",
+        "inf",
+        "-inf",
+        "1e-3",
+        "20",
+        "true",
+        "\"x\"",
+        "\"linear\"",
+        "\"uniform\"",
+        "\"trace\"",
+        "\"H\"",
+        "\"q\"",
+        "[]",
+        "[1.0]",
+        "[[1.0]]",
+        "[[1.0, 0.0], [0.0, 2.0]]",
+        "[1e200, 0.0, 0.0]",
+        "[0.0, 0.0, 0.0, 0.0]",
+        "{kind = \"constant\", max = 0.5}",
+        "{}",
+        "[",
+        "1 2",
+        "18446744073709551616",
+        "-9223372036854775808",
+    ];
+
+    fn outcome_is_sound(r: Result<Scenario, ScenarioError>) -> Result<(), TestCaseError> {
+        match r {
+            Ok(s) => {
+                // A scenario that parses is one the simulator can build.
+                prop_assert!(s.build_plant().is_ok());
+                prop_assert!(s.build_controller().is_ok());
+                prop_assert!(s.metric().is_ok());
+                prop_assert!(s.ticks() >= 1 || s.experiment.duration / s.experiment.dt < 0.5);
+            }
+            Err(e) => {
+                prop_assert!(!e.key.is_empty(), "no key: {e}");
+                prop_assert!(!e.to_string().contains('\n'), "two lines: {e}");
+            }
+        }
+        Ok(())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(400))]
+
+        #[test]
+        fn any_override_of_any_key_parses_or_names_a_key(
+            picks in proptest::collection::vec((0..KEYS.len(), 0..VALUES.len()), 1..4),
+        ) {
+            let sets: Vec<String> = picks
+                .iter()
+                .map(|(k, v)| format!("{}={}", KEYS[*k], VALUES[*v]))
+                .collect();
+            outcome_is_sound(Scenario::from_toml_str(PAPER, &sets))?;
+        }
+
+        #[test]
+        fn any_edit_of_the_text_parses_or_names_a_key(
+            cuts in proptest::collection::vec((0usize..2000, 0usize..40, 0..VALUES.len()), 1..4),
+        ) {
+            let mut text = PAPER.to_string();
+            for (at, len, v) in cuts {
+                let at = at % text.len().max(1);
+                let end = (at + len).min(text.len());
+                if text.is_char_boundary(at) && text.is_char_boundary(end) {
+                    text.replace_range(at..end, VALUES[v]);
+                }
+            }
+            outcome_is_sound(Scenario::from_toml_str(&text, &[]))?;
+        }
+    }
+}
