@@ -164,12 +164,22 @@ fn json<T: serde::Serialize>(v: &T) -> String {
 }
 
 fn fmt_opt(v: Option<f64>) -> String {
-    v.map_or("none".into(), |x| format!("{x:.4}"))
+    v.map_or("none".into(), |x| {
+        if x != 0.0 && !(1e-4..1e9).contains(&x.abs()) {
+            format!("{x:e}")
+        } else {
+            format!("{x:.4}")
+        }
+    })
 }
 
 /// A parameter for people: at most 6 decimals, trailing zeros dropped (0.1 + 0.2 shows
 /// as 0.3; the JSON keeps the exact value).
 fn short(x: f64) -> String {
+    // Very large or very small magnitudes in scientific notation, not 300 digits.
+    if x != 0.0 && !(1e-4..1e9).contains(&x.abs()) {
+        return format!("{x:e}");
+    }
     let s = format!("{x:.6}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s.is_empty() || s == "-" {
@@ -284,10 +294,11 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
             } else {
                 writeln!(
                     out,
-                    "tau_max = {} (delta_max = {}) for sigma = {sigma}, h = {}, {} condition ({} solves)",
+                    "tau_max = {} (delta_max = {}) for sigma = {}, h = {}, {} condition ({} solves)",
                     fmt_opt(r.tau_max),
                     fmt_opt(r.delta_max),
-                    s.trigger.h,
+                    short(*sigma),
+                    short(s.trigger.h),
                     condition.name(),
                     r.solves
                 )

@@ -6,8 +6,9 @@
 //! written under a temporary name and renamed when complete.
 
 use crate::CliError;
-use hamnet::sim::TraceLayout;
-use hamnet_io::recording::{Entry, PacketEntry, RecordingReader, RECORDING_FILE};
+use hamnet_io::recording::{
+    Entry, PacketEntry, NETWORK_CSV_COLUMNS, RECORDING_FILE, SIM_PACKET_CSV_COLUMNS,
+};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
@@ -135,16 +136,14 @@ pub fn export(args: &ExportArgs) -> Result<Vec<PathBuf>, CliError> {
             return Err(CliError::BadInput(format!("{name} must be a finite time")));
         }
     }
-    let path = args.dir.join(RECORDING_FILE);
-    let bad = |e: hamnet_io::recording::RecordingError| CliError::BadInput(e.to_string());
-    let mut r = RecordingReader::open(&path).map_err(bad)?;
-    let meta = r.metadata().clone();
-    let scenario = hamnet::Scenario::from_toml_str(
-        meta.get("scenario").map(String::as_str).unwrap_or(""),
-        &[],
-    )
-    .map_err(|e| CliError::BadInput(format!("`{}`: its scenario: {e}", path.display())))?;
-    let layout = TraceLayout::new(&scenario.build_plant()?, &scenario.build_controller()?);
+    let crate::recording_io::OpenRecording {
+        reader: mut r,
+        scenario,
+        layout,
+        metadata: meta,
+        ..
+    } = crate::recording_io::open_recording(&args.dir)?;
+    let bad = crate::recording_io::bad_recording;
     let launch = meta.get("kind").map(String::as_str) == Some("launch");
     let out_dir = args.out.clone().unwrap_or_else(|| args.dir.clone());
     std::fs::create_dir_all(&out_dir)
@@ -159,35 +158,11 @@ pub fn export(args: &ExportArgs) -> Result<Vec<PathBuf>, CliError> {
     } else {
         None
     };
+    let names = |cols: &[&str]| cols.iter().map(|c| c.to_string()).collect::<Vec<_>>();
     let mut packets = if launch {
-        let header: Vec<String> = [
-            "seq",
-            "sample_index",
-            "t_sample",
-            "delay",
-            "t_arrival",
-            "apply_tick",
-            "fate",
-            "delivery_error_us",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        CsvFile::create(at("network.csv"), &header)?
+        CsvFile::create(at("network.csv"), &names(&NETWORK_CSV_COLUMNS))?
     } else {
-        let header: Vec<String> = [
-            "seq",
-            "sample_index",
-            "t_sample",
-            "delay",
-            "t_arrival",
-            "t_applied",
-            "y",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        CsvFile::create(at("packets.csv"), &header)?
+        CsvFile::create(at("packets.csv"), &names(&SIM_PACKET_CSV_COLUMNS))?
     };
     let inside = |t: f64| args.from.is_none_or(|f| t >= f) && args.to.is_none_or(|u| t <= u);
     let (n1, n2, m) = (layout.n1(), layout.n2(), layout.m());

@@ -5,7 +5,9 @@
 use crate::CliError;
 use hamnet::sim::{PacketRecord, RowSink, TraceLayout};
 use hamnet::Scenario;
-use hamnet_io::recording::{PacketEntry, PacketFate, RecordingWriter};
+use hamnet_io::recording::{
+    PacketEntry, PacketFate, RecordingError, RecordingReader, RecordingWriter, RECORDING_FILE,
+};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -71,4 +73,51 @@ pub fn packet_entry(p: &PacketRecord, t_end: f64) -> PacketEntry {
         delivery_error_us: None,
         y: p.y.clone(),
     }
+}
+
+/// A recording opened for reading, with the scenario and layout it was recorded with.
+pub struct OpenRecording {
+    /// Reads the entries.
+    pub reader: RecordingReader,
+    /// The recorded scenario.
+    pub scenario: Scenario,
+    /// Its trace layout (checked against the recording's columns).
+    pub layout: TraceLayout,
+    /// The `hamnet` metadata (kind, every, …).
+    pub metadata: BTreeMap<String, String>,
+    /// The file.
+    pub path: std::path::PathBuf,
+}
+
+/// A recording error is bad input to the command reading it.
+pub fn bad_recording(e: RecordingError) -> CliError {
+    CliError::BadInput(e.to_string())
+}
+
+/// Opens `dir/recording.mcap`.
+pub fn open_recording(dir: &Path) -> Result<OpenRecording, CliError> {
+    let path = dir.join(RECORDING_FILE);
+    let reader = RecordingReader::open(&path).map_err(bad_recording)?;
+    let metadata = reader.metadata().clone();
+    let scenario = Scenario::from_toml_str(
+        metadata.get("scenario").map(String::as_str).unwrap_or(""),
+        &[],
+    )
+    .map_err(|e| CliError::BadInput(format!("`{}`: its scenario: {e}", path.display())))?;
+    let layout = TraceLayout::new(&scenario.build_plant()?, &scenario.build_controller()?);
+    if reader.columns() != layout.merged().as_slice() {
+        return Err(CliError::BadInput(format!(
+            "`{}` has the columns {:?}, its scenario's layout is {:?}",
+            path.display(),
+            reader.columns(),
+            layout.merged()
+        )));
+    }
+    Ok(OpenRecording {
+        reader,
+        scenario,
+        layout,
+        metadata,
+        path,
+    })
 }

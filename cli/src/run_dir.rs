@@ -3,7 +3,7 @@
 
 use crate::CliError;
 use hamnet::sim::{Trace, TraceLayout};
-use hamnet_io::recording::{Entry, PacketEntry, PacketFate, RecordingReader, RECORDING_FILE};
+use hamnet_io::recording::{Entry, PacketEntry, PacketFate};
 use std::path::Path;
 
 /// One transmitted packet, as either writer logs it.
@@ -132,24 +132,14 @@ pub struct Recording {
 impl Recording {
     /// Reads `dir/recording.mcap`, keeping at most about `max_rows` rows.
     pub fn read(dir: &Path, max_rows: u64) -> Result<Self, CliError> {
-        let path = dir.join(RECORDING_FILE);
-        let bad = |e: hamnet_io::recording::RecordingError| CliError::BadInput(e.to_string());
-        let mut r = RecordingReader::open(&path).map_err(bad)?;
-        let meta = r.metadata().clone();
-        let scenario = hamnet::Scenario::from_toml_str(
-            meta.get("scenario").map(String::as_str).unwrap_or(""),
-            &[],
-        )
-        .map_err(|e| CliError::BadInput(format!("`{}`: its scenario: {e}", path.display())))?;
-        let layout = TraceLayout::new(&scenario.build_plant()?, &scenario.build_controller()?);
-        if r.columns() != layout.merged().as_slice() {
-            return Err(CliError::BadInput(format!(
-                "`{}` has the columns {:?}, its scenario's layout is {:?}",
-                path.display(),
-                r.columns(),
-                layout.merged()
-            )));
-        }
+        let crate::recording_io::OpenRecording {
+            reader: mut r,
+            scenario,
+            layout,
+            metadata: meta,
+            ..
+        } = crate::recording_io::open_recording(dir)?;
+        let bad = crate::recording_io::bad_recording;
         let every: u64 = meta.get("every").and_then(|e| e.parse().ok()).unwrap_or(1);
         let expected_rows = scenario.ticks() / every.max(1) + 1;
         let stride = expected_rows.div_ceil(max_rows.max(1)).max(1);

@@ -5,14 +5,24 @@ use hamnet::sim::Integrator;
 use hamnet::tables::{table2_matching_cells, two_decimals, Table2Column, Table3Column};
 use std::fmt::Write;
 
+/// A value for people: six decimals, or scientific notation when that would print dozens
+/// of digits (very large or very small magnitudes).
+pub fn readable(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-4..1e9).contains(&x.abs()) {
+        format!("{x:.6e}")
+    } else {
+        format!("{x:.6}")
+    }
+}
+
 /// The metrics of one run, one per line: ISE/IAE/ITAE, transmissions N, T/N, packets.
 pub fn metrics_text(m: &Metrics) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "integrator        {}", m.integrator);
     let _ = writeln!(s, "metric signal     {}", m.metric.name());
-    let _ = writeln!(s, "ISE               {:.6}", m.ise);
-    let _ = writeln!(s, "IAE               {:.6}", m.iae);
-    let _ = writeln!(s, "ITAE              {:.6}", m.itae);
+    let _ = writeln!(s, "ISE               {}", readable(m.ise));
+    let _ = writeln!(s, "IAE               {}", readable(m.iae));
+    let _ = writeln!(s, "ITAE              {}", readable(m.itae));
     let _ = writeln!(
         s,
         "transmissions     {} of {} samples",

@@ -81,6 +81,20 @@ fn launch(run: &str, dir: &Path, extra: &[&str]) -> Output {
     output_with_watchdog(&mut cmd, Duration::from_secs(120))
 }
 
+/// `hamnet launch` of the paper scenario with `extra`, in the background (stdout and
+/// stderr piped).
+fn spawn_launch(run: &str, dir: &Path, extra: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_hamnet"))
+        .args(["launch", "--scenario", &paper(), "--run", run])
+        .args(extra)
+        .arg("--out")
+        .arg(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 fn json_file(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
@@ -263,24 +277,11 @@ fn killing_the_plant_mid_run_makes_the_launcher_fail_within_two_seconds_naming_i
     let run = run_id("sigkill");
     let _guard = guard(&run);
     let dir = scratch(&run);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_hamnet"))
-        .args([
-            "launch",
-            "--scenario",
-            &paper(),
-            "--run",
-            &run,
-            "--mode",
-            "realtime",
-            "--set",
-            "experiment.duration=60",
-        ])
-        .arg("--out")
-        .arg(&dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_launch(
+        &run,
+        &dir,
+        &["--mode", "realtime", "--set", "experiment.duration=60"],
+    );
     let p = pids(&dir);
     wait_until_running(&dir);
     let plant = p["plant"].as_u64().unwrap() as i32;
@@ -700,23 +701,20 @@ fn a_long_lockstep_run_keeps_every_process_in_bounded_memory() {
 
 /// A realtime launch of 60 simulated seconds at speed 2, started in the background.
 fn start_realtime_launch(run: &str, dir: &Path) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_hamnet"))
-        .args(["launch", "--scenario", &paper(), "--run", run])
-        .args([
+    spawn_launch(
+        run,
+        dir,
+        &[
             "--mode",
             "realtime",
             "--speed",
             "2",
             "--allow-cpu-idle",
             "--quiet",
-        ])
-        .args(["--set", "experiment.duration=60"])
-        .arg("--out")
-        .arg(dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+            "--set",
+            "experiment.duration=60",
+        ],
+    )
 }
 
 fn alive(pid: u64) -> bool {
@@ -794,22 +792,11 @@ fn a_stopped_network_in_lockstep_is_named_not_the_peer_that_waited_for_it() {
     let run = run_id("stopped-net");
     let _guard = guard(&run);
     let dir = scratch(&run);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_hamnet"))
-        .args([
-            "launch",
-            "--scenario",
-            &paper(),
-            "--run",
-            &run,
-            "--allow-cpu-idle",
-        ])
-        .args(["--set", "experiment.duration=100000"])
-        .arg("--out")
-        .arg(&dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_launch(
+        &run,
+        &dir,
+        &["--allow-cpu-idle", "--set", "experiment.duration=100000"],
+    );
     let p = pids(&dir);
     wait_until_running(&dir);
     let network = p["network"].as_u64().unwrap() as i32;
@@ -842,22 +829,11 @@ fn a_sigkill_in_lockstep_loses_at_most_one_sampling_period_of_trace() {
     let run = run_id("lost");
     let _guard = guard(&run);
     let dir = scratch(&run);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_hamnet"))
-        .args([
-            "launch",
-            "--scenario",
-            &paper(),
-            "--run",
-            &run,
-            "--allow-cpu-idle",
-        ])
-        .args(["--set", "experiment.duration=2000"])
-        .arg("--out")
-        .arg(&dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_launch(
+        &run,
+        &dir,
+        &["--allow-cpu-idle", "--set", "experiment.duration=2000"],
+    );
     let p = pids(&dir);
     wait_until_running(&dir);
     std::thread::sleep(Duration::from_millis(300));

@@ -27,6 +27,29 @@ pub const PACKET_TOPIC: &str = "/packets";
 /// The file name of a run's recording.
 pub const RECORDING_FILE: &str = "recording.mcap";
 
+/// The columns of `network.csv` (the network process's packet log, and its export).
+pub const NETWORK_CSV_COLUMNS: [&str; 8] = [
+    "seq",
+    "sample_index",
+    "t_sample",
+    "delay",
+    "t_arrival",
+    "apply_tick",
+    "fate",
+    "delivery_error_us",
+];
+
+/// The columns of `packets.csv` (a simulation's packet log, exported).
+pub const SIM_PACKET_CSV_COLUMNS: [&str; 7] = [
+    "seq",
+    "sample_index",
+    "t_sample",
+    "delay",
+    "t_arrival",
+    "t_applied",
+    "y",
+];
+
 /// A problem with a recording, naming the file.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {

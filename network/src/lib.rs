@@ -26,18 +26,6 @@ pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
     transport::run_role(Role::Network, args, run_in)
 }
 
-/// `network.csv`'s columns.
-const COLUMNS: [&str; 8] = [
-    "seq",
-    "sample_index",
-    "t_sample",
-    "delay",
-    "t_arrival",
-    "apply_tick",
-    "fate",
-    "delivery_error_us",
-];
-
 /// When a sample was published by the plant and received here (CLOCK_MONOTONIC ns).
 #[derive(Debug, Clone, Copy)]
 struct Reception {
@@ -217,7 +205,10 @@ fn run_in(
     let mut role = NetworkRole::new(s);
     let samples = session.pubsub::<SampleMsg>(&session.names.samples(), 64)?;
     let net = session.pubsub::<NetMsg>(&session.names.net(), 1024)?;
-    let header: Vec<String> = COLUMNS.iter().map(|c| c.to_string()).collect();
+    let header: Vec<String> = hamnet_io::recording::NETWORK_CSV_COLUMNS
+        .iter()
+        .map(|c| c.to_string())
+        .collect();
     let mut ports = NetworkPorts {
         samples: samples
             .subscriber_builder()

@@ -153,13 +153,18 @@ impl CsvWriter {
         })
     }
 
-    fn send(&self, m: WriterMsg) -> Result<(), RunError> {
-        self.tx
-            .as_ref()
-            .and_then(|tx| tx.send(m).ok())
-            .ok_or_else(|| {
-                RunError::Io(format!("{}: the trace writer stopped", self.path.display()))
-            })
+    /// Hands a message to the writer thread; when the thread has stopped (a write
+    /// failed, e.g. no space left on the device), its own error, naming the file.
+    fn send(&mut self, m: WriterMsg) -> Result<(), RunError> {
+        if self.tx.as_ref().is_some_and(|tx| tx.send(m).is_ok()) {
+            return Ok(());
+        }
+        self.tx = None;
+        let stopped = RunError::Io(format!("{}: the trace writer stopped", self.path.display()));
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(Err(e))) => Err(e),
+            _ => Err(stopped),
+        }
     }
 
     /// Queues one row of numbers (shortest round-trip formatting); rows are handed to

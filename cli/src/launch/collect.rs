@@ -418,8 +418,11 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
     let cmp = &c.comparison;
     let _ = writeln!(
         s,
-        "reference (grid)  ISE {:.6}  IAE {:.6}  ITAE {:.6}  N {}",
-        m.reference.ise, m.reference.iae, m.reference.itae, m.reference.transmissions
+        "reference (grid)  ISE {}  IAE {}  ITAE {}  N {}",
+        crate::table_view::readable(m.reference.ise),
+        crate::table_view::readable(m.reference.iae),
+        crate::table_view::readable(m.reference.itae),
+        m.reference.transmissions
     );
     let _ = writeln!(
         s,

@@ -230,34 +230,22 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
             _ = tokio::time::sleep_until(deadline) => {
                 failure = Some(format!("the run did not finish within {:.0} s; stopped", plan.timeout.as_secs_f64()));
             }
-            _ = tokio::signal::ctrl_c() => {
-                interrupted = true;
-                stopped_by = Some(libc::SIGINT);
-                failure = Some("interrupted (Ctrl-C): all processes stopped".into());
-                for (r, pid) in &pid_of {
-                    if !done.contains(r) {
-                        signal(*pid, libc::SIGINT);
-                    }
-                }
-            }
-            _ = sigterm.recv() => {
-                interrupted = true;
-                stopped_by = Some(libc::SIGTERM);
-                failure = Some("stopped by SIGTERM: all processes stopped".into());
-                for (r, pid) in &pid_of {
-                    if !done.contains(r) {
-                        signal(*pid, libc::SIGINT);
-                    }
-                }
-            }
-            _ = sighup.recv() => {
-                interrupted = true;
-                stopped_by = Some(libc::SIGHUP);
-                failure = Some("stopped by SIGHUP: all processes stopped".into());
-                for (r, pid) in &pid_of {
-                    if !done.contains(r) {
-                        signal(*pid, libc::SIGINT);
-                    }
+            _ = tokio::signal::ctrl_c() => stopped_by = Some(libc::SIGINT),
+            _ = sigterm.recv() => stopped_by = Some(libc::SIGTERM),
+            _ = sighup.recv() => stopped_by = Some(libc::SIGHUP),
+        }
+        if let (Some(sig), false) = (stopped_by, interrupted) {
+            // A signal to the launcher stops the run as Ctrl-C does: every process is
+            // interrupted (SIGINT), flushes its traces and exits 130.
+            interrupted = true;
+            failure = Some(match sig {
+                libc::SIGINT => "interrupted (Ctrl-C): all processes stopped".to_string(),
+                libc::SIGTERM => "stopped by SIGTERM: all processes stopped".to_string(),
+                _ => "stopped by SIGHUP: all processes stopped".to_string(),
+            });
+            for (r, pid) in &pid_of {
+                if !done.contains(r) {
+                    signal(*pid, libc::SIGINT);
                 }
             }
         }

@@ -101,12 +101,16 @@ impl TickRole for PlantRole {
         Ok(())
     }
 
+    /// Outputs must come in increasing tick order. A realtime plant may miss some (it
+    /// holds the latest, and a loaded machine can overflow its inbox); in lock-step the
+    /// protocol delivers every tick, and a gap would show as a run that is not
+    /// bit-identical to the reference.
     fn accept(&mut self, output: Output) -> Result<(), RoleError> {
-        let expected = self.newest.map_or(0, |n| n + 1);
-        if output.tick != expected {
+        if self.newest.is_some_and(|n| output.tick <= n) {
             return Err(RoleError::Protocol(format!(
-                "controller output for tick {} arrived, expected tick {expected}",
-                output.tick
+                "controller output for tick {} arrived after tick {}",
+                output.tick,
+                self.newest.unwrap_or(0)
             )));
         }
         self.newest = Some(output.tick);
