@@ -110,7 +110,8 @@ fn all_converge(
     Ok(true)
 }
 
-/// Largest σ with every seed converging: doubling from 0.05, then 8 bisection steps.
+/// Largest σ with every seed converging: doubling from 0.05, then bisection (the one of
+/// `certify::bisect`) to 1/256 of the bracket.
 fn empirical(base: &toml::Table, delta: f64, args: &TradeoffArgs) -> Result<Option<f64>, CliError> {
     if !all_converge(base, 0.0, delta, args)? {
         return Ok(None);
@@ -123,15 +124,11 @@ fn empirical(base: &toml::Table, delta: f64, args: &TradeoffArgs) -> Result<Opti
             return Ok(Some(lo));
         }
     }
-    for _ in 0..8 {
-        let mid = 0.5 * (lo + hi);
-        if all_converge(base, mid, delta, args)? {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    Ok(Some(lo))
+    let tol = (hi - lo) / 256.0;
+    let b = certify::bisect::bisect(lo, hi, (), tol, |sigma| {
+        all_converge(base, sigma, delta, args).map(|ok| ok.then_some(()))
+    })?;
+    Ok(Some(b.lo))
 }
 
 /// Certified σ_max (local and global, bisection to 1e-3) and the simulated stable region

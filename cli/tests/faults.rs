@@ -255,6 +255,7 @@ fn every_numeric_argument_takes_any_number_without_a_panic() {
     let p = paper();
     let dir = std::env::temp_dir().join(format!("hamnet-faults-num-{}", std::process::id()));
     let d = dir.to_str().unwrap().to_string();
+    let run_id = format!("faults-num-{}", std::process::id());
     assert!(run(
         "hamnet",
         &[
@@ -342,17 +343,17 @@ fn every_numeric_argument_takes_any_number_without_a_panic() {
         ("certify", vec!["table1"], "--tol"),
         (
             "plant",
-            vec!["--scenario", &p, "--run", "faults-num"],
+            vec!["--scenario", &p, "--run", &run_id],
             "--barrier-timeout",
         ),
         (
             "network",
-            vec!["--scenario", &p, "--run", "faults-num"],
+            vec!["--scenario", &p, "--run", &run_id],
             "--speed",
         ),
         (
             "controller",
-            vec!["--scenario", &p, "--run", "faults-num"],
+            vec!["--scenario", &p, "--run", &run_id],
             "--trace-every",
         ),
     ];
@@ -381,5 +382,11 @@ fn every_numeric_argument_takes_any_number_without_a_panic() {
             );
         }
     }
+    // Accepted values ran a process to its barrier timeout: its run leaves only
+    // iceoryx2's management segment, removed here.
+    let run = transport::RunId::new(&run_id).unwrap();
+    transport::clean_stale_resources(&run);
+    transport::cleanup::remove_run_files(&run);
+    assert!(transport::cleanup::leftover_files(&run).is_empty());
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -855,3 +855,25 @@ fn a_sigkill_in_lockstep_loses_at_most_one_sampling_period_of_trace() {
     assert_no_leftovers(&run);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn a_second_process_for_a_role_already_running_is_told_the_pid_that_holds_it() {
+    let run = run_id("in-use");
+    let guard = guard(&run);
+    let dir = scratch(&run);
+    let mut first = start(&guard, "plant", &run, &dir, &[]);
+    // Until the first plant's node exists, the second cannot see it.
+    std::thread::sleep(periods(1.0));
+    let mut second = start(&guard, "plant", &run, &dir.join("second"), &[]);
+    let st = wait_or_kill(&mut second, periods(50.0), "second plant");
+    let e = stderr_of(&mut second);
+    assert_eq!(st.code(), Some(1), "{e}");
+    assert!(
+        e.contains("in use") && e.contains(&first.id().to_string()),
+        "{e}"
+    );
+    first.kill().unwrap();
+    let _ = first.wait();
+    assert_only_the_management_segment_left(&run);
+    let _ = std::fs::remove_dir_all(dir);
+}

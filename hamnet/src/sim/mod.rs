@@ -217,7 +217,7 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
     let mut y2 = vec![0.0; m];
 
     // Trace rows on the dt grid, the last one at T.
-    let out_ticks = (t_end / s.experiment.dt).round() as u64;
+    let out_ticks = s.ticks();
     let mut next_out = 0u64;
     let mut t = 0.0;
     let mut next_sample = 0u64;
