@@ -98,6 +98,25 @@ fn last_line(path: &std::path::Path) -> String {
         .unwrap_or_default()
 }
 
+/// When a process died without a word in its log: whether the run directory's file system
+/// is full (then nothing could be written, the reason included).
+fn full_disk(dir: &std::path::Path) -> Option<String> {
+    use std::os::unix::ffi::OsStrExt;
+    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
+    // SAFETY: statvfs writes into the struct we own; the path is NUL-terminated.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(path.as_ptr(), &mut st) } != 0 {
+        return None;
+    }
+    let free = st.f_bavail as u64 * st.f_frsize as u64;
+    (free < 64 * 1024).then(|| {
+        format!(
+            "no space left on device: the file system of `{}` has {free} bytes free, so the process could not even write its log",
+            dir.display()
+        )
+    })
+}
+
 fn spawn(plan: &Plan, role: Role) -> Result<Child, CliError> {
     let log = std::fs::File::create(plan.dir.join(format!("{}.log", role.name())))
         .map_err(|e| CliError::Failed(format!("cannot create the {role} log: {e}")))?;
@@ -207,7 +226,10 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
                 match status {
                     Ok(st) if st.success() => done.push(role),
                     Ok(st) => {
-                        let why = last_line(&plan.dir.join(format!("{}.log", role.name())));
+                        let mut why = last_line(&plan.dir.join(format!("{}.log", role.name())));
+                        if why.is_empty() {
+                            why = full_disk(&plan.dir).unwrap_or_default();
+                        }
                         let what = if why.is_empty() { describe(role, st) } else { format!("{}: {why}", describe(role, st)) };
                         failure = Some(match stopped_process(&pid_of, role) {
                             // A process that waited in vain names the peer it waited for,
