@@ -218,7 +218,7 @@ fn run_in(
             .publisher_builder()
             .create()
             .map_err(ipc("network publisher"))?,
-        csv: CsvWriter::create(&out.join("network.csv"), &header)?,
+        csv: CsvWriter::create(&out.join("network.csv"), &header)?.for_mode(session.spec.mode),
         clock: RealClock::punctual(0, session.spec.speed),
         measure: session.spec.mode == Mode::Realtime,
         receptions: VecDeque::new(),

@@ -139,7 +139,8 @@ fn run_in(
         csv: CsvWriter::binary(
             &out.join("plant.rows"),
             &TraceLayout::plant_file_columns(&plant),
-        )?,
+        )?
+        .for_mode(session.spec.mode),
         row: Vec::new(),
         dt: s.experiment.dt,
         steps_per_sample: sps,

@@ -51,6 +51,10 @@ pub struct CsvWriter {
     tx: Option<std::sync::mpsc::SyncSender<WriterMsg>>,
     thread: Option<std::thread::JoinHandle<Result<(), RunError>>>,
     path: std::path::PathBuf,
+    /// Realtime: never wait for the writer; what it cannot take yet waits here (it grows
+    /// only while the writer is starved of CPU, by the rows of that time).
+    never_block: bool,
+    backlog: std::collections::VecDeque<WriterMsg>,
 }
 
 /// The writer thread must never take a core from a realtime loop: it runs under
@@ -150,15 +154,54 @@ impl CsvWriter {
             tx: Some(tx),
             thread: Some(thread),
             path: path.to_path_buf(),
+            never_block: false,
+            backlog: Default::default(),
         })
+    }
+
+    /// The writer policy of a run's mode: a realtime loop never waits for the writer
+    /// ([`CsvWriter::never_block`]); a lock-step one does when the writer falls behind
+    /// (bounded backlog).
+    pub fn for_mode(self, mode: Mode) -> Self {
+        match mode {
+            Mode::Realtime => self.never_block(),
+            Mode::Lockstep => self,
+        }
+    }
+
+    /// Never make the caller wait for the writer thread (a realtime loop must not block
+    /// on file IO): messages it cannot take yet are kept and handed over later.
+    pub fn never_block(mut self) -> Self {
+        self.never_block = true;
+        self
     }
 
     /// Hands a message to the writer thread; when the thread has stopped (a write
     /// failed, e.g. no space left on the device), its own error, naming the file.
     fn send(&mut self, m: WriterMsg) -> Result<(), RunError> {
+        if self.never_block {
+            use std::sync::mpsc::TrySendError;
+            self.backlog.push_back(m);
+            while let Some(next) = self.backlog.pop_front() {
+                match self.tx.as_ref().map(|tx| tx.try_send(next)) {
+                    Some(Ok(())) => {}
+                    Some(Err(TrySendError::Full(back))) => {
+                        self.backlog.push_front(back);
+                        return Ok(());
+                    }
+                    _ => return self.stopped(),
+                }
+            }
+            return Ok(());
+        }
         if self.tx.as_ref().is_some_and(|tx| tx.send(m).is_ok()) {
             return Ok(());
         }
+        self.stopped()
+    }
+
+    /// The writer thread has stopped: its own error, or that it stopped.
+    fn stopped(&mut self) -> Result<(), RunError> {
         self.tx = None;
         let stopped = RunError::Io(format!("{}: the trace writer stopped", self.path.display()));
         match self.thread.take().map(|t| t.join()) {
@@ -228,6 +271,10 @@ impl CsvWriter {
     pub fn close(&mut self) -> Result<(), RunError> {
         if self.tx.is_some() {
             self.ship()?;
+            self.never_block = false;
+            while let Some(m) = self.backlog.pop_front() {
+                self.send(m)?;
+            }
         }
         self.tx = None;
         match self.thread.take() {
