@@ -155,6 +155,22 @@ fn check_keys(vary: &[(String, Vec<String>)], seeds: u64) -> Result<(), CliError
     Ok(())
 }
 
+/// Grid points whose first seed's trace is kept for the overlay figures.
+pub const MAX_OVERLAY_POINTS: usize = 12;
+/// Rows an overlay curve keeps at most (a longer trace is thinned evenly).
+pub const MAX_OVERLAY_ROWS: usize = 5_000;
+
+/// Every n-th row of `t` (and the last), at most [`MAX_OVERLAY_ROWS`].
+fn thin(mut t: Trace) -> Trace {
+    let stride = t.rows.len().div_ceil(MAX_OVERLAY_ROWS).max(1);
+    if stride > 1 {
+        let last = t.rows.pop();
+        t.rows = t.rows.into_iter().step_by(stride).collect();
+        t.rows.extend(last);
+    }
+    t
+}
+
 /// Runs the sweep (no IO but reading the base scenario file).
 pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
     let base = std::fs::read_to_string(&args.scenario).map_err(|e| {
@@ -224,12 +240,16 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
                     break;
                 }
                 let (i, seed, s) = &jobs[j];
+                // Only the first points are overlaid, thinned: a sweep of any size keeps
+                // bounded memory (metrics per run, a few traces).
                 let opts = SimOptions {
-                    trace: *seed == 1,
+                    trace: *seed == 1 && *i < MAX_OVERLAY_POINTS,
                     ..SimOptions::with(args.integrator)
                 };
                 match simulate(s, opts) {
-                    Ok(r) => results.lock().expect("lock")[j] = Some((r.metrics, r.trace)),
+                    Ok(r) => {
+                        results.lock().expect("lock")[j] = Some((r.metrics, r.trace.map(thin)))
+                    }
                     Err(e) => {
                         *failure.lock().expect("lock") = Some(format!(
                             "{} (seed {seed}): {e}",
@@ -252,15 +272,16 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
     let results = results.into_inner().expect("lock");
     let mut out = Vec::new();
     let mut traces = Vec::new();
-    for (i, p) in points.iter().enumerate() {
-        let mine: Vec<&RunOutcome> = jobs
+    // The jobs are point-major: each point's seeds are consecutive.
+    for (p, mine) in points.iter().zip(results.chunks(args.seeds as usize)) {
+        let mine: Vec<&RunOutcome> = mine
             .iter()
-            .zip(&results)
-            .filter(|((pi, _, _), _)| *pi == i)
-            .map(|(_, r)| r.as_ref().expect("every job ran"))
+            .map(|r| r.as_ref().expect("every job ran"))
             .collect();
         let runs: Vec<Metrics> = mine.iter().map(|(m, _)| m.clone()).collect();
-        traces.push(mine[0].1.clone().expect("seed 1 is traced"));
+        if let Some(t) = &mine[0].1 {
+            traces.push(t.clone());
+        }
         let col = |f: fn(&Metrics) -> f64| Spread::of(&runs.iter().map(f).collect::<Vec<_>>());
         out.push(PointResult {
             values: p.clone(),
@@ -409,10 +430,11 @@ fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> 
     let Some(first) = out.traces.first() else {
         return Ok(written);
     };
-    let fixed = if out.points[0].seeds > 1 {
-        " (seed 1 of each point)"
-    } else {
-        ""
+    let fixed = match (out.points[0].seeds > 1, out.points.len() > out.traces.len()) {
+        (true, true) => format!(" (seed 1 of the first {} points)", out.traces.len()),
+        (false, true) => format!(" (the first {} points)", out.traces.len()),
+        (true, false) => " (seed 1 of each point)".to_string(),
+        (false, false) => String::new(),
     };
     if first.columns != out.layout.merged() {
         return Err(CliError::Failed(
