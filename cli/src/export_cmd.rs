@@ -6,11 +6,9 @@
 //! written under a temporary name and renamed when complete.
 
 use crate::CliError;
-use hamnet_io::recording::{
-    Entry, PacketEntry, NETWORK_CSV_COLUMNS, RECORDING_FILE, SIM_PACKET_CSV_COLUMNS,
-};
+use hamnet_io::recording::{Entry, PacketEntry, NETWORK_CSV_COLUMNS, SIM_PACKET_CSV_COLUMNS};
 use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// `hamnet export`'s arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -221,9 +219,4 @@ pub fn run_export(args: &ExportArgs, out: &mut dyn Write) -> Result<(), CliError
         writeln!(out, "wrote {}", f.display()).map_err(|e| CliError::Failed(e.to_string()))?;
     }
     Ok(())
-}
-
-/// Whether `dir` holds a recording.
-pub fn has_recording(dir: &Path) -> bool {
-    dir.join(RECORDING_FILE).is_file()
 }

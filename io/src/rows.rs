@@ -72,11 +72,6 @@ impl RowWriter {
         })
     }
 
-    /// Number of values per row.
-    pub fn width(&self) -> usize {
-        self.width
-    }
-
     /// Appends rows (a multiple of the width, flattened).
     pub fn rows(&mut self, values: &[f64]) -> Result<(), RowFileError> {
         if values.len() % self.width.max(1) != 0 {

@@ -183,13 +183,6 @@ impl Control {
     }
 }
 
-/// Copies a port vector into a fixed payload array.
-pub fn pack_port(v: &[f64]) -> [f64; MAX_PORT] {
-    let mut out = [0.0; MAX_PORT];
-    out[..v.len()].copy_from_slice(v);
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -224,10 +217,5 @@ mod tests {
             fields(&[8, 4, 4, 8, 8 * MAX_PORT * BATCH, 8 * BATCH])
         );
         assert_eq!(size_of::<Control>(), fields(&[4, 4, 4, 200]));
-    }
-
-    #[test]
-    fn ports_pack_into_the_fixed_array() {
-        assert_eq!(pack_port(&[1.0, 2.0]), [1.0, 2.0, 0.0, 0.0]);
     }
 }

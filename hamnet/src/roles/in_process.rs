@@ -22,8 +22,6 @@ pub struct InProcessRun {
     pub network: NetworkRole,
     /// Every transmitted packet, by seq.
     pub packets: Vec<PacketRecord>,
-    /// The trace layout of the rows handed to the sink.
-    pub layout: TraceLayout,
 }
 
 /// Runs the loop of `s` to its end, handing the rows `sink` wants to it as they are made
@@ -99,6 +97,5 @@ pub fn run_in_process(s: &Scenario, sink: &mut dyn RowSink) -> Result<InProcessR
         controller,
         network,
         packets,
-        layout,
     })
 }

@@ -41,11 +41,6 @@ impl NetworkRole {
         &self.link
     }
 
-    /// Samples offered so far.
-    pub fn samples_seen(&self) -> u64 {
-        self.next_sample
-    }
-
     fn offer(&mut self, sample: Sample) -> Result<(), RoleError> {
         if sample.index != self.next_sample {
             return Err(RoleError::Protocol(format!(

@@ -2,7 +2,6 @@
 //! controller's latest output. It owns no trigger and no delay.
 
 use super::{finite, Output, RoleError, Sample, TickRole};
-use crate::metrics::Metric;
 use crate::ph::{Model, PortHamiltonian};
 use crate::sim::PlantStepper;
 use crate::Scenario;
@@ -67,11 +66,6 @@ impl PlantRole {
     /// (ISE, IAE, ITAE) so far.
     pub fn indices(&self) -> [f64; 3] {
         self.stepper.indices()
-    }
-
-    /// The metric signal of the run.
-    pub fn metric(&self) -> Metric {
-        self.stepper.metric()
     }
 
     /// The plant model.

@@ -66,11 +66,6 @@ impl PlantStepper {
     pub fn system(&self) -> &Model {
         &self.plant
     }
-
-    /// The metric signal the quadratures integrate.
-    pub fn metric(&self) -> Metric {
-        self.metric
-    }
 }
 
 /// Controller side of one grid step: Σ2 advances by one RK4 step with u2 = ŷ1 held.

@@ -311,31 +311,6 @@ impl TraceLayout {
         self.u1.len()
     }
 
-    /// Every column with its title and unit (t excluded), in merged order.
-    pub fn columns(&self) -> impl Iterator<Item = &Column> {
-        self.plant_states
-            .iter()
-            .chain(&self.controller_states)
-            .chain(&self.u1)
-            .chain(&self.u2)
-            .chain(std::iter::once(&self.h1))
-    }
-
-    /// The plant-state columns.
-    pub fn plant_states(&self) -> &[Column] {
-        &self.plant_states
-    }
-
-    /// The controller-input (u2 = ŷ1) columns: the held samples.
-    pub fn u2(&self) -> &[Column] {
-        &self.u2
-    }
-
-    /// The plant-input (u1 = −y2) columns.
-    pub fn u1(&self) -> &[Column] {
-        &self.u1
-    }
-
     /// The signals a figure of a run shows, each with its index in a merged row, in
     /// order: plant states, the held controller input u2 = ŷ1, controller states, H1.
     /// (u1 = −y2 is left out: it is the controller's output with its sign changed.)
@@ -359,11 +334,6 @@ impl TraceLayout {
                 kind,
             })
             .collect()
-    }
-
-    /// The column called `name`, if any.
-    pub fn column(&self, name: &str) -> Option<&Column> {
-        self.columns().find(|c| c.name == name)
     }
 
     /// Indices of the state columns (x1…, x2…) in a merged row.
