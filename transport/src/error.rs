@@ -147,6 +147,7 @@ impl RunError {
             hamnet::roles::RoleError::NonFinite(what) => RunError::NonFinite(what),
             hamnet::roles::RoleError::Protocol(what) => RunError::Protocol { peer, what },
             hamnet::roles::RoleError::Cancelled => RunError::Interrupted,
+            hamnet::roles::RoleError::Scenario(e) => e.into(),
         }
     }
 }

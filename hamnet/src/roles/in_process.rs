@@ -28,12 +28,8 @@ pub struct InProcessRun {
 /// (nothing of the run is kept but its packets). A sink that breaks cancels the run
 /// ([`RoleError::Cancelled`]).
 pub fn run_in_process(s: &Scenario, sink: &mut dyn RowSink) -> Result<InProcessRun, RoleError> {
-    let plant_model = s
-        .build_plant()
-        .map_err(|e| RoleError::Protocol(e.to_string()))?;
-    let controller_model = s
-        .build_controller()
-        .map_err(|e| RoleError::Protocol(e.to_string()))?;
+    let plant_model = s.build_plant()?;
+    let controller_model = s.build_controller()?;
     let layout = TraceLayout::new(&plant_model, &controller_model);
     let n1 = plant_model.state_dim();
     let x0 = &s.experiment.x0;

@@ -37,6 +37,9 @@ pub enum RoleError {
     /// A peer sent something the protocol does not allow (out of order, missing).
     #[error("protocol violation: {0}")]
     Protocol(String),
+    /// The scenario cannot be built into the role (a model, the metric signal).
+    #[error(transparent)]
+    Scenario(#[from] crate::ScenarioError),
     /// The run's row sink asked to stop (the run it is the reference of ended).
     #[error("cancelled")]
     Cancelled,

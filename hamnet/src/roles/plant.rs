@@ -31,11 +31,7 @@ impl PlantRole {
     pub fn new(s: &Scenario, plant: Model, x1: &[f64], initial: Output) -> Result<Self, RoleError> {
         let m = plant.port_dim();
         Ok(Self {
-            stepper: PlantStepper::new(
-                plant,
-                s.metric().map_err(|e| RoleError::Protocol(e.to_string()))?,
-                x1,
-            ),
+            stepper: PlantStepper::new(plant, s.metric()?, x1),
             dt: s.experiment.dt,
             steps_per_sample: s.steps_per_sample(),
             last_sample: s.last_sample(),

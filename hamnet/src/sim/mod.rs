@@ -385,6 +385,7 @@ pub fn run_grid_into(s: &Scenario, sink: &mut dyn RowSink) -> Result<SimResult, 
     let run = crate::roles::run_in_process(s, sink).map_err(|e| match e {
         RoleError::NonFinite(what) => SimError::NonFinite { what },
         RoleError::Cancelled => SimError::Cancelled,
+        RoleError::Scenario(e) => SimError::Scenario(e),
         e => SimError::Role(e),
     })?;
     let mut final_state = run.plant.x1().to_vec();
