@@ -2,6 +2,7 @@
 //! compares with the scenario it is about to run (by hash and parameters).
 
 use crate::check::{check, CertifyError, CheckResult, Form, Problem, Verdict};
+use crate::coverage::{coverage, Coverage};
 use crate::lmi::{Decision, Params};
 use crate::verify::verify;
 use hamnet::interconnection::Interconnection;
@@ -28,8 +29,12 @@ pub struct Report {
     pub tau_min: f64,
     /// Maximum network delay τM (s).
     pub tau_max: f64,
-    /// δ_M = h + τM (s), the bound the LMI is checked at.
+    /// δ_M (s), the bound the LMI is checked at: h + τM, or (d+1)h + τM with at most d
+    /// consecutive acknowledged losses.
     pub delta_max: f64,
+    /// With loss: the most consecutive lost transmissions the certificate assumes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_consecutive_losses: Option<u64>,
     /// Worst re-verified eigenvalue margin (present when the solver returned a point).
     pub margin: Option<f64>,
     /// Clarabel's final status (`Solved`, `PrimalInfeasible`, …); in a failed Schur search, the
@@ -84,11 +89,15 @@ pub fn problem_of(s: &Scenario, condition: Condition) -> Result<(Problem, Params
     let controller = s.build_controller()?;
     let ic = Interconnection::new(&plant, &controller)?;
     let pb = Problem::new(ic, condition)?;
+    let delta_max = match coverage(s) {
+        Coverage::Covered { delta_max, .. } => delta_max,
+        Coverage::NotCovered(_) => s.delta_max(),
+    };
     Ok((
         pb,
         Params {
             sigma: s.trigger.sigma,
-            delta_max: s.delta_max(),
+            delta_max,
         },
     ))
 }
@@ -100,8 +109,40 @@ pub fn check_scenario(
     form: Form,
 ) -> Result<Report, CertifyError> {
     let (pb, par) = problem_of(s, condition)?;
+    if let Coverage::NotCovered(why) = coverage(s) {
+        return Ok(not_covered(s, &pb, par, form, why));
+    }
     let r = check(&pb, par, form)?;
     Ok(report(s, &pb, &r))
+}
+
+/// The report of a scenario the theorem does not cover: nothing was solved.
+fn not_covered(s: &Scenario, pb: &Problem, par: Params, form: Form, why: String) -> Report {
+    let (tau_min, tau_max) = s.delay_bounds();
+    Report {
+        verdict: Verdict::NotCovered,
+        condition: pb.condition,
+        proves: "nothing for this loop".into(),
+        form,
+        sigma: par.sigma,
+        h: s.trigger.h,
+        tau_min,
+        tau_max,
+        delta_max: par.delta_max,
+        max_consecutive_losses: None,
+        margin: None,
+        solver_status: "not solved".into(),
+        solve_time_s: 0.0,
+        iterations: 0,
+        reason: why,
+        vertices: pb.vertices.len(),
+        lambda: None,
+        p: None,
+        q: None,
+        omega: None,
+        scenario_hash: s.hash(),
+        hamnet_version: env!("CARGO_PKG_VERSION").into(),
+    }
 }
 
 /// Builds the report of a check of scenario `s`; P, Q, Ω are included only when certified.
@@ -119,6 +160,13 @@ pub fn report(s: &Scenario, pb: &Problem, r: &CheckResult) -> Report {
         tau_min,
         tau_max,
         delta_max: r.params.delta_max,
+        max_consecutive_losses: match coverage(s) {
+            Coverage::Covered {
+                max_consecutive_losses,
+                ..
+            } => max_consecutive_losses,
+            Coverage::NotCovered(_) => None,
+        },
         margin: r.margin(),
         solver_status: r.solver_status.clone(),
         solve_time_s: r.solve_time_s,
@@ -172,6 +220,11 @@ pub fn confirm(cert: &Report, s: &Scenario) -> Result<f64, CertificateMismatch> 
             cert: cert.scenario_hash.to_string(),
             scenario: s.hash().to_string(),
         });
+    }
+    if let Coverage::NotCovered(_) = coverage(s) {
+        return Err(CertificateMismatch::NotCertified(
+            Verdict::NotCovered.name(),
+        ));
     }
     let (pb, par) = problem_of(s, cert.condition)?;
     let d = match (&cert.p, &cert.q, &cert.omega) {

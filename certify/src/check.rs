@@ -22,6 +22,9 @@ pub enum Verdict {
     Infeasible,
     /// Neither: an inaccurate or failed solve, or a certificate the re-check rejected.
     Undecided,
+    /// The theorem says nothing about this loop (loss without acknowledgements, the
+    /// dynamic rule, unbounded loss bursts): no LMI was solved. See `coverage.rs`.
+    NotCovered,
 }
 
 impl Verdict {
@@ -31,6 +34,7 @@ impl Verdict {
             Verdict::Certified => "certified",
             Verdict::Infeasible => "infeasible",
             Verdict::Undecided => "undecided",
+            Verdict::NotCovered => "not-covered",
         }
     }
 }

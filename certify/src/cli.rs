@@ -1,9 +1,10 @@
-//! The `certify` command line. Exit status: 0 certified, 1 not certified (infeasible or
-//! undecided), 2 bad input (scenario, flags, a loop the theorem does not cover), 70 an
+//! The `certify` command line. Exit status: 0 certified, 1 not certified (infeasible,
+//! undecided or not-covered), 2 bad input (scenario, flags, a loop the theorem does not cover), 70 an
 //! internal error (a bug in hamnet: please report it).
 
 use crate::certificate::{check_scenario, problem_of, Report};
 use crate::check::{CertifyError, Form, Verdict};
+use crate::coverage::{coverage, Coverage};
 use crate::search::{max_delay, max_sigma};
 use crate::table1::table1;
 use clap::{Args, Parser, Subcommand};
@@ -203,6 +204,11 @@ pub fn report_text(r: &Report) -> String {
         r.proves,
         r.form.name()
     );
+    if let Some(d) = r.max_consecutive_losses {
+        s.push_str(&format!(
+            "  assumes at most {d} consecutive lost transmissions (acknowledged): delta_max = ({d}+1)h + tauM\n"
+        ));
+    }
     s.push_str(&format!(
         "  {} | solver {} in {} iterations, {:.2} ms | {} vertices\n",
         r.reason,
@@ -285,7 +291,12 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
         Command::MaxDelay { common, sigma, tol } => {
             let (s, condition) = load(common)?;
             let (pb, _) = problem_of(&s, condition)?;
-            let r = max_delay(&pb, *sigma, s.trigger.h, common.form, *tol)?;
+            // δ_M = h_eff + τM: h_eff = (d+1)h with at most d consecutive acknowledged losses.
+            let h_eff = match coverage(&s) {
+                Coverage::Covered { delta_max, .. } => delta_max - s.delay_bounds().1,
+                Coverage::NotCovered(why) => return Err(CliError::BadInput(why)),
+            };
+            let r = max_delay(&pb, *sigma, h_eff, common.form, *tol)?;
             if common.json {
                 let mut v = serde_json::to_value(&r).expect("json");
                 v["condition"] = serde_json::to_value(condition).expect("json");

@@ -4,12 +4,14 @@
 //!
 //! Invariant: a verdict is `certified` only when Clarabel reports `Solved` *and* the
 //! re-verification of the full Ξ at every vertex confirms a positive margin. An unsure
-//! solver status is `undecided`, never certified and never infeasible.
+//! solver status is `undecided`, never certified and never infeasible. A loop the theorem
+//! does not cover (`coverage.rs`) is `not-covered`, and no LMI is solved for it.
 
 pub mod bisect;
 pub mod certificate;
 pub mod check;
 pub mod cli;
+pub mod coverage;
 pub mod lmi;
 pub mod packing;
 pub mod search;
@@ -18,4 +20,5 @@ pub mod table1;
 pub mod verify;
 
 pub use check::{check, CertifyError, CheckResult, Form, Problem, Verdict};
+pub use coverage::{coverage, Coverage};
 pub use lmi::{Decision, Params};

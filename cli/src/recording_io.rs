@@ -53,10 +53,11 @@ impl RowSink for RecordingSink {
     }
 }
 
-/// A simulated packet as recorded (one not applied and arriving after T was still in
-/// flight; otherwise it was dropped as stale).
+/// A simulated packet as recorded (one lost in the channel is lost; one not applied and
+/// arriving after T was still in flight; otherwise it was dropped as stale).
 pub fn packet_entry(p: &PacketRecord, t_end: f64) -> PacketEntry {
     let fate = match p.t_applied {
+        _ if p.lost => PacketFate::Lost,
         Some(_) => PacketFate::Applied,
         None if p.t_arrival > t_end => PacketFate::InFlight,
         None => PacketFate::Dropped,

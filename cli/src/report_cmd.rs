@@ -1,6 +1,6 @@
 //! `hamnet report DIR`: figures (PNG + SVG) of a run — the plant states, the held
-//! controller input with the transmission instants marked, the per-packet delay for
-//! delayed runs — and a markdown summary with the metrics and, for launches, the timing.
+//! controller input with the transmission instants (and lost transmissions) marked, the
+//! per-packet delay for delayed or lossy runs — and a markdown summary with the metrics and, for launches, the timing.
 
 use crate::run_dir::RunDir;
 use crate::CliError;
@@ -33,7 +33,8 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
     let ti = 0;
     let mut written = Vec::new();
     let sent: Vec<f64> = run.packets.iter().map(|p| p.t_sample).collect();
-    let delayed = run.packets.iter().any(|p| p.delay > 0.0);
+    let lossy = run.packets.iter().any(|p| p.lost);
+    let delayed = lossy || run.packets.iter().any(|p| p.delay > 0.0);
     let plot_err = |e: hamnet_plot::PlotError| CliError::Failed(e.to_string());
     for signal in run.layout.plotted() {
         let (col, i) = (signal.column.name.as_str(), signal.index);
@@ -68,6 +69,17 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
                 SeriesKind::Markers,
                 arrivals,
             ));
+            if lossy {
+                series.push(Series::new(
+                    "lost transmission (sent at)",
+                    SeriesKind::Markers,
+                    run.packets
+                        .iter()
+                        .filter(|p| p.lost)
+                        .map(|p| (p.t_sample, at(tr, i, p.t_sample)))
+                        .collect(),
+                ));
+            }
         } else if !sent.is_empty() && signal.kind != SignalKind::Energy {
             series.push(Series::new(
                 "transmission instant",
@@ -106,7 +118,16 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
                     SeriesKind::Markers,
                     run.packets
                         .iter()
-                        .filter(|p| !p.applied)
+                        .filter(|p| !p.applied && !p.lost)
+                        .map(|p| (p.t_sample, p.delay))
+                        .collect(),
+                ),
+                Series::new(
+                    "lost",
+                    SeriesKind::Markers,
+                    run.packets
+                        .iter()
+                        .filter(|p| p.lost)
                         .map(|p| (p.t_sample, p.delay))
                         .collect(),
                 ),
@@ -155,6 +176,8 @@ fn summary(run: &RunDir) -> String {
         ("inter_event_time", "average inter-event time T/N [s]"),
         ("delivered", "delivered"),
         ("dropped", "dropped (stale)"),
+        ("lost", "lost"),
+        ("longest_loss_burst", "longest loss burst"),
         ("final_h1", "final H1"),
         ("metric", "signal of the indices"),
         ("integrator", "integrator"),

@@ -15,8 +15,10 @@ pub struct PacketRow {
     pub delay: f64,
     /// t_sample + τ_k [s].
     pub t_arrival: f64,
-    /// The controller applied it (otherwise dropped as stale or in flight at the end).
+    /// The controller applied it (otherwise lost, dropped as stale or in flight at the end).
     pub applied: bool,
+    /// Lost in the channel.
+    pub lost: bool,
 }
 
 /// A run directory read back for `report`: trace, packets, metrics and manifest.
@@ -107,6 +109,7 @@ impl RunDir {
                     delay: p.delay,
                     t_arrival: p.t_arrival,
                     applied: p.fate == PacketFate::Applied,
+                    lost: p.fate == PacketFate::Lost,
                 })
                 .collect(),
             metrics,

@@ -68,6 +68,10 @@ pub struct PointResult {
     pub itae: Spread,
     /// Packets dropped as stale, over the seeds.
     pub dropped: Spread,
+    /// Packets lost in the channel, over the seeds.
+    pub lost: Spread,
+    /// Longest run of consecutive losses, over the seeds.
+    pub longest_loss_burst: Spread,
     /// The individual runs, in seed order.
     pub runs: Vec<Metrics>,
 }
@@ -292,6 +296,8 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
             iae: col(|m| m.iae),
             itae: col(|m| m.itae),
             dropped: col(|m| m.dropped as f64),
+            lost: col(|m| m.lost as f64),
+            longest_loss_burst: col(|m| m.longest_loss_burst as f64),
             runs,
         });
     }
@@ -375,13 +381,15 @@ fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> 
         "iae",
         "itae",
         "dropped",
+        "lost",
+        "longest_loss_burst",
     ] {
         let _ = write!(csv, ",{q}_mean,{q}_min,{q}_max");
     }
     csv.push_str(",seeds\n");
     let mut runs = keys.join(",");
     runs.push_str(
-        ",seed_index,transmissions,inter_event_time,ise,iae,itae,delivered,dropped,final_h1\n",
+        ",seed_index,transmissions,inter_event_time,ise,iae,itae,delivered,dropped,lost,longest_loss_burst,final_h1\n",
     );
     for p in &out.points {
         let vals: Vec<&str> = p.values.iter().map(|(_, v)| v.as_str()).collect();
@@ -393,6 +401,8 @@ fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> 
             &p.iae,
             &p.itae,
             &p.dropped,
+            &p.lost,
+            &p.longest_loss_burst,
         ] {
             let _ = write!(csv, ",{},{},{}", sp.mean, sp.min, sp.max);
         }
@@ -400,7 +410,7 @@ fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> 
         for (i, m) in p.runs.iter().enumerate() {
             let _ = writeln!(
                 runs,
-                "{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{}",
                 vals.join(","),
                 i + 1,
                 m.transmissions,
@@ -410,6 +420,8 @@ fn write_files(dir: &Path, out: &SweepOutput) -> Result<Vec<PathBuf>, CliError> 
                 m.itae,
                 m.delivered,
                 m.dropped,
+                m.lost,
+                m.longest_loss_burst,
                 m.final_h1
             );
         }

@@ -31,9 +31,12 @@ pub fn metrics_text(m: &Metrics) -> String {
     let _ = writeln!(s, "inter-event time  {:.4} s (T/N)", m.inter_event_time);
     let _ = writeln!(
         s,
-        "delivered         {}  dropped (stale) {}",
-        m.delivered, m.dropped
+        "delivered         {}  dropped (stale) {}  lost {}",
+        m.delivered, m.dropped, m.lost
     );
+    if m.lost > 0 {
+        let _ = writeln!(s, "longest loss burst {}", m.longest_loss_burst);
+    }
     let _ = writeln!(s, "final state       {:?}", m.final_state);
     let _ = writeln!(s, "final H1          {:.3e}", m.final_h1);
     s

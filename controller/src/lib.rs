@@ -103,6 +103,7 @@ impl Ports for ControllerPorts {
                         t_arrival: msg.t_arrival,
                         apply_tick: msg.apply_tick,
                         y: msg.y[..m].to_vec(),
+                        lost: false,
                     })
                 }
                 net_kind::HORIZON => Delivery::Horizon(msg.horizon_tick),

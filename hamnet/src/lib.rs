@@ -9,6 +9,7 @@
 pub mod delay;
 pub mod interconnection;
 pub mod link;
+pub mod loss;
 pub mod metrics;
 pub mod ph;
 pub mod roles;

@@ -8,11 +8,15 @@
 //! A packet's life:
 //! 1. **Sampled and offered** ([`NetworkLink::on_sample`]): the trigger decides whether the
 //!    sample is transmitted. Not transmitted: nothing else happens.
-//! 2. **Delayed**: a transmitted packet draws τ from the seeded delay model (the first
+//! 2. **Lost or delayed**: a transmitted packet draws τ from the seeded delay model (the first
 //!    packet is undelayed when the scenario says so, and then draws nothing, so the delay
 //!    stream of later packets does not depend on that flag). It arrives at t_sample + τ.
 //!    On the dt grid it takes effect at the first grid tick ≥ t_sample + τ
-//!    ([`arrival_tick`]).
+//!    ([`arrival_tick`]). It then draws its loss from the seeded loss model (own stream;
+//!    the undelayed first packet draws no loss either): a lost packet never enters the
+//!    line ([`Fate::Lost`]). With acknowledgements (`ack`), the sensor learns of the loss
+//!    before its next sample and its trigger compares against the last delivered value;
+//!    without, it keeps believing the lost value arrived.
 //! 3. **In flight** in the [`DelayLine`], ordered by **(apply tick, arrival time, seq)**.
 //!    In continuous time every apply tick is 0, so the order is (arrival time, seq).
 //! 4. **Released** in that order ([`NetworkLink::release_through_tick`] on the grid,
@@ -26,6 +30,7 @@
 //! by a lock-step run, whatever order they were sent in.
 
 use crate::delay::DelayGenerator;
+use crate::loss::{LossGenerator, LossModel};
 use crate::trigger::Trigger;
 use std::cmp::Ordering;
 use std::collections::VecDeque;
@@ -47,6 +52,8 @@ pub struct Packet {
     pub apply_tick: u64,
     /// The sampled y1.
     pub y: Vec<f64>,
+    /// Lost in the channel (never in flight, never applied).
+    pub lost: bool,
 }
 
 impl Packet {
@@ -66,6 +73,8 @@ pub enum Fate {
     Applied,
     /// Overtaken by a newer packet that was applied before it: discarded.
     DroppedStale,
+    /// Lost in the channel (decided when it was sent).
+    Lost,
 }
 
 impl Fate {
@@ -74,6 +83,7 @@ impl Fate {
         match self {
             Fate::Applied => "applied",
             Fate::DroppedStale => "dropped",
+            Fate::Lost => "lost",
         }
     }
 }
@@ -89,6 +99,12 @@ pub struct LinkStats {
     pub delivered: u64,
     /// Packets dropped as stale.
     pub dropped_stale: u64,
+    /// Packets lost in the channel.
+    #[serde(default)]
+    pub lost: u64,
+    /// Longest run of consecutive lost transmissions.
+    #[serde(default)]
+    pub longest_loss_burst: u64,
 }
 
 /// How arrival instants map to the moments a packet is applied.
@@ -173,41 +189,77 @@ impl DelayLine {
     }
 }
 
-/// The network: trigger gate, delay and the delay line.
+/// What the channel does to a transmitted packet besides delaying it.
+#[derive(Debug, Clone)]
+pub struct Channel {
+    /// The seeded delay stream.
+    pub delays: DelayGenerator,
+    /// The seeded loss stream.
+    pub losses: LossGenerator,
+    /// The first packet arrives undelayed (and draws neither delay nor loss).
+    pub first_packet_undelayed: bool,
+    /// Drop packets overtaken by a newer one already applied.
+    pub drop_stale: bool,
+    /// The sensor learns each packet's fate (lost or not) before its next sample.
+    pub ack: bool,
+}
+
+impl Channel {
+    /// A lossless channel with the given delays (the paper's network).
+    pub fn lossless(
+        delays: DelayGenerator,
+        first_packet_undelayed: bool,
+        drop_stale: bool,
+    ) -> Self {
+        Self {
+            delays,
+            losses: LossGenerator::new(LossModel::None, 0),
+            first_packet_undelayed,
+            drop_stale,
+            ack: false,
+        }
+    }
+}
+
+/// The network: trigger gate, delay, loss and the delay line.
 #[derive(Debug, Clone)]
 pub struct NetworkLink {
     trigger: Trigger,
     delays: DelayGenerator,
+    losses: LossGenerator,
     first_packet_undelayed: bool,
+    ack: bool,
     timing: Timing,
     line: DelayLine,
     samples: u64,
     transmissions: u64,
+    lost: u64,
+    loss_burst: u64,
+    longest_loss_burst: u64,
 }
 
 impl NetworkLink {
-    /// A link that gates with `trigger`, delays with `delays` and applies packets
+    /// A link that gates with `trigger`, passes packets through `channel` and applies them
     /// according to `timing`.
-    pub fn new(
-        trigger: Trigger,
-        delays: DelayGenerator,
-        first_packet_undelayed: bool,
-        drop_stale: bool,
-        timing: Timing,
-    ) -> Self {
+    pub fn new(trigger: Trigger, channel: Channel, timing: Timing) -> Self {
         Self {
             trigger,
-            delays,
-            first_packet_undelayed,
+            delays: channel.delays,
+            losses: channel.losses,
+            first_packet_undelayed: channel.first_packet_undelayed,
+            ack: channel.ack,
             timing,
-            line: DelayLine::new(drop_stale),
+            line: DelayLine::new(channel.drop_stale),
             samples: 0,
             transmissions: 0,
+            lost: 0,
+            loss_burst: 0,
+            longest_loss_burst: 0,
         }
     }
 
     /// Offers the sample y taken at ℓh (grid tick `sample_tick`); when the trigger sends
-    /// it, the packet goes in flight and a reference to it is returned.
+    /// it, the packet is returned: in flight, or marked `lost`.
     pub fn on_sample(
         &mut self,
         sample_index: u64,
@@ -221,11 +273,13 @@ impl NetworkLink {
         }
         let seq = self.transmissions;
         self.transmissions += 1;
-        let delay = if seq == 0 && self.first_packet_undelayed {
+        let undelayed = seq == 0 && self.first_packet_undelayed;
+        let delay = if undelayed {
             0.0
         } else {
             self.delays.next_delay()
         };
+        let lost = !undelayed && self.losses.next_lost();
         let apply_tick = match self.timing {
             Timing::Continuous => 0,
             Timing::Grid { dt } => arrival_tick(sample_tick, delay, dt),
@@ -238,8 +292,19 @@ impl NetworkLink {
             t_arrival: t_sample + delay,
             apply_tick,
             y: y.to_vec(),
+            lost,
         };
-        self.line.push(packet.clone());
+        if lost {
+            self.lost += 1;
+            self.loss_burst += 1;
+            self.longest_loss_burst = self.longest_loss_burst.max(self.loss_burst);
+            if self.ack {
+                self.trigger.revert_last_transmission();
+            }
+        } else {
+            self.loss_burst = 0;
+            self.line.push(packet.clone());
+        }
         Some(packet)
     }
 
@@ -280,6 +345,8 @@ impl NetworkLink {
             transmissions: self.transmissions,
             delivered: self.line.delivered,
             dropped_stale: self.line.dropped_stale,
+            lost: self.lost,
+            longest_loss_burst: self.longest_loss_burst,
         }
     }
 }
@@ -288,15 +355,14 @@ impl NetworkLink {
 mod tests {
     use super::*;
     use crate::delay::DelayModel;
+    use crate::loss::LossGenerator;
     use nalgebra::DMatrix;
     use proptest::prelude::*;
 
     fn link(model: DelayModel, undelayed: bool, drop_stale: bool, timing: Timing) -> NetworkLink {
         NetworkLink::new(
             Trigger::new(0.0, DMatrix::from_element(1, 1, 1.0)),
-            DelayGenerator::new(model, 1),
-            undelayed,
-            drop_stale,
+            Channel::lossless(DelayGenerator::new(model, 1), undelayed, drop_stale),
             timing,
         )
     }
@@ -362,6 +428,70 @@ mod tests {
         assert_eq!(fates, [(1, Fate::Applied), (0, Fate::DroppedStale)]);
     }
 
+    fn lossy_link(loss: LossModel, ack: bool, sigma: f64) -> NetworkLink {
+        NetworkLink::new(
+            Trigger::new(sigma, DMatrix::from_element(1, 1, 1.0)),
+            Channel {
+                delays: DelayGenerator::new(DelayModel::Uniform { min: 0.0, max: 0.1 }, 3),
+                losses: LossGenerator::new(loss, 3),
+                first_packet_undelayed: true,
+                drop_stale: true,
+                ack,
+            },
+            Timing::Continuous,
+        )
+    }
+
+    #[test]
+    fn switching_loss_on_does_not_change_the_delay_of_any_transmission() {
+        // σ = 0 sends every sample, so transmission k is the same packet in both links.
+        let mut clean = lossy_link(LossModel::None, false, 0.0);
+        let mut lossy = lossy_link(LossModel::Bernoulli { p: 0.5 }, false, 0.0);
+        let mut lost = 0;
+        for l in 0..500u64 {
+            let y = [(l as f64 * 0.1).sin()];
+            let a = clean.on_sample(l, 0, l as f64 * 0.2, &y).unwrap();
+            let b = lossy.on_sample(l, 0, l as f64 * 0.2, &y).unwrap();
+            assert_eq!(a.delay.to_bits(), b.delay.to_bits(), "transmission {l}");
+            lost += u64::from(b.lost);
+        }
+        assert!((200..300).contains(&lost), "{lost} of 500 lost at p = 0.5");
+        assert_eq!(lossy.stats().lost, lost);
+    }
+
+    #[test]
+    fn a_lost_packet_is_never_released_and_the_first_packet_is_never_lost() {
+        let mut l = lossy_link(LossModel::Replay(vec![true]), false, 0.0);
+        assert!(!l.on_sample(0, 0, 0.0, &[1.0]).unwrap().lost);
+        for k in 1..5u64 {
+            assert!(l.on_sample(k, 0, k as f64 * 0.2, &[1.0]).unwrap().lost);
+        }
+        let fates = released_through_time(&mut l, 10.0);
+        assert_eq!(fates, [(0, Fate::Applied)]);
+        let st = l.stats();
+        assert_eq!((st.transmissions, st.delivered, st.lost), (5, 1, 4));
+        assert_eq!(st.longest_loss_burst, 4);
+    }
+
+    #[test]
+    fn without_ack_a_lost_packet_silences_the_trigger_and_with_ack_it_is_resent() {
+        // σ = 0.25, y constant after a step: the sample after the step is sent and lost.
+        // Without ack the sensor believes it arrived and never sends again; with ack it
+        // compares against the delivered value and sends again at the next sample.
+        let pattern = vec![true, false];
+        let ys = [1.0, 0.2, 0.2, 0.2, 0.2];
+        for (ack, expected) in [(false, vec![0, 1]), (true, vec![0, 1, 2])] {
+            let mut l = lossy_link(LossModel::Replay(pattern.clone()), ack, 0.25);
+            let sent: Vec<u64> = ys
+                .iter()
+                .enumerate()
+                .filter_map(|(k, y)| l.on_sample(k as u64, 0, k as f64 * 0.2, &[*y]))
+                .map(|p| p.sample_index)
+                .collect();
+            assert_eq!(sent, expected, "ack = {ack}");
+        }
+    }
+
     /// The grid's reference: all packets known up front, applied tick by tick in
     /// (tick, arrival, seq) order with the stale rule — written independently of the line.
     fn reference_fates(packets: &[(u64, f64, u64)]) -> Vec<(u64, bool)> {
@@ -409,7 +539,7 @@ mod tests {
                 let (tick, t, seq) = packets[i];
                 line.push(Packet {
                     seq, sample_index: seq, t_sample: 0.0, delay: t, t_arrival: t,
-                    apply_tick: tick, y: vec![seq as f64],
+                    apply_tick: tick, y: vec![seq as f64], lost: false,
                 });
             }
             let mut got = Vec::new();

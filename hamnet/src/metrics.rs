@@ -126,6 +126,12 @@ pub struct Metrics {
     pub delivered: u64,
     /// Packets dropped as stale (overtaken by a newer one already applied).
     pub dropped: u64,
+    /// Packets lost in the channel.
+    #[serde(default)]
+    pub lost: u64,
+    /// Longest run of consecutive lost transmissions.
+    #[serde(default)]
+    pub longest_loss_burst: u64,
     /// ξ(T) = (x1, x2).
     pub final_state: Vec<f64>,
     /// H1(ξ(T)).

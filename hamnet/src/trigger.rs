@@ -1,33 +1,70 @@
-//! The periodic event-triggering mechanism of eq. (ETM): at every sampling instant
-//! transmit iff (ŷ − y)ᵀΩ(ŷ − y) ≥ σ yᵀΩy, where ŷ is the last *transmitted* sample.
-//! The first sample is always transmitted; σ = 0 transmits every sample.
+//! The periodic event-triggering mechanism of eq. (ETM) and Girard's dynamic variant.
+//!
+//! At every sampling instant, with e = ŷ − y and Γ = σ·yᵀΩy − eᵀΩe, where ŷ is the
+//! sensor's memory (the last *sent* sample; with acknowledgements the last *delivered* one):
+//! - **static** (the paper): transmit iff Γ ≤ 0, i.e. eᵀΩe ≥ σ yᵀΩy;
+//! - **dynamic** (Girard 2015): transmit iff η + θΓ ≤ 0, then
+//!   η ← λη + σ yᵀΩy − e⁺ᵀΩe⁺ with e⁺ = 0 if transmitted and e otherwise.
+//!
+//! The first sample is always transmitted; σ = 0 transmits every sample (static rule);
+//! η = 0 throughout is the static rule. With θλ ≥ 1 and η0 ≥ 0, η never goes negative.
 
 use nalgebra::DMatrix;
 
-/// The event trigger with parameters σ and Ω, and the last transmitted sample ŷ.
+/// Which rule decides a transmission.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TriggerRule {
+    /// Transmit iff eᵀΩe ≥ σ yᵀΩy.
+    Static,
+    /// Transmit iff η + θΓ ≤ 0; η filters Γ with rate λ.
+    Dynamic {
+        /// 0 < λ < 1.
+        lambda: f64,
+        /// θ with θλ ≥ 1.
+        theta: f64,
+        /// η at the first sample, ≥ 0.
+        eta0: f64,
+    },
+}
+
+/// The event trigger with parameters σ, Ω, its rule, the sensor's memory ŷ and (dynamic
+/// rule) the internal variable η.
 #[derive(Debug, Clone)]
 pub struct Trigger {
     sigma: f64,
     omega: DMatrix<f64>,
-    last_sent: Option<Vec<f64>>,
+    rule: TriggerRule,
+    eta: f64,
+    memory: Option<Vec<f64>>,
+    /// The memory before the last transmission: what an acknowledged loss reverts to.
+    previous: Option<Vec<f64>>,
 }
 
 impl Trigger {
-    /// `omega` must be symmetric positive definite and `sigma ≥ 0`; the scenario
-    /// validation guarantees both before a trigger is built.
+    /// The paper's static rule. `omega` must be symmetric positive definite and `sigma ≥ 0`;
+    /// the scenario validation guarantees both before a trigger is built.
     pub fn new(sigma: f64, omega: DMatrix<f64>) -> Self {
+        Self::with_rule(sigma, omega, TriggerRule::Static)
+    }
+
+    /// A trigger with the given rule (parameters validated by the scenario).
+    pub fn with_rule(sigma: f64, omega: DMatrix<f64>, rule: TriggerRule) -> Self {
+        let eta = match rule {
+            TriggerRule::Static => 0.0,
+            TriggerRule::Dynamic { eta0, .. } => eta0,
+        };
         Self {
             sigma,
             omega,
-            last_sent: None,
+            rule,
+            eta,
+            memory: None,
+            previous: None,
         }
     }
 
-    /// The rule's value 𝒞(e, y) = eᵀΩe − σyᵀΩy with e = ŷ − y (∞ before the first sample).
-    pub fn condition(&self, y: &[f64]) -> f64 {
-        let Some(last) = &self.last_sent else {
-            return f64::INFINITY;
-        };
+    /// (eᵀΩe, yᵀΩy) with e = ŷ − y.
+    fn forms(&self, last: &[f64], y: &[f64]) -> (f64, f64) {
         let m = y.len();
         let mut ee = 0.0;
         let mut yy = 0.0;
@@ -38,24 +75,68 @@ impl Trigger {
                 yy += y[i] * w * y[j];
             }
         }
-        ee - self.sigma * yy
+        (ee, yy)
     }
 
-    /// Decides on the sample `y` taken at a sampling instant and remembers it when sent.
+    /// The static rule's value eᵀΩe − σyᵀΩy with e = ŷ − y (∞ before the first sample).
+    pub fn condition(&self, y: &[f64]) -> f64 {
+        match &self.memory {
+            None => f64::INFINITY,
+            Some(last) => {
+                let (ee, yy) = self.forms(last, y);
+                ee - self.sigma * yy
+            }
+        }
+    }
+
+    /// Decides on the sample `y` taken at a sampling instant, remembers it when sent and
+    /// (dynamic rule) updates η.
     pub fn decide(&mut self, y: &[f64]) -> bool {
-        let send = self.condition(y) >= 0.0;
+        let (send, gamma_after) = match &self.memory {
+            None => {
+                let (_, yy) = self.forms(y, y);
+                (true, self.sigma * yy)
+            }
+            Some(last) => {
+                let (ee, yy) = self.forms(last, y);
+                let gamma = self.sigma * yy - ee;
+                let send = match self.rule {
+                    TriggerRule::Static => gamma <= 0.0,
+                    TriggerRule::Dynamic { theta, .. } => self.eta + theta * gamma <= 0.0,
+                };
+                // Γ after the decision: e⁺ = 0 when sent.
+                (send, if send { self.sigma * yy } else { gamma })
+            }
+        };
+        if let TriggerRule::Dynamic { lambda, .. } = self.rule {
+            self.eta = lambda * self.eta + gamma_after;
+        }
         if send {
-            match &mut self.last_sent {
-                Some(last) => last.copy_from_slice(y),
-                None => self.last_sent = Some(y.to_vec()),
+            std::mem::swap(&mut self.previous, &mut self.memory);
+            match &mut self.memory {
+                Some(m) => m.copy_from_slice(y),
+                None => self.memory = Some(y.to_vec()),
             }
         }
         send
     }
 
-    /// The last transmitted sample ŷ, `None` before the first sample.
+    /// The network acknowledged that the last transmission was lost: from the next sample
+    /// on, the trigger compares against the value the controller actually holds (η, updated
+    /// as for a transmission, is left alone).
+    pub fn revert_last_transmission(&mut self) {
+        std::mem::swap(&mut self.previous, &mut self.memory);
+        self.previous = None;
+    }
+
+    /// The sensor's memory ŷ, `None` before the first sample.
     pub fn last_sent(&self) -> Option<&[f64]> {
-        self.last_sent.as_deref()
+        self.memory.as_deref()
+    }
+
+    /// The dynamic rule's η (0 for the static rule).
+    pub fn eta(&self) -> f64 {
+        self.eta
     }
 }
 
@@ -113,5 +194,73 @@ mod tests {
         assert!(t.decide(&[1.0, 1.0]));
         assert!(!t.decide(&[1.0, 0.0]));
         assert!(t.decide(&[0.5, 1.0]));
+    }
+
+    fn dynamic(sigma: f64, lambda: f64, theta: f64, eta0: f64) -> Trigger {
+        Trigger::with_rule(
+            sigma,
+            DMatrix::from_element(1, 1, 1.0),
+            TriggerRule::Dynamic {
+                lambda,
+                theta,
+                eta0,
+            },
+        )
+    }
+
+    /// A decaying, oscillating output like the pendulum's.
+    fn signal(k: usize) -> f64 {
+        (-(k as f64) * 0.01).exp() * (k as f64 * 0.2).cos()
+    }
+
+    #[test]
+    fn a_dynamic_rule_whose_eta_stays_zero_is_the_static_rule() {
+        // σ = 0: Γ = −eᵀΩe ≤ 0, so the static rule sends every sample; the dynamic rule
+        // then keeps η = λ·0 + σyᵀΩy − 0 = 0 and sends iff −θeᵀΩe ≤ 0: every sample too.
+        let mut s = scalar(0.0);
+        let mut d = dynamic(0.0, 0.5, 2.0, 0.0);
+        for k in 0..200 {
+            let y = [signal(k)];
+            assert_eq!(s.decide(&y), d.decide(&y), "sample {k}");
+            assert_eq!(d.eta(), 0.0);
+        }
+    }
+
+    #[test]
+    fn eta_never_goes_negative_when_theta_lambda_is_at_least_one() {
+        for &(lambda, theta) in &[(0.9, 1.0 / 0.9), (0.5, 2.0), (0.9, 5.0), (0.2, 50.0)] {
+            let mut d = dynamic(0.1, lambda, theta, 0.0);
+            for k in 0..2000 {
+                d.decide(&[signal(k)]);
+                assert!(
+                    d.eta() >= -1e-15,
+                    "λ {lambda} θ {theta} k {k}: η {}",
+                    d.eta()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_dynamic_rule_sends_no_more_than_the_static_rule_on_the_same_signal() {
+        // Not a theorem for closed loops (the signals differ there), but on one open-loop
+        // signal the dynamic rule with η ≥ 0 waits at least as long after each send.
+        let mut s = scalar(0.1);
+        let mut d = dynamic(0.1, 0.9, 5.0, 0.0);
+        let sent_s = (0..2000).filter(|&k| s.decide(&[signal(k)])).count();
+        let sent_d = (0..2000).filter(|&k| d.decide(&[signal(k)])).count();
+        assert!(sent_d < sent_s, "dynamic {sent_d}, static {sent_s}");
+    }
+
+    #[test]
+    fn an_acknowledged_loss_puts_the_memory_back_to_the_delivered_value() {
+        let mut t = scalar(0.25);
+        assert!(t.decide(&[1.0]));
+        assert!(t.decide(&[0.4]));
+        t.revert_last_transmission();
+        assert_eq!(t.last_sent(), Some(&[1.0][..]));
+        // Compared with 1.0 again, 0.45 is far enough to send (0.3025 ≥ 0.05).
+        assert!(t.decide(&[0.45]));
+        assert_eq!(t.last_sent(), Some(&[0.45][..]));
     }
 }

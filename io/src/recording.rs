@@ -80,6 +80,8 @@ pub enum PacketFate {
     Dropped,
     /// Still in flight when the run ended.
     InFlight,
+    /// Lost in the channel.
+    Lost,
 }
 
 impl PacketFate {
@@ -88,6 +90,7 @@ impl PacketFate {
             PacketFate::Applied => 0,
             PacketFate::Dropped => 1,
             PacketFate::InFlight => 2,
+            PacketFate::Lost => 3,
         }
     }
 
@@ -96,16 +99,18 @@ impl PacketFate {
             0 => Some(PacketFate::Applied),
             1 => Some(PacketFate::Dropped),
             2 => Some(PacketFate::InFlight),
+            3 => Some(PacketFate::Lost),
             _ => None,
         }
     }
 
-    /// The word of `network.csv` (`applied`, `dropped`, `in-flight-at-end`).
+    /// The word of `network.csv` (`applied`, `dropped`, `in-flight-at-end`, `lost`).
     pub fn word(self) -> &'static str {
         match self {
             PacketFate::Applied => "applied",
             PacketFate::Dropped => "dropped",
             PacketFate::InFlight => "in-flight-at-end",
+            PacketFate::Lost => "lost",
         }
     }
 
@@ -115,6 +120,7 @@ impl PacketFate {
             PacketFate::Applied,
             PacketFate::Dropped,
             PacketFate::InFlight,
+            PacketFate::Lost,
         ]
         .into_iter()
         .find(|f| f.word() == w)
@@ -238,7 +244,7 @@ impl RecordingWriter {
         let packet_schema = "uint64 seq\nuint64 sample_index\nfloat64 t_sample\nfloat64 delay\n\
             float64 t_arrival\nuint64 apply_tick\nfloat64 t_applied\nuint64 fate\n\
             float64 delivery_error_us\nfloat64[] y\n\
-            # apply_tick = 2^64-1 and NaN times mean unknown; fate: 0 applied, 1 dropped, 2 in flight at the end\n";
+            # apply_tick = 2^64-1 and NaN times mean unknown; fate: 0 applied, 1 dropped, 2 in flight at the end, 3 lost\n";
         let packet_schema_id = mcap
             .add_schema(
                 "hamnet_msgs/msg/Packet",

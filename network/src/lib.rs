@@ -2,7 +2,7 @@
 //! process where the trigger runs and delay is injected. What happens to a packet
 //! (sent or not, its delay, the order of arrivals, stale drops) is decided in the core's
 //! `link.rs`; this crate moves samples in and deliveries out, and logs every packet
-//! (seq, t_sample, requested τ, actual delivery time) in `network.csv`.
+//! (seq, t_sample, requested τ, actual delivery time, or that it was lost) in `network.csv`.
 //!
 //! Lock-step: the role is stepped tick by tick; before it waits for the next sample it
 //! promises the controller a horizon ("every delivery before tick X is out").
@@ -120,6 +120,7 @@ impl Ports for NetworkPorts {
                 self.publish(horizon(tick))?;
             }
             NetEvent::Released(p, Fate::DroppedStale) => self.log(&p, "dropped", None)?,
+            NetEvent::Released(p, Fate::Lost) => self.log(&p, "lost", None)?,
             NetEvent::Released(p, Fate::Applied) => {
                 let seen = self.reception(p.sample_index);
                 let actual = self.publish(NetMsg {

@@ -295,6 +295,8 @@ pub fn collect(
         samples: nf.link.samples,
         delivered: nf.link.delivered,
         dropped: nf.link.dropped_stale,
+        lost: nf.link.lost,
+        longest_loss_burst: nf.link.longest_loss_burst,
         final_state,
         final_h1: pf.final_h1,
     };
@@ -307,7 +309,8 @@ pub fn collect(
         && bits(metrics.itae, r.itae)
         && metrics.transmissions == r.transmissions
         && metrics.delivered == r.delivered
-        && metrics.dropped == r.dropped;
+        && metrics.dropped == r.dropped
+        && metrics.lost == r.lost;
     let (ise_d, iae_d, itae_d) = (
         rel(metrics.ise, r.ise),
         rel(metrics.iae, r.iae),
@@ -439,6 +442,20 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
             "NOT met"
         }
     );
+    if let Some(l) = &m.loss {
+        let verdict = match (l.assumed_max_consecutive_losses, l.within_certificate_assumption) {
+            (Some(d), Some(true)) => format!("within the certificate's assumption (≤ {d})"),
+            (Some(d), _) => format!(
+                "OUTSIDE the certificate's assumption (≤ {d}): the certificate says nothing about this run"
+            ),
+            (None, _) => "no certificate assumption".to_string(),
+        };
+        let _ = writeln!(
+            s,
+            "loss              {} lost, longest burst {}: {verdict}",
+            l.lost, l.longest_burst
+        );
+    }
     if let Some(p) = &c.timing.plant {
         let _ = writeln!(s, "plant timing      {} cycles, {} deadline misses, jitter p50 {:.1} µs p99 {:.1} µs max {:.1} µs", p.cycles, p.deadline_misses, p.jitter.p50_us, p.jitter.p99_us, p.jitter.max_us);
     }

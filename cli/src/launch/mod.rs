@@ -67,7 +67,7 @@ pub struct LaunchArgs {
 /// The gate's record in run.json.
 #[derive(Debug, Clone, Serialize)]
 pub struct Gate {
-    /// The certificate's verdict: certified, infeasible or undecided.
+    /// The certificate's verdict: certified, infeasible, undecided or not-covered.
     pub verdict: Verdict,
     /// The stability condition checked: local (Hessian at the equilibrium) or global
     /// (every vertex of the Hessian polytope).
@@ -79,8 +79,41 @@ pub struct Gate {
     pub margin: Option<f64>,
     /// One sentence explaining the verdict.
     pub reason: String,
+    /// The delay bound δ_M the LMI was posed at (s).
+    pub delta_max: f64,
+    /// With loss: the most consecutive lost transmissions the certificate assumes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_consecutive_losses: Option<u64>,
     /// The run was started with `--uncertified` although the verdict is not certified.
     pub uncertified_launch: bool,
+}
+
+/// What the channel lost, and whether the run stayed inside the certificate's assumption
+/// (run.json `loss`, present when the scenario has a loss model).
+#[derive(Debug, Clone, Serialize)]
+pub struct LossRecord {
+    /// Packets lost.
+    pub lost: u64,
+    /// Longest run of consecutive lost transmissions in the run.
+    pub longest_burst: u64,
+    /// The certificate's assumption on that run, when it has one.
+    pub assumed_max_consecutive_losses: Option<u64>,
+    /// Whether the run's longest burst stayed within the assumption (absent without one):
+    /// when false, the certificate says nothing about this run.
+    pub within_certificate_assumption: Option<bool>,
+}
+
+impl LossRecord {
+    fn of(metrics: &hamnet::metrics::Metrics, gate: &Gate) -> Self {
+        Self {
+            lost: metrics.lost,
+            longest_burst: metrics.longest_loss_burst,
+            assumed_max_consecutive_losses: gate.max_consecutive_losses,
+            within_certificate_assumption: gate
+                .max_consecutive_losses
+                .map(|d| metrics.longest_loss_burst <= d),
+        }
+    }
 }
 
 /// run.json.
@@ -105,6 +138,9 @@ pub struct Manifest {
     /// The run against the reference: bit-identical in lock-step, indices within 5 % in
     /// realtime.
     pub comparison: Comparison,
+    /// Packet loss of the run (present when the scenario has a loss model).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub loss: Option<LossRecord>,
     /// The summary each process wrote (`<role>.json`): plant, network and controller.
     pub processes: Vec<transport::summary::ProcessSummary>,
     /// The whole command: start-up, certify, run, collection, comparison (s).
@@ -324,10 +360,11 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         speed: args.speed,
         scenario_hash: scenario.hash(),
         seed: scenario.network.seed,
-        certificate: gate,
+        certificate: gate.clone(),
         metrics: collected.metrics.clone(),
         reference: reference.metrics.clone(),
         comparison: collected.comparison.clone(),
+        loss: (!scenario.loss_model().is_none()).then(|| LossRecord::of(&collected.metrics, &gate)),
         processes: collected.summaries.clone(),
         wall_time_s: wall,
         simulated_per_wall: scenario.experiment.duration / wall,
@@ -359,6 +396,9 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         v["run_dir"] = dir.display().to_string().into();
         v["certificate"] = serde_json::to_value(&manifest.certificate).expect("json");
         v["comparison"] = serde_json::to_value(&manifest.comparison).expect("json");
+        if let Some(loss) = &manifest.loss {
+            v["loss"] = serde_json::to_value(loss).expect("json");
+        }
         v["reference"] = serde_json::to_value(&manifest.reference).expect("json");
         v["timing"] = serde_json::to_value(&collected.timing).expect("json");
         v["cpu_latency"] = manifest
@@ -397,6 +437,8 @@ fn gate_of(r: &Report, uncertified: bool) -> Gate {
         proves: r.proves.clone(),
         margin: r.margin,
         reason: r.reason.clone(),
+        delta_max: r.delta_max,
+        max_consecutive_losses: r.max_consecutive_losses,
         uncertified_launch: uncertified && r.verdict != Verdict::Certified,
     }
 }

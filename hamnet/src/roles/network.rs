@@ -3,7 +3,7 @@
 //! they become due; what happens to a packet is decided in `link.rs`, not here.
 
 use super::{finite, EventRole, NetEvent, RoleError, Sample, TickRole};
-use crate::link::NetworkLink;
+use crate::link::{Fate, NetworkLink, Packet};
 use crate::Scenario;
 
 /// The network's state machine.
@@ -16,6 +16,8 @@ pub struct NetworkRole {
     t_end: f64,
     /// Index of the next sample expected.
     next_sample: u64,
+    /// Packets lost when they were sent, not yet reported (as `Released(p, Lost)`).
+    lost: Vec<Packet>,
 }
 
 impl NetworkRole {
@@ -33,6 +35,7 @@ impl NetworkRole {
             last_tick: s.ticks(),
             t_end: s.experiment.duration,
             next_sample: 0,
+            lost: Vec::new(),
         }
     }
 
@@ -50,12 +53,25 @@ impl NetworkRole {
         }
         finite(sample.y.as_slice(), "sampled y1 =", sample.t)?;
         self.next_sample += 1;
-        self.link
+        let sent = self
+            .link
             .on_sample(sample.index, sample.tick, sample.t, sample.y.as_slice());
+        if let Some(p) = sent.filter(|p| p.lost) {
+            self.lost.push(p);
+        }
         Ok(())
     }
 
+    fn report_lost(&mut self, out: &mut Vec<NetEvent>) {
+        out.extend(
+            self.lost
+                .drain(..)
+                .map(|p| NetEvent::Released(p, Fate::Lost)),
+        );
+    }
+
     fn release_through_tick(&mut self, k: u64, out: &mut Vec<NetEvent>) {
+        self.report_lost(out);
         let _ = self.link.release_through_tick(k, |p, fate| {
             out.push(NetEvent::Released(p.clone(), fate));
             Ok::<_, ()>(())
@@ -107,8 +123,12 @@ impl EventRole for NetworkRole {
         self.next_sample <= self.last_sample
     }
 
-    /// The arrival time of the next packet in flight, if it arrives within the run.
+    /// The arrival time of the next packet in flight, if it arrives within the run (or
+    /// now, when a lost packet is still to be reported).
     fn next_due(&self) -> Option<f64> {
+        if let Some(p) = self.lost.first() {
+            return Some(p.t_sample);
+        }
         self.link
             .next_in_flight()
             .map(|p| p.t_arrival)
@@ -116,6 +136,7 @@ impl EventRole for NetworkRole {
     }
 
     fn release_due(&mut self, t: f64, out: &mut Vec<NetEvent>) -> Result<(), RoleError> {
+        self.report_lost(out);
         let t_end = self.t_end;
         let _ = self.link.release_through_time(t.min(t_end), |p, fate| {
             out.push(NetEvent::Released(p.clone(), fate));

@@ -11,8 +11,10 @@ pub use hash::{BadScenarioHash, ScenarioHash};
 pub use overrides::{apply_override, parse_override};
 
 use crate::delay::DelayModel;
+use crate::loss::LossModel;
 use crate::metrics::MetricSignal;
 use crate::ph::{LinearPh, Model, Pendulum};
+use crate::trigger::TriggerRule;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
@@ -101,7 +103,8 @@ pub struct LinearConfig {
     pub m: Vec<Vec<f64>>,
 }
 
-/// The periodic event trigger: sample y1 every h, transmit iff eᵀΩe ≥ σ yᵀΩy.
+/// The periodic event trigger: sample y1 every h, transmit iff eᵀΩe ≥ σ yᵀΩy (static)
+/// or iff η + θ(σ yᵀΩy − eᵀΩe) ≤ 0 (dynamic).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TriggerConfig {
@@ -111,6 +114,86 @@ pub struct TriggerConfig {
     pub sigma: f64,
     /// Weighting matrix Ω ≻ 0 (rows).
     pub omega: Vec<Vec<f64>>,
+    /// The rule (default static, the paper's).
+    #[serde(default, skip_serializing_if = "TriggerKind::is_static")]
+    pub kind: TriggerKind,
+    /// Dynamic rule: the filter rate λ of η, 0 < λ < 1 (accepted and unused by `static`,
+    /// so that `--set trigger.kind=...` switches a file either way).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lambda: Option<f64>,
+    /// Dynamic rule: θ, with θλ ≥ 1 (then η never goes negative).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta: Option<f64>,
+    /// Dynamic rule: η at the first sample, ≥ 0 (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eta0: Option<f64>,
+}
+
+/// Which trigger rule a [`TriggerConfig`] describes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum TriggerKind {
+    /// The paper's rule.
+    #[default]
+    Static,
+    /// Girard's dynamic rule.
+    Dynamic,
+}
+
+impl TriggerKind {
+    fn is_static(&self) -> bool {
+        *self == TriggerKind::Static
+    }
+
+    /// The name scenarios use.
+    pub fn name(self) -> &'static str {
+        match self {
+            TriggerKind::Static => "static",
+            TriggerKind::Dynamic => "dynamic",
+        }
+    }
+}
+
+/// Packet loss of the channel (`network.loss`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum LossConfig {
+    /// Nothing is lost (the default).
+    #[default]
+    None,
+    /// Each packet lost independently with probability `p`.
+    Bernoulli {
+        /// Loss probability in [0, 1].
+        p: f64,
+    },
+    /// Bursty loss: a good/bad Markov chain with a loss probability per state.
+    GilbertElliott {
+        /// P(good → bad) per packet, in [0, 1].
+        p_good_bad: f64,
+        /// P(bad → good) per packet, in [0, 1].
+        p_bad_good: f64,
+        /// Loss probability in the good state (default 0).
+        #[serde(default)]
+        loss_good: f64,
+        /// Loss probability in the bad state (default 1).
+        #[serde(default = "default_one")]
+        loss_bad: f64,
+    },
+    /// A recorded pattern, 1 = lost, 0 = delivered, replayed cyclically.
+    Trace {
+        /// The pattern; filled in from `file` when absent.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        values: Option<Vec<i64>>,
+        /// A loss list file (0/1 per line), relative to the scenario file.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        file: Option<String>,
+    },
+}
+
+impl LossConfig {
+    fn is_none(&self) -> bool {
+        *self == LossConfig::None
+    }
 }
 
 /// The network between the plant's sampler and the controller.
@@ -128,6 +211,13 @@ pub struct NetworkConfig {
     /// Drop a packet overtaken by a newer one already applied (default true).
     #[serde(default = "default_true")]
     pub drop_stale: bool,
+    /// Packet loss (default none).
+    #[serde(default, skip_serializing_if = "LossConfig::is_none")]
+    pub loss: LossConfig,
+    /// The sensor learns each packet's fate before its next sample and triggers against the
+    /// last delivered value (default false: UDP-like, it triggers against the last sent).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub ack: bool,
 }
 
 /// Which delay model a [`DelayConfig`] describes.
@@ -209,6 +299,11 @@ pub struct CertifyConfig {
     /// The LMI condition that must hold (default global).
     #[serde(default)]
     pub condition: Condition,
+    /// With loss and `network.ack = true`: the most consecutive lost transmissions the
+    /// certificate assumes (δ_M = (d+1)h + τM). Absent: taken from a loss trace, and any
+    /// other lossy model is not covered.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_consecutive_losses: Option<u64>,
 }
 
 fn default_seed() -> u64 {
@@ -216,6 +311,12 @@ fn default_seed() -> u64 {
 }
 fn default_true() -> bool {
     true
+}
+fn default_one() -> f64 {
+    1.0
+}
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 fn default_dt() -> f64 {
     0.001
@@ -298,6 +399,35 @@ impl Scenario {
                 }
             }
         }
+        let loss = table
+            .get_mut("network")
+            .and_then(|n| n.get_mut("loss"))
+            .and_then(|d| d.as_table_mut());
+        if let Some(d) = loss {
+            let is_trace = d.get("kind").and_then(|k| k.as_str()) == Some("trace");
+            if is_trace && !d.contains_key("values") {
+                if let Some(path) = d.get("file").and_then(|f| f.as_str()).map(str::to_string) {
+                    let text = read_file(&path).map_err(|e| {
+                        ScenarioError::new(
+                            "network.loss.file",
+                            format!("cannot read `{path}`: {e}"),
+                        )
+                    })?;
+                    let values = crate::loss::parse_loss_list(&text).map_err(|e| {
+                        ScenarioError::new("network.loss.file", format!("`{path}`: {e}"))
+                    })?;
+                    d.insert(
+                        "values".into(),
+                        toml::Value::Array(
+                            values
+                                .into_iter()
+                                .map(|l| toml::Value::Integer(l as i64))
+                                .collect(),
+                        ),
+                    );
+                }
+            }
+        }
         Self::from_table(table)
     }
 
@@ -366,6 +496,42 @@ impl Scenario {
                 max: d.max,
             },
             DelayKind::Trace => DelayModel::Replay(d.values.clone().unwrap_or_default()),
+        }
+    }
+
+    /// The loss model; a `trace` must have had its `values` filled in (validation
+    /// guarantees it).
+    pub fn loss_model(&self) -> LossModel {
+        match &self.network.loss {
+            LossConfig::None => LossModel::None,
+            LossConfig::Bernoulli { p } => LossModel::Bernoulli { p: *p },
+            LossConfig::GilbertElliott {
+                p_good_bad,
+                p_bad_good,
+                loss_good,
+                loss_bad,
+            } => LossModel::GilbertElliott {
+                p_good_bad: *p_good_bad,
+                p_bad_good: *p_bad_good,
+                loss_good: *loss_good,
+                loss_bad: *loss_bad,
+            },
+            LossConfig::Trace { values, .. } => {
+                LossModel::Replay(values.iter().flatten().map(|&v| v == 1).collect())
+            }
+        }
+    }
+
+    /// The trigger rule (static, or dynamic with its validated parameters).
+    pub fn trigger_rule(&self) -> TriggerRule {
+        let t = &self.trigger;
+        match t.kind {
+            TriggerKind::Static => TriggerRule::Static,
+            TriggerKind::Dynamic => TriggerRule::Dynamic {
+                lambda: t.lambda.unwrap_or(f64::NAN),
+                theta: t.theta.unwrap_or(f64::NAN),
+                eta0: t.eta0.unwrap_or(0.0),
+            },
         }
     }
 

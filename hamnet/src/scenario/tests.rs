@@ -264,3 +264,131 @@ mod fuzz {
         }
     }
 }
+
+#[test]
+fn loss_and_dynamic_trigger_keys_are_validated_with_their_names() {
+    assert_eq!(
+        key_of(&["network.loss={kind=\"bernoulli\",p=1.5}"]),
+        "network.loss.p"
+    );
+    assert_eq!(
+        key_of(&["network.loss={kind=\"gilbert-elliott\",p_good_bad=0.1,p_bad_good=-0.1}"]),
+        "network.loss.p_bad_good"
+    );
+    assert_eq!(
+        key_of(&["network.loss={kind=\"trace\",values=[0,2,1]}"]),
+        "network.loss.values"
+    );
+    assert_eq!(
+        key_of(&["network.loss={kind=\"trace\"}"]),
+        "network.loss.values"
+    );
+    assert_eq!(
+        key_of(&[
+            "trigger.kind=\"dynamic\"",
+            "trigger.lambda=0.9",
+            "trigger.theta=1.0"
+        ]),
+        "trigger.theta"
+    );
+    assert_eq!(
+        key_of(&[
+            "trigger.kind=\"dynamic\"",
+            "trigger.lambda=1.0",
+            "trigger.theta=5.0"
+        ]),
+        "trigger.lambda"
+    );
+    assert_eq!(
+        key_of(&["trigger.kind=\"dynamic\"", "trigger.theta=5.0"]),
+        "trigger.lambda"
+    );
+    assert_eq!(
+        key_of(&[
+            "trigger.kind=\"dynamic\"",
+            "trigger.lambda=0.9",
+            "trigger.theta=5.0",
+            "trigger.eta0=-1"
+        ]),
+        "trigger.eta0"
+    );
+    let e = with(&[
+        "trigger.kind=\"dynamic\"",
+        "trigger.lambda=0.5",
+        "trigger.theta=1.5",
+    ])
+    .unwrap_err();
+    assert!(e.problem.contains("must be ≥ 1"), "{e}");
+}
+
+#[test]
+fn loss_models_and_the_dynamic_rule_are_built_from_their_keys() {
+    let s = with(&[
+        "network.loss={kind=\"gilbert-elliott\",p_good_bad=0.05,p_bad_good=0.4}",
+        "network.ack=true",
+        "trigger.kind=\"dynamic\"",
+        "trigger.lambda=0.9",
+        "trigger.theta=5.0",
+    ])
+    .unwrap();
+    assert_eq!(
+        s.loss_model(),
+        crate::loss::LossModel::GilbertElliott {
+            p_good_bad: 0.05,
+            p_bad_good: 0.4,
+            loss_good: 0.0,
+            loss_bad: 1.0
+        }
+    );
+    assert!(s.network.ack);
+    assert_eq!(
+        s.trigger_rule(),
+        crate::trigger::TriggerRule::Dynamic {
+            lambda: 0.9,
+            theta: 5.0,
+            eta0: 0.0
+        }
+    );
+    let s = with(&["network.loss={kind=\"trace\",values=[0,0,1]}"]).unwrap();
+    assert_eq!(
+        s.loss_model(),
+        crate::loss::LossModel::Replay(vec![false, false, true])
+    );
+}
+
+#[test]
+fn a_loss_file_is_read_through_the_callers_file_access() {
+    let text = PAPER.replace(
+        "[network]",
+        "[network]\nloss = { kind = \"trace\", file = \"loss.txt\" }",
+    );
+    let s = Scenario::from_toml_str_with_files(&text, &[], &|path| {
+        assert_eq!(path, "loss.txt");
+        Ok("0\n1\n# c\n0\n".into())
+    })
+    .unwrap();
+    assert_eq!(
+        s.loss_model(),
+        crate::loss::LossModel::Replay(vec![false, true, false])
+    );
+    let e = Scenario::from_toml_str_with_files(&text, &[], &|_| Ok("0\n3\n".into())).unwrap_err();
+    assert_eq!(e.key, "network.loss.file");
+}
+
+#[test]
+fn new_keys_left_at_their_defaults_do_not_change_the_scenario_hash() {
+    // Certificates of scenarios written before loss and the dynamic rule stay valid.
+    let s = with(&[]).unwrap();
+    let t = s.to_canonical_toml();
+    assert!(
+        !t.contains("loss") && !t.contains("ack =") && !t.contains("kind = \"static\""),
+        "{t}"
+    );
+    let explicit = with(&[
+        "network.loss={kind=\"none\"}",
+        "network.ack=false",
+        "trigger.kind=\"static\"",
+    ])
+    .unwrap();
+    assert_eq!(explicit.hash(), s.hash());
+}

@@ -1,11 +1,22 @@
 //! Scenario validation: every check names the dotted key it is about.
 
-use super::{matrix, DelayKind, Scenario, ScenarioError};
+use super::{matrix, DelayKind, LossConfig, Scenario, ScenarioError, TriggerKind};
 
 /// Most grid steps T/dt a scenario may ask for (1e10: 116 days at dt = 1 ms, hours of
 /// CPU): more is a typo, refused with the number before anything runs.
 pub const MAX_GRID_STEPS: f64 = 1e10;
 use crate::ph::{asymmetry, min_eigenvalue, PortHamiltonian};
+
+fn probability(key: &str, v: f64) -> Result<(), ScenarioError> {
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(ScenarioError::new(
+            key,
+            format!("must be a probability in [0, 1], got {v}"),
+        ))
+    }
+}
 
 fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() {
@@ -71,6 +82,85 @@ impl Scenario {
                 "trigger.omega",
                 format!("must be positive definite; its smallest eigenvalue is {lmin}"),
             ));
+        }
+
+        if t.kind == TriggerKind::Dynamic {
+            let lambda = t.lambda.ok_or_else(|| {
+                ScenarioError::new(
+                    "trigger.lambda",
+                    "kind = \"dynamic\" needs lambda (0 < lambda < 1)",
+                )
+            })?;
+            if !(lambda > 0.0 && lambda < 1.0) {
+                return Err(ScenarioError::new(
+                    "trigger.lambda",
+                    format!("must satisfy 0 < lambda < 1, got {lambda}"),
+                ));
+            }
+            let theta = t.theta.ok_or_else(|| {
+                ScenarioError::new(
+                    "trigger.theta",
+                    "kind = \"dynamic\" needs theta (theta·lambda ≥ 1)",
+                )
+            })?;
+            finite("trigger.theta", theta)?;
+            if theta * lambda < 1.0 {
+                return Err(ScenarioError::new(
+                    "trigger.theta",
+                    format!(
+                        "theta·lambda = {theta}·{lambda} = {} must be ≥ 1 (else η can go negative)",
+                        theta * lambda
+                    ),
+                ));
+            }
+            let eta0 = t.eta0.unwrap_or(0.0);
+            finite("trigger.eta0", eta0)?;
+            if eta0 < 0.0 {
+                return Err(ScenarioError::new(
+                    "trigger.eta0",
+                    format!("must be ≥ 0, got {eta0}"),
+                ));
+            }
+        }
+
+        match &self.network.loss {
+            LossConfig::None => {}
+            LossConfig::Bernoulli { p } => probability("network.loss.p", *p)?,
+            LossConfig::GilbertElliott {
+                p_good_bad,
+                p_bad_good,
+                loss_good,
+                loss_bad,
+            } => {
+                probability("network.loss.p_good_bad", *p_good_bad)?;
+                probability("network.loss.p_bad_good", *p_bad_good)?;
+                probability("network.loss.loss_good", *loss_good)?;
+                probability("network.loss.loss_bad", *loss_bad)?;
+            }
+            LossConfig::Trace { values, file } => {
+                let Some(values) = values else {
+                    let problem = if file.is_some() {
+                        "the loss file was not loaded (only the binaries read files)"
+                    } else {
+                        "kind = \"trace\" needs `values = [0, 1, ...]` or `file = \"...\"`"
+                    };
+                    return Err(ScenarioError::new("network.loss.values", problem));
+                };
+                if values.is_empty() {
+                    return Err(ScenarioError::new(
+                        "network.loss.values",
+                        "must not be empty",
+                    ));
+                }
+                if let Some((i, v)) = values.iter().enumerate().find(|(_, v)| !matches!(v, 0 | 1)) {
+                    return Err(ScenarioError::new(
+                        "network.loss.values",
+                        format!(
+                            "entry {i} is {v}; a loss trace holds only 0 (delivered) and 1 (lost)"
+                        ),
+                    ));
+                }
+            }
         }
 
         let d = &self.network.delay;

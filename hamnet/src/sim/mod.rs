@@ -20,7 +20,8 @@ pub use closed_loop::{ClosedLoop, ControllerStepper, PlantStepper};
 pub use trace::{Column, NoRows, PacketRecord, Plotted, RowSink, SignalKind, Trace, TraceLayout};
 
 use crate::delay::DelayGenerator;
-use crate::link::{Fate, LinkStats, NetworkLink, Timing};
+use crate::link::{Channel, Fate, LinkStats, NetworkLink, Timing};
+use crate::loss::LossGenerator;
 use crate::metrics::Metrics;
 use crate::ph::PortHamiltonian;
 use crate::roles::RoleError;
@@ -146,10 +147,14 @@ pub fn simulate(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
 /// The link of a scenario (trigger + delay + delay line): the network's behaviour.
 pub fn link_for(s: &Scenario, timing: Timing) -> NetworkLink {
     NetworkLink::new(
-        Trigger::new(s.trigger.sigma, s.omega()),
-        DelayGenerator::new(s.delay_model(), s.network.seed),
-        s.network.first_packet_undelayed,
-        s.network.drop_stale,
+        Trigger::with_rule(s.trigger.sigma, s.omega(), s.trigger_rule()),
+        Channel {
+            delays: DelayGenerator::new(s.delay_model(), s.network.seed),
+            losses: LossGenerator::new(s.loss_model(), s.network.seed),
+            first_packet_undelayed: s.network.first_packet_undelayed,
+            drop_stale: s.network.drop_stale,
+            ack: s.network.ack,
+        },
         timing,
     )
 }
@@ -189,6 +194,8 @@ fn metrics_from(
         samples: st.samples,
         delivered: st.delivered,
         dropped: st.dropped_stale,
+        lost: st.lost,
+        longest_loss_burst: st.longest_loss_burst,
         final_state,
         final_h1,
     }

@@ -177,3 +177,61 @@ fn an_exact_trace_is_on_the_dt_grid_and_matches_the_grid_run() {
     o.trace = false;
     assert_eq!(simulate(&s, o).unwrap().metrics, a.metrics);
 }
+
+#[test]
+fn every_integrator_runs_loss_and_the_dynamic_trigger_and_counts_what_was_lost() {
+    let lossy = [
+        "network.loss={kind=\"bernoulli\",p=0.3}",
+        "network.ack=true",
+        "trigger.kind=\"dynamic\"",
+        "trigger.lambda=0.9",
+        "trigger.theta=5.0",
+    ];
+    let s = paper(&lossy);
+    let mut counts = Vec::new();
+    for integ in [Integrator::Exact, Integrator::Rk4, Integrator::Grid] {
+        let r = simulate(&s, SimOptions::with(integ)).unwrap();
+        let m = &r.metrics;
+        let lost = r.packets.iter().filter(|p| p.lost).count() as u64;
+        assert_eq!(m.lost, lost, "{integ:?}");
+        assert!(m.lost > 0, "{integ:?}: nothing lost at p = 0.3");
+        assert!(r
+            .packets
+            .iter()
+            .filter(|p| p.lost)
+            .all(|p| p.t_applied.is_none()));
+        let in_flight = m.transmissions - m.delivered - m.dropped - m.lost;
+        assert!(in_flight <= 1, "{integ:?}: {in_flight} in flight");
+        assert!(
+            m.final_h1 < 1e-3,
+            "{integ:?}: the loop still converges ({})",
+            m.final_h1
+        );
+        counts.push((m.transmissions, m.lost));
+    }
+    // exact and rk4 take the same trigger decisions on this run.
+    assert_eq!(counts[0], counts[1]);
+}
+
+#[test]
+fn the_dynamic_trigger_sends_fewer_packets_than_the_static_rule_on_the_paper() {
+    let st = simulate(&paper(&[]), SimOptions::default())
+        .unwrap()
+        .metrics;
+    let dy = simulate(
+        &paper(&[
+            "trigger.kind=\"dynamic\"",
+            "trigger.lambda=0.9",
+            "trigger.theta=5.0",
+        ]),
+        SimOptions::default(),
+    )
+    .unwrap()
+    .metrics;
+    assert!(
+        dy.transmissions < st.transmissions,
+        "dynamic {} vs static {}",
+        dy.transmissions,
+        st.transmissions
+    );
+}

@@ -56,6 +56,8 @@ pub struct PacketRecord {
     pub t_applied: Option<f64>,
     /// The sampled y1.
     pub y: Vec<f64>,
+    /// Lost in the channel.
+    pub lost: bool,
 }
 
 /// Where a simulation puts its per-tick rows as it goes: a run of any length streams
@@ -99,7 +101,7 @@ impl PacketRecord {
         }
     }
 
-    /// A packet never released (still in flight at the end of the run).
+    /// A packet never released: still in flight at the end of the run, or lost.
     pub fn in_flight(p: &Packet) -> Self {
         Self {
             seq: p.seq,
@@ -109,6 +111,7 @@ impl PacketRecord {
             t_arrival: p.t_arrival,
             t_applied: None,
             y: p.y.clone(),
+            lost: p.lost,
         }
     }
 }

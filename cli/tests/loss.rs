@@ -1,0 +1,285 @@
+//! Packet loss and the dynamic trigger through `hamnet launch`: the lock-step run stays
+//! bit-identical to the grid simulation, the realtime run within tolerance, and the gate
+//! says what the certificate does not cover. Every test has its own run id, a watchdog,
+//! and checks that nothing of its run is left in /dev/shm.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::Duration;
+use testkit::{output_with_watchdog, RunGuard};
+use transport::RunId;
+
+fn paper() -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios/paper.toml")
+        .display()
+        .to_string()
+}
+
+fn run_id(name: &str) -> String {
+    format!("t-{name}-{}", std::process::id())
+}
+
+fn scratch(run: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hamnet-{run}"));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn assert_no_leftovers(run: &str) {
+    let run = &RunId::new(run).unwrap();
+    let left = transport::cleanup::leftover_files(run);
+    transport::cleanup::remove_run_files(run);
+    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
+}
+
+/// `hamnet launch` of the paper with `sets` as `--set` overrides and `extra` flags.
+fn launch(run: &str, dir: &Path, sets: &[&str], extra: &[&str]) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_hamnet"));
+    cmd.args([
+        "launch",
+        "--scenario",
+        &paper(),
+        "--run",
+        run,
+        "--json",
+        "--quiet",
+    ])
+    .arg("--out")
+    .arg(dir)
+    .args(extra);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    output_with_watchdog(&mut cmd, Duration::from_secs(120))
+}
+
+/// `hamnet sim --integrator grid --json` of the paper with the same overrides.
+fn grid_sim(sets: &[&str]) -> serde_json::Value {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_hamnet"));
+    cmd.args([
+        "sim",
+        "--scenario",
+        &paper(),
+        "--integrator",
+        "grid",
+        "--json",
+    ]);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    let o = output_with_watchdog(&mut cmd, Duration::from_secs(60));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn json(o: &Output) -> serde_json::Value {
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "not JSON ({e}): {}\n{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )
+    })
+}
+
+fn lost_lines(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join("network.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| l.split(',').nth(6) == Some("lost"))
+        .count()
+}
+
+#[test]
+fn lossy_lockstep_launches_are_bit_identical_to_the_grid_for_every_loss_model() {
+    let models: [(&str, &[&str]); 3] = [
+        (
+            "bern",
+            &[
+                "trigger.h=0.1",
+                "network.loss={kind=\"bernoulli\",p=0.2}",
+                "network.ack=true",
+                "certify.max_consecutive_losses=1",
+            ],
+        ),
+        (
+            "ge",
+            &[
+                "network.loss={kind=\"gilbert-elliott\",p_good_bad=0.1,p_bad_good=0.4}",
+                "network.delay.max=0.3",
+                "trigger.sigma=0.0",
+            ],
+        ),
+        (
+            "trace",
+            &[
+                "trigger.h=0.1",
+                "network.loss={kind=\"trace\",values=[0,0,1]}",
+                "network.ack=true",
+            ],
+        ),
+    ];
+    for (name, sets) in models {
+        let run = run_id(&format!("loss-{name}"));
+        let _guard = RunGuard::new(&run);
+        let dir = scratch(&run);
+        // Without acknowledgements the gate refuses: loss is then not covered.
+        let uncertified = !sets.contains(&"network.ack=true");
+        let extra: &[&str] = if uncertified { &["--uncertified"] } else { &[] };
+        let o = launch(&run, &dir, sets, extra);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let v = json(&o);
+        assert_eq!(v["comparison"]["bit_identical"], true, "{name}: {v}");
+        let sim = grid_sim(sets);
+        for key in [
+            "transmissions",
+            "delivered",
+            "dropped",
+            "lost",
+            "longest_loss_burst",
+        ] {
+            assert_eq!(v[key], sim[key], "{name}: {key}");
+        }
+        let lost = v["lost"].as_u64().unwrap();
+        assert!(lost > 0, "{name}: nothing lost");
+        assert_eq!(lost_lines(&dir) as u64, lost, "{name}: network.csv");
+        assert_eq!(v["loss"]["lost"], lost, "{name}");
+        assert_no_leftovers(&run);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}
+
+#[test]
+fn a_realtime_launch_with_loss_and_the_dynamic_trigger_stays_within_tolerance() {
+    let run = run_id("loss-rt");
+    let _guard = RunGuard::new(&run);
+    let dir = scratch(&run);
+    let sets = [
+        "trigger.h=0.1",
+        "experiment.duration=4",
+        "network.loss={kind=\"bernoulli\",p=0.2}",
+        "network.ack=true",
+        "trigger.kind=\"dynamic\"",
+        "trigger.lambda=0.9",
+        "trigger.theta=5.0",
+    ];
+    let o = launch(
+        &run,
+        &dir,
+        &sets,
+        &["--mode", "realtime", "--speed", "4", "--uncertified"],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(err.contains("not-covered"), "{err}");
+    let v = json(&o);
+    assert_eq!(
+        v["comparison"]["within_tolerance"], true,
+        "{}",
+        v["comparison"]
+    );
+    assert_eq!(v["certificate"]["verdict"], "not-covered");
+    assert_eq!(lost_lines(&dir) as u64, v["lost"].as_u64().unwrap());
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn loss_without_acknowledgements_is_refused_as_not_covered_naming_the_key() {
+    let run = run_id("loss-noack");
+    let _guard = RunGuard::new(&run);
+    let dir = scratch(&run);
+    let o = launch(
+        &run,
+        &dir,
+        &["network.loss={kind=\"bernoulli\",p=0.1}"],
+        &[],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("not-covered") && err.contains("network.ack"),
+        "{err}"
+    );
+    assert!(!dir.join("pids.json").exists(), "processes were started");
+    assert_no_leftovers(&run);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_run_whose_loss_bursts_exceed_the_certificates_assumption_says_so() {
+    let run = run_id("loss-burst");
+    let _guard = RunGuard::new(&run);
+    let dir = scratch(&run);
+    // δ_M = (1+1)·0.1 + 0.1 = 0.3 is certified; at p = 0.5 over ~100 transmissions a
+    // burst of two or more is all but certain (and the seed is fixed).
+    let sets = [
+        "trigger.h=0.1",
+        "network.loss={kind=\"bernoulli\",p=0.5}",
+        "network.ack=true",
+        "certify.max_consecutive_losses=1",
+    ];
+    let o = launch(&run, &dir, &sets, &[]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v = json(&o);
+    assert_eq!(v["certificate"]["verdict"], "certified");
+    assert_eq!(v["certificate"]["max_consecutive_losses"], 1);
+    let burst = v["longest_loss_burst"].as_u64().unwrap();
+    assert!(burst >= 2, "longest burst {burst}");
+    assert_eq!(v["loss"]["within_certificate_assumption"], false);
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(manifest["loss"]["within_certificate_assumption"], false);
+    assert_eq!(manifest["loss"]["longest_burst"], burst);
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_dynamic_trigger_launch_is_bit_identical_and_sends_less_than_the_static_rule() {
+    let run = run_id("dynamic");
+    let _guard = RunGuard::new(&run);
+    let dir = scratch(&run);
+    let sets = [
+        "trigger.kind=\"dynamic\"",
+        "trigger.lambda=0.9",
+        "trigger.theta=5.0",
+    ];
+    let o = launch(&run, &dir, &sets, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "the static certificate does not cover it: {err}"
+    );
+    assert!(err.contains("dynamic"), "{err}");
+    let o = launch(&run, &dir, &sets, &["--uncertified"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v = json(&o);
+    assert_eq!(v["comparison"]["bit_identical"], true, "{v}");
+    let stat = grid_sim(&[]);
+    assert!(
+        v["transmissions"].as_u64() < stat["transmissions"].as_u64(),
+        "dynamic {} vs static {}",
+        v["transmissions"],
+        stat["transmissions"]
+    );
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}
