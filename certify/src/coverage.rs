@@ -38,6 +38,11 @@ pub enum Coverage {
 
 /// Decides what the theorem covers for scenario `s`.
 pub fn coverage(s: &Scenario) -> Coverage {
+    if s.actuation.is_some() {
+        return Coverage::NotCovered(
+            "the two-channel loop ([actuation]) is not covered by the single-channel LMI".into(),
+        );
+    }
     if s.trigger.kind == TriggerKind::Dynamic {
         return Coverage::NotCovered(
             "the dynamic trigger rule is not covered: between transmissions it allows \

@@ -162,6 +162,19 @@ pub fn export(args: &ExportArgs) -> Result<Vec<PathBuf>, CliError> {
     } else {
         CsvFile::create(at("packets.csv"), &names(&SIM_PACKET_CSV_COLUMNS))?
     };
+    // The actuation channel's packets, when it is networked: actuation.csv (launch) or
+    // actuation-packets.csv (sim), the same columns as the sensor channel's file.
+    let mut actuation = match (&scenario.actuation, launch) {
+        (None, _) => None,
+        (Some(_), true) => Some(CsvFile::create(
+            at("actuation.csv"),
+            &names(&NETWORK_CSV_COLUMNS),
+        )?),
+        (Some(_), false) => Some(CsvFile::create(
+            at("actuation-packets.csv"),
+            &names(&SIM_PACKET_CSV_COLUMNS),
+        )?),
+    };
     let inside = |t: f64| args.from.is_none_or(|f| t >= f) && args.to.is_none_or(|u| t <= u);
     let (n1, n2, m) = (layout.n1(), layout.n2(), layout.m());
     let dt = scenario.experiment.dt;
@@ -202,6 +215,16 @@ pub fn export(args: &ExportArgs) -> Result<Vec<PathBuf>, CliError> {
                     packets.line(&line)?;
                 }
             }
+            Entry::ActuationPacket(p) => {
+                if let Some(file) = actuation.as_mut().filter(|_| inside(p.t_sample)) {
+                    let line = if launch {
+                        network_line(&p)
+                    } else {
+                        packets_line(&p)
+                    };
+                    file.line(&line)?;
+                }
+            }
         }
     }
     let mut written = vec![trace.finish()?];
@@ -210,6 +233,9 @@ pub fn export(args: &ExportArgs) -> Result<Vec<PathBuf>, CliError> {
         written.push(ctrl.finish()?);
     }
     written.push(packets.finish()?);
+    if let Some(file) = actuation {
+        written.push(file.finish()?);
+    }
     Ok(written)
 }
 

@@ -165,6 +165,7 @@ impl Recording {
                     n += 1;
                 }
                 Entry::Packet(p) => packets.push(p),
+                Entry::ActuationPacket(_) => {}
             }
         }
         trace.rows.extend(last);

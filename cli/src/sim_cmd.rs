@@ -155,6 +155,11 @@ fn write_run_dir(
             .packet(&crate::recording_io::packet_entry(p, t_end))
             .map_err(|e| CliError::Failed(e.to_string()))?;
     }
+    for p in &result.actuation_packets {
+        sink.writer
+            .actuation_packet(&crate::recording_io::packet_entry(p, t_end))
+            .map_err(|e| CliError::Failed(e.to_string()))?;
+    }
     sink.writer
         .finish()
         .map_err(|e| CliError::Failed(e.to_string()))?;

@@ -1,5 +1,6 @@
 //! The controller process: the core's [`ControllerRole`] (Σ2 stepped with dt, u2 = the
-//! last delivered ŷ1 held from its apply tick, y2 and H2 emitted every tick) behind
+//! last delivered ŷ1 held from its apply tick, y2 and H2 emitted every tick — to the
+//! plant, and to the network too when the actuation is networked) behind
 //! iceoryx2 ports. In lock-step the network's horizon tells it how far it may run ahead,
 //! and its outputs go to the plant in batches: one message round per sampling period.
 
@@ -37,6 +38,11 @@ struct ControllerPorts {
     trace_every: u64,
     /// Wait for the rows to reach the OS every sampling period (lock-step).
     wait_for_rows: bool,
+    /// Networked actuation: ticks per actuation sampling period (the network waits for
+    /// the outputs of those ticks, so their batch wakes it).
+    steps_per_actuation: Option<u64>,
+    /// The batch being filled holds an actuation sampling tick.
+    wake_network: bool,
 }
 
 impl ControllerPorts {
@@ -50,6 +56,9 @@ impl ControllerPorts {
             self.batch = OutputBatch::empty(next, self.batch.m as usize);
             if wake {
                 session.notify(Role::Plant)?;
+            }
+            if std::mem::take(&mut self.wake_network) {
+                session.notify(Role::Network)?;
             }
         }
         Ok(())
@@ -74,6 +83,9 @@ impl Ports for ControllerPorts {
         self.batch.y2[i] = o.y2.padded();
         self.batch.h2[i] = o.h2;
         self.batch.count += 1;
+        if self.steps_per_actuation.is_some_and(|n| o.tick % n == 0) {
+            self.wake_network = true;
+        }
         if self.batch.count as usize == BATCH {
             self.publish(session, true)?;
         }
@@ -107,6 +119,8 @@ impl Ports for ControllerPorts {
                     })
                 }
                 net_kind::HORIZON => Delivery::Horizon(msg.horizon_tick),
+                // The plant's (networked actuation): not for the controller.
+                net_kind::ACTUATION_DELIVERY => continue,
                 other => {
                     return Err(RunError::Protocol {
                         peer: Role::Network,
@@ -157,7 +171,10 @@ fn run_in(
     let x0 = &s.experiment.x0;
     let mut role = ControllerRole::new(s, controller, &x0[x0.len() - n2..]);
 
-    let outputs = session.pubsub::<OutputBatch>(&session.names.outputs(), 256)?;
+    let outputs = session.pubsub::<OutputBatch>(
+        &session.names.outputs(),
+        transport::payloads::outputs_buffer(s.steps_per_sample()),
+    )?;
     let net = session.pubsub::<NetMsg>(&session.names.net(), 1024)?;
     let mut ports = ControllerPorts {
         outputs: outputs
@@ -180,6 +197,8 @@ fn run_in(
         last_tick: 0,
         trace_every: session_trace_every,
         wait_for_rows: session.spec.mode == transport::Mode::Lockstep,
+        steps_per_actuation: s.steps_per_actuation(),
+        wake_network: false,
     };
 
     // The plant holds y2(0), H2(0) until the first output arrives.

@@ -53,6 +53,18 @@ impl DelayGenerator {
         }
     }
 
+    /// A generator for `model` on ChaCha8 stream `stream` of `seed` (stream 0 is
+    /// [`DelayGenerator::new`]'s; the actuation channel draws from its own).
+    pub fn on_stream(model: DelayModel, seed: u64, stream: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(stream);
+        Self {
+            model,
+            rng,
+            next_index: 0,
+        }
+    }
+
     /// The delay of the next transmitted packet.
     pub fn next_delay(&mut self) -> f64 {
         match &self.model {

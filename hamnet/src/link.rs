@@ -66,6 +66,15 @@ impl Packet {
     }
 }
 
+/// Which channel of the network a packet travels on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// Plant sampler → controller (y1): the paper's channel.
+    Sensor,
+    /// Controller → plant (y2), when `[actuation]` routes it through the network.
+    Actuation,
+}
+
 /// What became of a released packet.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Fate {

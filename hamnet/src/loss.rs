@@ -10,6 +10,10 @@ use rand_chacha::ChaCha8Rng;
 
 /// The ChaCha8 stream of `network.seed` the loss draws come from (the delays use stream 0).
 pub const LOSS_STREAM: u64 = 1;
+/// The stream of the actuation channel's delays.
+pub const ACTUATION_DELAY_STREAM: u64 = 2;
+/// The stream of the actuation channel's losses.
+pub const ACTUATION_LOSS_STREAM: u64 = 3;
 
 /// Whether each transmitted packet is lost.
 #[derive(Debug, Clone, PartialEq)]
@@ -102,8 +106,13 @@ pub struct LossGenerator {
 impl LossGenerator {
     /// A generator for `model` on stream [`LOSS_STREAM`] of `seed`.
     pub fn new(model: LossModel, seed: u64) -> Self {
+        Self::on_stream(model, seed, LOSS_STREAM)
+    }
+
+    /// A generator for `model` on ChaCha8 stream `stream` of `seed`.
+    pub fn on_stream(model: LossModel, seed: u64, stream: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        rng.set_stream(LOSS_STREAM);
+        rng.set_stream(stream);
         Self {
             model,
             rng,

@@ -132,6 +132,9 @@ pub struct Metrics {
     /// Longest run of consecutive lost transmissions.
     #[serde(default)]
     pub longest_loss_burst: u64,
+    /// The actuation channel's counters, when the actuation is networked.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actuation: Option<crate::link::LinkStats>,
     /// ξ(T) = (x1, x2).
     pub final_state: Vec<f64>,
     /// H1(ξ(T)).

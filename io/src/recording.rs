@@ -24,6 +24,8 @@ use std::path::{Path, PathBuf};
 pub const LOOP_TOPIC: &str = "/loop";
 /// The topic of packets.
 pub const PACKET_TOPIC: &str = "/packets";
+/// Topic of the actuation channel's packets (same schema; present when it is networked).
+pub const ACTUATION_TOPIC: &str = "/actuation";
 /// The file name of a run's recording.
 pub const RECORDING_FILE: &str = "recording.mcap";
 
@@ -157,8 +159,10 @@ pub struct PacketEntry {
 pub enum Entry {
     /// A per-tick row (t first), in the recording's column order.
     Row(Vec<f64>),
-    /// A packet.
+    /// A packet of the sensor channel.
     Packet(PacketEntry),
+    /// A packet of the actuation channel.
+    ActuationPacket(PacketEntry),
 }
 
 const CDR_LE: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
@@ -173,6 +177,7 @@ pub struct RecordingWriter {
     mcap: mcap::Writer<BufWriter<File>>,
     loop_channel: u16,
     packet_channel: u16,
+    actuation_channel: u16,
     width: usize,
     sequence: u32,
     buf: Vec<u8>,
@@ -255,10 +260,14 @@ impl RecordingWriter {
         let packet_channel = mcap
             .add_channel(packet_schema_id, PACKET_TOPIC, "cdr", &BTreeMap::new())
             .map_err(fmt)?;
+        let actuation_channel = mcap
+            .add_channel(packet_schema_id, ACTUATION_TOPIC, "cdr", &BTreeMap::new())
+            .map_err(fmt)?;
         Ok(Self {
             mcap,
             loop_channel,
             packet_channel,
+            actuation_channel,
             width: columns.len(),
             sequence: 0,
             buf: Vec::with_capacity(4 + 8 * columns.len()),
@@ -310,7 +319,7 @@ impl RecordingWriter {
     }
 
     /// Records one packet (logged at its sampling instant).
-    pub fn packet(&mut self, p: &PacketEntry) -> Result<(), RecordingError> {
+    fn packet_to(&mut self, channel: u16, p: &PacketEntry) -> Result<(), RecordingError> {
         self.buf.clear();
         self.buf.extend_from_slice(&CDR_LE);
         let b = &mut self.buf;
@@ -329,7 +338,17 @@ impl RecordingWriter {
         for v in &p.y {
             b.extend_from_slice(&v.to_le_bytes());
         }
-        self.write(self.packet_channel, p.t_sample)
+        self.write(channel, p.t_sample)
+    }
+
+    /// Appends a packet of the sensor channel.
+    pub fn packet(&mut self, p: &PacketEntry) -> Result<(), RecordingError> {
+        self.packet_to(self.packet_channel, p)
+    }
+
+    /// Appends a packet of the actuation channel.
+    pub fn actuation_packet(&mut self, p: &PacketEntry) -> Result<(), RecordingError> {
+        self.packet_to(self.actuation_channel, p)
     }
 
     /// Completes the file (summary, footer) and gives it its final name.
@@ -357,6 +376,7 @@ pub struct RecordingReader {
     path: PathBuf,
     loop_channel: Option<u16>,
     packet_channel: Option<u16>,
+    actuation_channel: Option<u16>,
     columns: Vec<String>,
     metadata: BTreeMap<String, String>,
     /// Entries read ahead while looking for the channels and the metadata.
@@ -392,6 +412,7 @@ impl RecordingReader {
             path: path.to_path_buf(),
             loop_channel: None,
             packet_channel: None,
+            actuation_channel: None,
             columns: Vec::new(),
             metadata: BTreeMap::new(),
             ahead: Default::default(),
@@ -469,6 +490,8 @@ impl RecordingReader {
                                     .unwrap_or_default();
                             } else if c.topic == PACKET_TOPIC {
                                 self.packet_channel = Some(c.id);
+                            } else if c.topic == ACTUATION_TOPIC {
+                                self.actuation_channel = Some(c.id);
                             }
                         }
                         mcap::records::Record::Metadata(m) if m.name == "hamnet" => {
@@ -487,6 +510,14 @@ impl RecordingReader {
                                 return Ok(Some(Entry::Row(
                                     (0..n).map(|i| f64_at(d, 4 + 8 * i)).collect(),
                                 )));
+                            }
+                            if Some(header.channel_id) == self.actuation_channel {
+                                return decode_packet(d)
+                                    .map(|p| Some(Entry::ActuationPacket(p)))
+                                    .map_err(|problem| RecordingError::Format {
+                                        path: self.path.clone(),
+                                        problem: problem.into(),
+                                    });
                             }
                             if Some(header.channel_id) == self.packet_channel {
                                 return decode_packet(d).map(|p| Some(Entry::Packet(p))).map_err(
@@ -567,6 +598,12 @@ mod tests {
             y: vec![0.25, -1.0],
         };
         w.packet(&p).unwrap();
+        let act = PacketEntry {
+            seq: 0,
+            fate: PacketFate::Lost,
+            ..p.clone()
+        };
+        w.actuation_packet(&act).unwrap();
         assert!(!path.exists(), "the final name appears only when complete");
         w.finish().unwrap();
         let mut r = RecordingReader::open(&path).unwrap();
@@ -574,12 +611,15 @@ mod tests {
         assert_eq!(r.metadata()["kind"], "sim");
         let mut got = Vec::new();
         let mut packets = Vec::new();
+        let mut actuation = Vec::new();
         while let Some(e) = r.next_entry().unwrap() {
             match e {
                 Entry::Row(row) => got.push(row),
                 Entry::Packet(p) => packets.push(p),
+                Entry::ActuationPacket(p) => actuation.push(p),
             }
         }
+        assert_eq!(actuation, vec![act]);
         assert_eq!(got.len(), rows.len());
         for (a, b) in got.iter().zip(&rows) {
             assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()));

@@ -2,19 +2,21 @@
 //! process where the trigger runs and delay is injected. What happens to a packet
 //! (sent or not, its delay, the order of arrivals, stale drops) is decided in the core's
 //! `link.rs`; this crate moves samples in and deliveries out, and logs every packet
-//! (seq, t_sample, requested τ, actual delivery time, or that it was lost) in `network.csv`.
+//! (seq, t_sample, requested τ, actual delivery time, or that it was lost) in `network.csv`
+//! — and, when the actuation is networked, owns that channel too: it samples the
+//! controller's outputs, delivers ŷ2 to the plant and logs `actuation.csv`.
 //!
 //! Lock-step: the role is stepped tick by tick; before it waits for the next sample it
 //! promises the controller a horizon ("every delivery before tick X is out").
 //! Realtime: it sleeps until the next packet's arrival instant (or a sample), delivers
 //! on time, and records the actual − requested error.
 
-use hamnet::link::{Fate, Packet};
-use hamnet::roles::{NetEvent, NetworkRole, Port, Sample, TickRole};
+use hamnet::link::{Direction, Fate, Packet};
+use hamnet::roles::{NetEvent, NetInput, NetworkRole, Output, Port, Sample, TickRole};
 use std::collections::VecDeque;
 use transport::clock::{monotonic_ns, RealClock};
 use transport::error::ipc;
-use transport::payloads::{net_kind, NetMsg, SampleMsg, MAX_PORT};
+use transport::payloads::{net_kind, NetMsg, OutputBatch, SampleMsg, BATCH, MAX_PORT};
 use transport::schedule::{run_events, Ports};
 use transport::session::{Publisher, Subscriber};
 use transport::stats::Percentiles;
@@ -44,6 +46,9 @@ struct NetworkPorts {
     samples: Subscriber<SampleMsg>,
     net: Publisher<NetMsg>,
     csv: CsvWriter,
+    /// Networked actuation: the controller's outputs (y2 to sample) and the actuation
+    /// channel's packet log, `actuation.csv`.
+    actuation: Option<(Subscriber<OutputBatch>, CsvWriter)>,
     clock: RealClock,
     /// Whether delivery times are measured against the wall clock (realtime runs).
     measure: bool,
@@ -75,8 +80,24 @@ impl NetworkPorts {
     }
 
     fn log(&mut self, p: &Packet, fate: &str, error_ns: Option<i64>) -> Result<(), RunError> {
+        Self::log_to(&mut self.csv, p, fate, error_ns)
+    }
+
+    fn log_actuation(&mut self, p: &Packet, fate: &str) -> Result<(), RunError> {
+        match self.actuation.as_mut() {
+            Some((_, csv)) => Self::log_to(csv, p, fate, None),
+            None => Ok(()),
+        }
+    }
+
+    fn log_to(
+        csv: &mut CsvWriter,
+        p: &Packet,
+        fate: &str,
+        error_ns: Option<i64>,
+    ) -> Result<(), RunError> {
         let err = error_ns.map_or(String::new(), |e| format!("{:?}", e as f64 / 1e3));
-        self.csv.raw(&[
+        csv.raw(&[
             p.seq.to_string(),
             p.sample_index.to_string(),
             format!("{:?}", p.t_sample),
@@ -119,9 +140,29 @@ impl Ports for NetworkPorts {
             NetEvent::Horizon(tick) => {
                 self.publish(horizon(tick))?;
             }
-            NetEvent::Released(p, Fate::DroppedStale) => self.log(&p, "dropped", None)?,
-            NetEvent::Released(p, Fate::Lost) => self.log(&p, "lost", None)?,
-            NetEvent::Released(p, Fate::Applied) => {
+            NetEvent::Released(Direction::Actuation, p, Fate::Applied) => {
+                self.publish(NetMsg {
+                    kind: net_kind::ACTUATION_DELIVERY,
+                    m: p.y.len() as u32,
+                    seq: p.seq,
+                    sample_index: p.sample_index,
+                    apply_tick: p.apply_tick,
+                    horizon_tick: 0,
+                    t_sample: p.t_sample,
+                    delay: p.delay,
+                    t_arrival: p.t_arrival,
+                    sent_ns: 0,
+                    sample_sent_ns: 0,
+                    y: Port::from_slice(&p.y).padded(),
+                })?;
+                self.log_actuation(&p, Fate::Applied.name())?;
+            }
+            NetEvent::Released(Direction::Actuation, p, fate) => {
+                self.log_actuation(&p, fate.name())?
+            }
+            NetEvent::Released(_, p, Fate::DroppedStale) => self.log(&p, "dropped", None)?,
+            NetEvent::Released(_, p, Fate::Lost) => self.log(&p, "lost", None)?,
+            NetEvent::Released(_, p, Fate::Applied) => {
                 let seen = self.reception(p.sample_index);
                 let actual = self.publish(NetMsg {
                     kind: net_kind::DELIVERY,
@@ -158,6 +199,12 @@ impl Ports for NetworkPorts {
     fn flush(&mut self, session: &Session, wake: bool) -> Result<(), RunError> {
         if wake {
             session.notify(Role::Controller)?;
+            if self.actuation.is_some() {
+                session.notify(Role::Plant)?;
+            }
+        }
+        if let Some((_, csv)) = self.actuation.as_mut() {
+            csv.flush()?;
         }
         self.csv.flush()
     }
@@ -179,13 +226,27 @@ impl Ports for NetworkPorts {
             });
             self.last_sample_tick = msg.tick;
             let m = (msg.m as usize).min(MAX_PORT);
-            role.accept(Sample {
+            role.accept(NetInput::Sensor(Sample {
                 index: msg.sample_index,
                 tick: msg.tick,
                 t: msg.t,
                 y: Port::from_slice(&msg.y1[..m]),
-            })
+            }))
             .map_err(|e| RunError::from_role(e, Role::Plant))?;
+        }
+        if let Some((outputs, _)) = &self.actuation {
+            while let Some(b) = outputs.receive().map_err(ipc("outputs"))? {
+                n += 1;
+                let (m, count) = ((b.m as usize).min(MAX_PORT), (b.count as usize).min(BATCH));
+                for i in 0..count {
+                    role.accept(NetInput::Actuation(Output {
+                        tick: b.first_tick + i as u64,
+                        y2: Port::from_slice(&b.y2[i][..m]),
+                        h2: b.h2[i],
+                    }))
+                    .map_err(|e| RunError::from_role(e, Role::Controller))?;
+                }
+            }
         }
         Ok(n)
     }
@@ -210,7 +271,22 @@ fn run_in(
         .iter()
         .map(|c| c.to_string())
         .collect();
+    let actuation = match s.actuation {
+        Some(_) => Some((
+            session
+                .pubsub::<OutputBatch>(
+                    &session.names.outputs(),
+                    transport::payloads::outputs_buffer(s.steps_per_sample()),
+                )?
+                .subscriber_builder()
+                .create()
+                .map_err(ipc("output subscriber"))?,
+            CsvWriter::create(&out.join("actuation.csv"), &header)?.for_mode(session.spec.mode),
+        )),
+        None => None,
+    };
     let mut ports = NetworkPorts {
+        actuation,
         samples: samples
             .subscriber_builder()
             .create()
@@ -238,12 +314,23 @@ fn run_in(
     for p in &still {
         ports.log(p, "in-flight-at-end", None)?;
     }
+    let still: Vec<Packet> = role
+        .actuation_link()
+        .map(|l| l.in_flight().cloned().collect())
+        .unwrap_or_default();
+    for p in &still {
+        ports.log_actuation(p, "in-flight-at-end")?;
+    }
+    if let Some((_, mut csv)) = ports.actuation.take() {
+        csv.close()?;
+    }
     ports.csv.close()?;
     summary.network = Some(NetworkFigures {
         link: role.link().stats(),
         delivery_error: Percentiles::of_ns(&ports.delivery_error),
         due_before_reception: ports.due_before_reception,
         ipc_sample_latency: Percentiles::of_ns(&ports.sample_latency),
+        actuation: role.actuation_link().map(|l| l.stats()),
     });
     Ok(())
 }

@@ -1,14 +1,16 @@
 //! The plant process: the core's [`PlantRole`] (Σ1 stepped with dt, y1 emitted at every
-//! ℓh, u1 = −y2 held from the controller's latest output) behind iceoryx2 ports. It owns
+//! ℓh, u1 = −y2 held from the controller's latest output, or u1 = −ŷ2 from the network's
+//! actuation deliveries when the actuation is networked) behind iceoryx2 ports. It owns
 //! no trigger and no delay; the scheduler of the run's mode drives it.
 
+use hamnet::link::Packet;
 use hamnet::ph::PortHamiltonian;
-use hamnet::roles::{Output, PlantRole, Port, Sample, TickRole};
+use hamnet::roles::{Delivery, Output, PlantInput, PlantRole, Port, Sample, TickRole};
 use hamnet::sim::TraceLayout;
 use std::path::PathBuf;
 use transport::clock::monotonic_ns;
 use transport::error::ipc;
-use transport::payloads::{OutputBatch, SampleMsg, BATCH};
+use transport::payloads::{net_kind, NetMsg, OutputBatch, SampleMsg, BATCH};
 use transport::schedule::{run_ticks, Ports};
 use transport::session::{Publisher, Subscriber};
 use transport::stats::CycleStats;
@@ -24,6 +26,8 @@ pub fn run(args: &ProcessArgs) -> Result<ProcessSummary, RunError> {
 struct PlantPorts {
     samples: Publisher<SampleMsg>,
     outputs: Subscriber<OutputBatch>,
+    /// Networked actuation: the network's deliveries (ŷ2) and horizons.
+    net: Option<Subscriber<NetMsg>>,
     csv: CsvWriter,
     row: Vec<f64>,
     dt: f64,
@@ -40,8 +44,14 @@ impl Ports for PlantPorts {
     type Role = PlantRole;
     type Out = Sample;
 
+    /// The controller; with networked actuation the network, whose horizon is what the
+    /// plant waits for last.
     fn peer(&self) -> Role {
-        Role::Controller
+        if self.net.is_some() {
+            Role::Network
+        } else {
+            Role::Controller
+        }
     }
 
     /// Samples are what the network waits for: published and notified at once.
@@ -77,12 +87,43 @@ impl Ports for PlantPorts {
             n += 1;
             let (m, count) = (b.m as usize, (b.count as usize).min(BATCH));
             for i in 0..count {
-                role.accept(Output {
+                role.accept(PlantInput::Output(Output {
                     tick: b.first_tick + i as u64,
                     y2: Port::from_slice(&b.y2[i][..m.min(b.y2[i].len())]),
                     h2: b.h2[i],
-                })
+                }))
                 .map_err(|e| RunError::from_role(e, Role::Controller))?;
+            }
+        }
+        if let Some(net) = &self.net {
+            while let Some(msg) = net.receive().map_err(ipc("network"))? {
+                n += 1;
+                let d = match msg.kind {
+                    net_kind::ACTUATION_DELIVERY => {
+                        let m = (msg.m as usize).min(msg.y.len());
+                        Delivery::Packet(Packet {
+                            seq: msg.seq,
+                            sample_index: msg.sample_index,
+                            t_sample: msg.t_sample,
+                            delay: msg.delay,
+                            t_arrival: msg.t_arrival,
+                            apply_tick: msg.apply_tick,
+                            y: msg.y[..m].to_vec(),
+                            lost: false,
+                        })
+                    }
+                    net_kind::HORIZON => Delivery::Horizon(msg.horizon_tick),
+                    // The controller's sensor deliveries.
+                    net_kind::DELIVERY => continue,
+                    other => {
+                        return Err(RunError::Protocol {
+                            peer: Role::Network,
+                            what: format!("unknown network message kind {other}"),
+                        })
+                    }
+                };
+                role.accept(PlantInput::Actuation(d))
+                    .map_err(|e| RunError::from_role(e, Role::Network))?;
             }
         }
         Ok(n)
@@ -125,8 +166,18 @@ fn run_in(
     let sps = s.steps_per_sample();
     let outputs = session.pubsub::<OutputBatch>(
         &session.names.outputs(),
-        (2 * (sps as usize).div_ceil(BATCH) + 8).max(256),
+        transport::payloads::outputs_buffer(sps),
     )?;
+    let net = match s.actuation {
+        Some(_) => Some(
+            session
+                .pubsub::<NetMsg>(&session.names.net(), 1024)?
+                .subscriber_builder()
+                .create()
+                .map_err(ipc("network subscriber"))?,
+        ),
+        None => None,
+    };
     let mut ports = PlantPorts {
         samples: samples
             .publisher_builder()
@@ -136,6 +187,7 @@ fn run_in(
             .subscriber_builder()
             .create()
             .map_err(ipc("output subscriber"))?,
+        net,
         csv: CsvWriter::binary(
             &out.join("plant.rows"),
             &TraceLayout::plant_file_columns(&plant),

@@ -46,11 +46,13 @@ impl Names {
     pub fn samples(&self) -> String {
         self.name("samples")
     }
-    /// network → controller: deliveries and horizons ([`crate::payloads::NetMsg`]).
+    /// network → controller (sensor deliveries) and → plant (actuation deliveries, with
+    /// networked actuation), and horizons for both ([`crate::payloads::NetMsg`]).
     pub fn net(&self) -> String {
         self.name("net")
     }
-    /// controller → plant: batches of y2 and H2 ([`crate::payloads::OutputBatch`]).
+    /// controller → plant (and → network, with networked actuation): batches of y2 and
+    /// H2 ([`crate::payloads::OutputBatch`]).
     pub fn outputs(&self) -> String {
         self.name("outputs")
     }

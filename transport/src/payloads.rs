@@ -66,8 +66,11 @@ pub struct SampleMsg {
 pub mod net_kind {
     /// A packet to apply at `apply_tick`.
     pub const DELIVERY: u32 = 0;
-    /// A promise: every delivery with apply tick < `horizon_tick` has been sent.
+    /// A promise: every delivery with apply tick < `horizon_tick` has been sent (on both
+    /// channels).
     pub const HORIZON: u32 = 1;
+    /// An actuation packet (ŷ2) for the plant to apply at `apply_tick`.
+    pub const ACTUATION_DELIVERY: u32 = 2;
 }
 
 /// network → controller.
@@ -99,6 +102,13 @@ pub struct NetMsg {
     pub sample_sent_ns: u64,
     /// The sampled y1, zero-padded to [`MAX_PORT`].
     pub y: [f64; MAX_PORT],
+}
+
+/// Subscriber buffer of the outputs service for a run with `steps_per_sample` ticks per
+/// sampling period: every subscriber (the plant; the network, with networked actuation)
+/// asks for the same, so whichever process creates the service, the others can open it.
+pub fn outputs_buffer(steps_per_sample: u64) -> usize {
+    (2 * (steps_per_sample as usize).div_ceil(BATCH) + 8).max(256)
 }
 
 /// controller → plant: y2 and H2 for `count` consecutive ticks from `first_tick`.

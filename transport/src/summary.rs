@@ -332,6 +332,9 @@ pub struct NetworkFigures {
     pub due_before_reception: u64,
     /// One-way IPC latency plant → network (publication to reception).
     pub ipc_sample_latency: Percentiles,
+    /// The actuation channel's counters, when the actuation is networked.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actuation: Option<LinkStats>,
 }
 
 /// The controller's figures.

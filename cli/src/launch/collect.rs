@@ -254,6 +254,11 @@ pub fn collect(
         for packet in network_packets(&dir.join("network.csv"), s.experiment.dt)? {
             rec.packet(&packet).map_err(failed)?;
         }
+        if s.actuation.is_some() {
+            for packet in network_packets(&dir.join("actuation.csv"), s.experiment.dt)? {
+                rec.actuation_packet(&packet).map_err(failed)?;
+            }
+        }
         Ok(())
     })();
     if let Err(e) = written {
@@ -297,6 +302,7 @@ pub fn collect(
         dropped: nf.link.dropped_stale,
         lost: nf.link.lost,
         longest_loss_burst: nf.link.longest_loss_burst,
+        actuation: nf.actuation,
         final_state,
         final_h1: pf.final_h1,
     };
@@ -310,7 +316,8 @@ pub fn collect(
         && metrics.transmissions == r.transmissions
         && metrics.delivered == r.delivered
         && metrics.dropped == r.dropped
-        && metrics.lost == r.lost;
+        && metrics.lost == r.lost
+        && metrics.actuation == r.actuation;
     let (ise_d, iae_d, itae_d) = (
         rel(metrics.ise, r.ise),
         rel(metrics.iae, r.iae),

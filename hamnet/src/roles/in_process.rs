@@ -4,9 +4,10 @@
 //! same per-tick order.
 
 use super::{
-    ControllerRole, Delivery, NetEvent, NetworkRole, Output, PlantRole, RoleError, TickRole,
+    ControllerRole, Delivery, NetEvent, NetInput, NetworkRole, Output, PlantInput, PlantRole,
+    RoleError, TickRole,
 };
-use crate::link::Fate;
+use crate::link::{Direction, Fate};
 use crate::ph::PortHamiltonian;
 use crate::sim::{PacketRecord, RowSink, TraceLayout};
 use crate::Scenario;
@@ -20,8 +21,10 @@ pub struct InProcessRun {
     pub controller: ControllerRole,
     /// The network at the end of the run.
     pub network: NetworkRole,
-    /// Every transmitted packet, by seq.
+    /// Every transmitted packet of the sensor channel, by seq.
     pub packets: Vec<PacketRecord>,
+    /// Every transmitted packet of the actuation channel, by seq (empty when direct).
+    pub actuation_packets: Vec<PacketRecord>,
 }
 
 /// Runs the loop of `s` to its end, handing the rows `sink` wants to it as they are made
@@ -40,30 +43,52 @@ pub fn run_in_process(s: &Scenario, sink: &mut dyn RowSink) -> Result<InProcessR
     let dt = s.experiment.dt;
     let last = plant.last_tick();
 
+    let networked_actuation = s.actuation.is_some();
     let mut samples = Vec::with_capacity(1);
     let mut events = Vec::new();
     let mut outputs: Vec<Output> = Vec::with_capacity(1);
     let mut packets: Vec<PacketRecord> = Vec::new();
+    let mut actuation_packets: Vec<PacketRecord> = Vec::new();
     let mut row = Vec::new();
     for k in 0..=last {
+        // What tick k emits depends on the states at k only.
         plant.begin(k, &mut samples)?;
+        controller.begin(k, &mut outputs)?;
         for sample in samples.drain(..) {
-            network.accept(sample)?;
+            network.accept(NetInput::Sensor(sample))?;
+        }
+        if networked_actuation {
+            for o in &outputs {
+                network.accept(NetInput::Actuation(*o))?;
+            }
         }
         debug_assert!(network.ready(k));
         network.apply(k, &mut events)?;
         for e in events.drain(..) {
-            if let NetEvent::Released(p, fate) = e {
-                packets.push(PacketRecord::released(&p, fate, k as f64 * dt));
-                if fate == Fate::Applied {
-                    controller.accept(Delivery::Packet(p))?;
+            if let NetEvent::Released(direction, p, fate) = e {
+                let record = PacketRecord::released(&p, fate, k as f64 * dt);
+                match direction {
+                    Direction::Sensor => {
+                        packets.push(record);
+                        if fate == Fate::Applied {
+                            controller.accept(Delivery::Packet(p))?;
+                        }
+                    }
+                    Direction::Actuation => {
+                        actuation_packets.push(record);
+                        if fate == Fate::Applied {
+                            plant.accept(PlantInput::Actuation(Delivery::Packet(p)))?;
+                        }
+                    }
                 }
             }
         }
         controller.accept(Delivery::Horizon(k + 1))?;
-        controller.begin(k, &mut outputs)?;
+        if networked_actuation {
+            plant.accept(PlantInput::Actuation(Delivery::Horizon(k + 1)))?;
+        }
         for o in outputs.drain(..) {
-            plant.accept(o)?;
+            plant.accept(PlantInput::Output(o))?;
         }
         plant.apply(k, &mut samples)?;
         controller.apply(k, &mut outputs)?;
@@ -88,10 +113,15 @@ pub fn run_in_process(s: &Scenario, sink: &mut dyn RowSink) -> Result<InProcessR
     }
     packets.extend(network.link().in_flight().map(PacketRecord::in_flight));
     packets.sort_by_key(|p| p.seq);
+    if let Some(l) = network.actuation_link() {
+        actuation_packets.extend(l.in_flight().map(PacketRecord::in_flight));
+        actuation_packets.sort_by_key(|p| p.seq);
+    }
     Ok(InProcessRun {
         plant,
         controller,
         network,
         packets,
+        actuation_packets,
     })
 }

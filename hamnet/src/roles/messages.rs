@@ -1,7 +1,7 @@
 //! What the roles say to each other. Fixed sizes (no heap in the per-tick messages), so a
 //! scheduler can copy them into shared memory unchanged.
 
-use crate::link::{Fate, Packet};
+use crate::link::{Direction, Fate, Packet};
 
 /// Largest port dimension m the roles carry.
 pub const MAX_PORT: usize = 4;
@@ -62,14 +62,35 @@ pub struct Output {
 /// What the network emits.
 #[derive(Debug, Clone, PartialEq)]
 pub enum NetEvent {
-    /// A packet released from the delay line with its fate; applied ones go to the
-    /// controller, every one goes into the packet log.
-    Released(Packet, Fate),
+    /// A packet released from the delay line of a channel with its fate; applied ones go
+    /// to the controller (sensor) or the plant (actuation), every one goes into the
+    /// channel's packet log.
+    Released(Direction, Packet, Fate),
     /// Every packet that takes effect before this tick has been released.
     Horizon(u64),
 }
 
-/// network → controller.
+/// What the network receives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NetInput {
+    /// plant → network: a sample of y1.
+    Sensor(Sample),
+    /// controller → network: y2 at a tick (only actuation sampling ticks are offered to
+    /// the actuation channel; other ticks are ignored).
+    Actuation(Output),
+}
+
+/// What the plant receives.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlantInput {
+    /// controller → plant: y2 and H2 of a tick (u1 = −y2 when the actuation is direct;
+    /// H2 for the metric in any case).
+    Output(Output),
+    /// network → plant: an actuation packet or horizon (actuation channel only).
+    Actuation(Delivery),
+}
+
+/// network → controller (sensor channel) or network → plant (actuation channel).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Delivery {
     /// A packet to hold from its apply tick on.

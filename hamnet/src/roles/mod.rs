@@ -24,7 +24,7 @@ mod plant;
 
 pub use controller::ControllerRole;
 pub use in_process::{run_in_process, InProcessRun};
-pub use messages::{Delivery, NetEvent, Output, Port, Sample, MAX_PORT};
+pub use messages::{Delivery, NetEvent, NetInput, Output, PlantInput, Port, Sample, MAX_PORT};
 pub use network::NetworkRole;
 pub use plant::PlantRole;
 

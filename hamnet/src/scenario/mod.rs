@@ -59,6 +59,84 @@ pub struct Scenario {
     /// Which stability condition gates a launch (`[certify]`, optional).
     #[serde(default)]
     pub certify: CertifyConfig,
+    /// The controller→plant link through the network too (`[actuation]`, optional; the
+    /// paper's Remark 1). Without it u1 = −y2 is direct and continuous.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actuation: Option<ActuationConfig>,
+}
+
+/// The actuation channel: y2 sampled every `h`, event-triggered, delayed and possibly lost
+/// on its way to the plant, which holds u1 = −ŷ2 from the last arrival. Its delay and
+/// loss draws come from their own streams of `network.seed`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuationConfig {
+    /// Sampling period of y2 (a multiple of `experiment.dt`).
+    pub h: f64,
+    /// Trigger threshold σ ≥ 0 (0: every sample is sent).
+    #[serde(default)]
+    pub sigma: f64,
+    /// Trigger weight Ω ≻ 0 (rows; default the identity).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub omega: Option<Vec<Vec<f64>>>,
+    /// The trigger rule (default static).
+    #[serde(default, skip_serializing_if = "TriggerKind::is_static")]
+    pub kind: TriggerKind,
+    /// Dynamic rule: λ, 0 < λ < 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lambda: Option<f64>,
+    /// Dynamic rule: θ with θλ ≥ 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta: Option<f64>,
+    /// Dynamic rule: η0 ≥ 0 (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eta0: Option<f64>,
+    /// The delay of the channel (default none).
+    #[serde(default = "no_delay")]
+    pub delay: DelayConfig,
+    /// Packet loss of the channel (default none).
+    #[serde(default, skip_serializing_if = "LossConfig::is_none")]
+    pub loss: LossConfig,
+    /// The controller side learns each packet's fate before its next sample.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub ack: bool,
+    /// The first packet (t = 0) arrives undelayed and draws neither delay nor loss
+    /// (default true).
+    #[serde(default = "default_true")]
+    pub first_packet_undelayed: bool,
+    /// Drop a packet overtaken by a newer one already applied (default true).
+    #[serde(default = "default_true")]
+    pub drop_stale: bool,
+}
+
+impl ActuationConfig {
+    /// The channel's trigger as a [`TriggerConfig`] (Ω defaulted to the identity of
+    /// dimension `m`), so that one validation and one builder serve both channels.
+    pub fn trigger(&self, m: usize) -> TriggerConfig {
+        TriggerConfig {
+            h: self.h,
+            sigma: self.sigma,
+            omega: self.omega.clone().unwrap_or_else(|| {
+                (0..m)
+                    .map(|i| (0..m).map(|j| if i == j { 1.0 } else { 0.0 }).collect())
+                    .collect()
+            }),
+            kind: self.kind,
+            lambda: self.lambda,
+            theta: self.theta,
+            eta0: self.eta0,
+        }
+    }
+}
+
+fn no_delay() -> DelayConfig {
+    DelayConfig {
+        kind: DelayKind::Constant,
+        min: 0.0,
+        max: 0.0,
+        file: None,
+        values: None,
+    }
 }
 
 /// Σ1.
@@ -141,7 +219,7 @@ pub enum TriggerKind {
 }
 
 impl TriggerKind {
-    fn is_static(&self) -> bool {
+    pub(crate) fn is_static(&self) -> bool {
         *self == TriggerKind::Static
     }
 
@@ -191,7 +269,7 @@ pub enum LossConfig {
 }
 
 impl LossConfig {
-    fn is_none(&self) -> bool {
+    pub(crate) fn is_none(&self) -> bool {
         *self == LossConfig::None
     }
 }
@@ -353,6 +431,24 @@ fn linear(key: &str, c: &LinearConfig) -> Result<LinearPh, ScenarioError> {
     .map_err(|e| ScenarioError::new(key, e.to_string()))
 }
 
+/// A delay list file as the TOML array of a trace's `values`.
+fn delay_values(text: &str) -> Result<toml::Value, String> {
+    let v = crate::delay::parse_delay_list(text).map_err(|e| e.to_string())?;
+    Ok(toml::Value::Array(
+        v.into_iter().map(toml::Value::Float).collect(),
+    ))
+}
+
+/// A loss list file as the TOML array of a trace's `values` (0/1 integers).
+fn loss_values(text: &str) -> Result<toml::Value, String> {
+    let v = crate::loss::parse_loss_list(text).map_err(|e| e.to_string())?;
+    Ok(toml::Value::Array(
+        v.into_iter()
+            .map(|l| toml::Value::Integer(i64::from(l)))
+            .collect(),
+    ))
+}
+
 impl Scenario {
     /// Parses TOML text, applies `key=value` overrides, deserialises and validates.
     pub fn from_toml_str(text: &str, overrides: &[String]) -> Result<Self, ScenarioError> {
@@ -375,57 +471,34 @@ impl Scenario {
             let (key, value) = parse_override(o)?;
             apply_override(&mut table, &key, value)?;
         }
-        let delay = table
-            .get_mut("network")
-            .and_then(|n| n.get_mut("delay"))
-            .and_then(|d| d.as_table_mut());
-        if let Some(d) = delay {
-            let is_trace = d.get("kind").and_then(|k| k.as_str()) == Some("trace");
-            if is_trace && !d.contains_key("values") {
-                if let Some(path) = d.get("file").and_then(|f| f.as_str()).map(str::to_string) {
-                    let text = read_file(&path).map_err(|e| {
-                        ScenarioError::new(
-                            "network.delay.file",
-                            format!("cannot read `{path}`: {e}"),
-                        )
-                    })?;
-                    let values = crate::delay::parse_delay_list(&text).map_err(|e| {
-                        ScenarioError::new("network.delay.file", format!("`{path}`: {e}"))
-                    })?;
-                    d.insert(
-                        "values".into(),
-                        toml::Value::Array(values.into_iter().map(toml::Value::Float).collect()),
-                    );
+        for table_key in ["network", "actuation"] {
+            for (model, values_of) in [
+                (
+                    "delay",
+                    &delay_values as &dyn Fn(&str) -> Result<toml::Value, String>,
+                ),
+                ("loss", &loss_values),
+            ] {
+                let Some(d) = table
+                    .get_mut(table_key)
+                    .and_then(|n| n.get_mut(model))
+                    .and_then(|d| d.as_table_mut())
+                else {
+                    continue;
+                };
+                let is_trace = d.get("kind").and_then(|k| k.as_str()) == Some("trace");
+                if !is_trace || d.contains_key("values") {
+                    continue;
                 }
-            }
-        }
-        let loss = table
-            .get_mut("network")
-            .and_then(|n| n.get_mut("loss"))
-            .and_then(|d| d.as_table_mut());
-        if let Some(d) = loss {
-            let is_trace = d.get("kind").and_then(|k| k.as_str()) == Some("trace");
-            if is_trace && !d.contains_key("values") {
-                if let Some(path) = d.get("file").and_then(|f| f.as_str()).map(str::to_string) {
-                    let text = read_file(&path).map_err(|e| {
-                        ScenarioError::new(
-                            "network.loss.file",
-                            format!("cannot read `{path}`: {e}"),
-                        )
-                    })?;
-                    let values = crate::loss::parse_loss_list(&text).map_err(|e| {
-                        ScenarioError::new("network.loss.file", format!("`{path}`: {e}"))
-                    })?;
-                    d.insert(
-                        "values".into(),
-                        toml::Value::Array(
-                            values
-                                .into_iter()
-                                .map(|l| toml::Value::Integer(l as i64))
-                                .collect(),
-                        ),
-                    );
-                }
+                let Some(path) = d.get("file").and_then(|f| f.as_str()).map(str::to_string) else {
+                    continue;
+                };
+                let key = format!("{table_key}.{model}.file");
+                let text = read_file(&path)
+                    .map_err(|e| ScenarioError::new(&key, format!("cannot read `{path}`: {e}")))?;
+                let values = values_of(&text)
+                    .map_err(|e| ScenarioError::new(&key, format!("`{path}`: {e}")))?;
+                d.insert("values".into(), values);
             }
         }
         Self::from_table(table)
@@ -487,7 +560,14 @@ impl Scenario {
     /// The delay model; a `trace` must have had its `values` filled in (from `file` by
     /// the binaries) before this is called, which validation guarantees.
     pub fn delay_model(&self) -> DelayModel {
-        let d = &self.network.delay;
+        self.network.delay.model()
+    }
+}
+
+impl DelayConfig {
+    /// The delay model; a `trace` must have had its `values` filled in.
+    pub fn model(&self) -> DelayModel {
+        let d = self;
         match d.kind {
             DelayKind::Constant => DelayModel::Constant(d.max),
             DelayKind::Uniform if d.max == 0.0 => DelayModel::Constant(0.0),
@@ -498,11 +578,53 @@ impl Scenario {
             DelayKind::Trace => DelayModel::Replay(d.values.clone().unwrap_or_default()),
         }
     }
+}
 
+impl Scenario {
     /// The loss model; a `trace` must have had its `values` filled in (validation
     /// guarantees it).
     pub fn loss_model(&self) -> LossModel {
-        match &self.network.loss {
+        self.network.loss.model()
+    }
+
+    /// The trigger rule (static, or dynamic with its validated parameters).
+    pub fn trigger_rule(&self) -> TriggerRule {
+        self.trigger.rule()
+    }
+
+    /// The actuation channel's delay model, loss model and trigger rule, when it is
+    /// networked.
+    pub fn actuation_models(&self) -> Option<(DelayModel, LossModel, TriggerRule)> {
+        let a = self.actuation.as_ref()?;
+        Some((a.delay.model(), a.loss.model(), a.trigger(1).rule()))
+    }
+
+    /// Number of grid steps per actuation sampling period (validated to be an integer).
+    pub fn steps_per_actuation(&self) -> Option<u64> {
+        let a = self.actuation.as_ref()?;
+        Some((a.h / self.experiment.dt).round() as u64)
+    }
+
+    /// Index of the last actuation sampling instant in [0, T].
+    pub fn last_actuation_sample(&self) -> Option<u64> {
+        let a = self.actuation.as_ref()?;
+        Some((self.experiment.duration / a.h + 1e-9).floor() as u64)
+    }
+
+    /// The actuation trigger's Ω (identity when not given).
+    pub fn actuation_omega(&self) -> Option<DMatrix<f64>> {
+        let a = self.actuation.as_ref()?;
+        let m = self.trigger.omega.len();
+        let o = a.trigger(m).omega;
+        Some(DMatrix::from_fn(o.len(), o.len(), |i, j| o[i][j]))
+    }
+}
+
+impl LossConfig {
+    /// The loss model; a `trace` must have had its `values` filled in (validation
+    /// guarantees it).
+    pub fn model(&self) -> LossModel {
+        match self {
             LossConfig::None => LossModel::None,
             LossConfig::Bernoulli { p } => LossModel::Bernoulli { p: *p },
             LossConfig::GilbertElliott {
@@ -521,20 +643,23 @@ impl Scenario {
             }
         }
     }
+}
 
+impl TriggerConfig {
     /// The trigger rule (static, or dynamic with its validated parameters).
-    pub fn trigger_rule(&self) -> TriggerRule {
-        let t = &self.trigger;
-        match t.kind {
+    pub fn rule(&self) -> TriggerRule {
+        match self.kind {
             TriggerKind::Static => TriggerRule::Static,
             TriggerKind::Dynamic => TriggerRule::Dynamic {
-                lambda: t.lambda.unwrap_or(f64::NAN),
-                theta: t.theta.unwrap_or(f64::NAN),
-                eta0: t.eta0.unwrap_or(0.0),
+                lambda: self.lambda.unwrap_or(f64::NAN),
+                theta: self.theta.unwrap_or(f64::NAN),
+                eta0: self.eta0.unwrap_or(0.0),
             },
         }
     }
+}
 
+impl Scenario {
     /// (τm, τM) of the delay model: what certification uses.
     pub fn delay_bounds(&self) -> (f64, f64) {
         self.delay_model().bounds()

@@ -26,6 +26,203 @@ fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
     }
 }
 
+/// The checks of a trigger (`trigger` or `actuation`): h, σ, Ω (m×m, symmetric positive
+/// definite) and the dynamic rule's parameters; keys are `{at}.h` etc.
+fn validate_trigger(
+    at: &str,
+    trigger: &super::TriggerConfig,
+    m: usize,
+) -> Result<(), ScenarioError> {
+    let t = trigger;
+    finite(&format!("{at}.h"), t.h)?;
+    if t.h <= 0.0 {
+        return Err(ScenarioError::new(
+            format!("{at}.h"),
+            format!("must be > 0, got {}", t.h),
+        ));
+    }
+    finite(&format!("{at}.sigma"), t.sigma)?;
+    if t.sigma < 0.0 {
+        return Err(ScenarioError::new(
+            format!("{at}.sigma"),
+            format!("must be ≥ 0, got {}", t.sigma),
+        ));
+    }
+    let omega = matrix(&format!("{at}.omega"), &t.omega)?;
+    if omega.nrows() != m || omega.ncols() != m {
+        return Err(ScenarioError::new(
+            format!("{at}.omega"),
+            format!(
+                "must be {m}×{m} (the dimension of y1), got {}×{}",
+                omega.nrows(),
+                omega.ncols()
+            ),
+        ));
+    }
+    let asym = asymmetry(&omega, false);
+    if asym > 1e-12 * (1.0 + omega.amax()) {
+        return Err(ScenarioError::new(
+            format!("{at}.omega"),
+            format!("must be symmetric; |Ω − Ωᵀ| reaches {asym:e}"),
+        ));
+    }
+    let lmin = min_eigenvalue(&omega);
+    if lmin <= 0.0 {
+        return Err(ScenarioError::new(
+            format!("{at}.omega"),
+            format!("must be positive definite; its smallest eigenvalue is {lmin}"),
+        ));
+    }
+
+    if t.kind == TriggerKind::Dynamic {
+        let lambda = t.lambda.ok_or_else(|| {
+            ScenarioError::new(
+                format!("{at}.lambda"),
+                "kind = \"dynamic\" needs lambda (0 < lambda < 1)",
+            )
+        })?;
+        if !(lambda > 0.0 && lambda < 1.0) {
+            return Err(ScenarioError::new(
+                format!("{at}.lambda"),
+                format!("must satisfy 0 < lambda < 1, got {lambda}"),
+            ));
+        }
+        let theta = t.theta.ok_or_else(|| {
+            ScenarioError::new(
+                format!("{at}.theta"),
+                "kind = \"dynamic\" needs theta (theta·lambda ≥ 1)",
+            )
+        })?;
+        finite(&format!("{at}.theta"), theta)?;
+        if theta * lambda < 1.0 {
+            return Err(ScenarioError::new(
+                format!("{at}.theta"),
+                format!(
+                    "theta·lambda = {theta}·{lambda} = {} must be ≥ 1 (else η can go negative)",
+                    theta * lambda
+                ),
+            ));
+        }
+        let eta0 = t.eta0.unwrap_or(0.0);
+        finite(&format!("{at}.eta0"), eta0)?;
+        if eta0 < 0.0 {
+            return Err(ScenarioError::new(
+                format!("{at}.eta0"),
+                format!("must be ≥ 0, got {eta0}"),
+            ));
+        }
+    }
+
+    Ok(())
+}
+
+/// The checks of a loss model at `{at}` (`network.loss`, `actuation.loss`).
+fn validate_loss(at: &str, loss: &LossConfig) -> Result<(), ScenarioError> {
+    match loss {
+        LossConfig::None => {}
+        LossConfig::Bernoulli { p } => probability(&format!("{at}.p"), *p)?,
+        LossConfig::GilbertElliott {
+            p_good_bad,
+            p_bad_good,
+            loss_good,
+            loss_bad,
+        } => {
+            probability(&format!("{at}.p_good_bad"), *p_good_bad)?;
+            probability(&format!("{at}.p_bad_good"), *p_bad_good)?;
+            probability(&format!("{at}.loss_good"), *loss_good)?;
+            probability(&format!("{at}.loss_bad"), *loss_bad)?;
+        }
+        LossConfig::Trace { values, file } => {
+            let Some(values) = values else {
+                let problem = if file.is_some() {
+                    "the loss file was not loaded (only the binaries read files)"
+                } else {
+                    "kind = \"trace\" needs `values = [0, 1, ...]` or `file = \"...\"`"
+                };
+                return Err(ScenarioError::new(format!("{at}.values"), problem));
+            };
+            if values.is_empty() {
+                return Err(ScenarioError::new(
+                    format!("{at}.values"),
+                    "must not be empty",
+                ));
+            }
+            if let Some((i, v)) = values.iter().enumerate().find(|(_, v)| !matches!(v, 0 | 1)) {
+                return Err(ScenarioError::new(
+                    format!("{at}.values"),
+                    format!("entry {i} is {v}; a loss trace holds only 0 (delivered) and 1 (lost)"),
+                ));
+            }
+        }
+    }
+
+    Ok(())
+}
+
+/// The checks of a delay model at `{at}` (`network.delay`, `actuation.delay`).
+fn validate_delay(at: &str, delay: &super::DelayConfig) -> Result<(), ScenarioError> {
+    let d = delay;
+    finite(&format!("{at}.min"), d.min)?;
+    finite(&format!("{at}.max"), d.max)?;
+    if d.min < 0.0 {
+        return Err(ScenarioError::new(
+            format!("{at}.min"),
+            format!("must be ≥ 0, got {}", d.min),
+        ));
+    }
+    if d.max < d.min {
+        return Err(ScenarioError::new(
+            format!("{at}.max"),
+            format!(
+                "τM = {} must be ≥ τm = network.delay.min = {}",
+                d.max, d.min
+            ),
+        ));
+    }
+    if d.kind == DelayKind::Trace {
+        let Some(values) = &d.values else {
+            let problem = if d.file.is_some() {
+                "the trace file was not loaded (only the binaries read files)"
+            } else {
+                "kind = \"trace\" needs `values = [...]` or `file = \"...\"`"
+            };
+            return Err(ScenarioError::new(format!("{at}.values"), problem));
+        };
+        if values.is_empty() {
+            return Err(ScenarioError::new(
+                format!("{at}.values"),
+                "must not be empty",
+            ));
+        }
+        if let Some((i, v)) = values
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !v.is_finite() || **v < 0.0)
+        {
+            return Err(ScenarioError::new(
+                format!("{at}.values"),
+                format!("entry {i} is {v}; delays must be finite and ≥ 0"),
+            ));
+        }
+        if d.max > 0.0 {
+            if let Some(v) = values.iter().find(|v| **v > d.max) {
+                return Err(ScenarioError::new(
+                    format!("{at}.max"),
+                    format!("the trace has a delay {v} above τM = {}", d.max),
+                ));
+            }
+        }
+        if let Some(v) = values.iter().find(|v| **v < d.min) {
+            return Err(ScenarioError::new(
+                format!("{at}.min"),
+                format!("the trace has a delay {v} below τm = {}", d.min),
+            ));
+        }
+    }
+
+    Ok(())
+}
+
 impl Scenario {
     /// Checks everything a run relies on (models, port dimensions, h, σ, Ω, delays, x0,
     /// T, dt dividing h, the metric); the error names the offending dotted key.
@@ -43,185 +240,9 @@ impl Scenario {
             ));
         }
 
-        let t = &self.trigger;
-        finite("trigger.h", t.h)?;
-        if t.h <= 0.0 {
-            return Err(ScenarioError::new(
-                "trigger.h",
-                format!("must be > 0, got {}", t.h),
-            ));
-        }
-        finite("trigger.sigma", t.sigma)?;
-        if t.sigma < 0.0 {
-            return Err(ScenarioError::new(
-                "trigger.sigma",
-                format!("must be ≥ 0, got {}", t.sigma),
-            ));
-        }
-        let omega = matrix("trigger.omega", &t.omega)?;
-        if omega.nrows() != m || omega.ncols() != m {
-            return Err(ScenarioError::new(
-                "trigger.omega",
-                format!(
-                    "must be {m}×{m} (the dimension of y1), got {}×{}",
-                    omega.nrows(),
-                    omega.ncols()
-                ),
-            ));
-        }
-        let asym = asymmetry(&omega, false);
-        if asym > 1e-12 * (1.0 + omega.amax()) {
-            return Err(ScenarioError::new(
-                "trigger.omega",
-                format!("must be symmetric; |Ω − Ωᵀ| reaches {asym:e}"),
-            ));
-        }
-        let lmin = min_eigenvalue(&omega);
-        if lmin <= 0.0 {
-            return Err(ScenarioError::new(
-                "trigger.omega",
-                format!("must be positive definite; its smallest eigenvalue is {lmin}"),
-            ));
-        }
-
-        if t.kind == TriggerKind::Dynamic {
-            let lambda = t.lambda.ok_or_else(|| {
-                ScenarioError::new(
-                    "trigger.lambda",
-                    "kind = \"dynamic\" needs lambda (0 < lambda < 1)",
-                )
-            })?;
-            if !(lambda > 0.0 && lambda < 1.0) {
-                return Err(ScenarioError::new(
-                    "trigger.lambda",
-                    format!("must satisfy 0 < lambda < 1, got {lambda}"),
-                ));
-            }
-            let theta = t.theta.ok_or_else(|| {
-                ScenarioError::new(
-                    "trigger.theta",
-                    "kind = \"dynamic\" needs theta (theta·lambda ≥ 1)",
-                )
-            })?;
-            finite("trigger.theta", theta)?;
-            if theta * lambda < 1.0 {
-                return Err(ScenarioError::new(
-                    "trigger.theta",
-                    format!(
-                        "theta·lambda = {theta}·{lambda} = {} must be ≥ 1 (else η can go negative)",
-                        theta * lambda
-                    ),
-                ));
-            }
-            let eta0 = t.eta0.unwrap_or(0.0);
-            finite("trigger.eta0", eta0)?;
-            if eta0 < 0.0 {
-                return Err(ScenarioError::new(
-                    "trigger.eta0",
-                    format!("must be ≥ 0, got {eta0}"),
-                ));
-            }
-        }
-
-        match &self.network.loss {
-            LossConfig::None => {}
-            LossConfig::Bernoulli { p } => probability("network.loss.p", *p)?,
-            LossConfig::GilbertElliott {
-                p_good_bad,
-                p_bad_good,
-                loss_good,
-                loss_bad,
-            } => {
-                probability("network.loss.p_good_bad", *p_good_bad)?;
-                probability("network.loss.p_bad_good", *p_bad_good)?;
-                probability("network.loss.loss_good", *loss_good)?;
-                probability("network.loss.loss_bad", *loss_bad)?;
-            }
-            LossConfig::Trace { values, file } => {
-                let Some(values) = values else {
-                    let problem = if file.is_some() {
-                        "the loss file was not loaded (only the binaries read files)"
-                    } else {
-                        "kind = \"trace\" needs `values = [0, 1, ...]` or `file = \"...\"`"
-                    };
-                    return Err(ScenarioError::new("network.loss.values", problem));
-                };
-                if values.is_empty() {
-                    return Err(ScenarioError::new(
-                        "network.loss.values",
-                        "must not be empty",
-                    ));
-                }
-                if let Some((i, v)) = values.iter().enumerate().find(|(_, v)| !matches!(v, 0 | 1)) {
-                    return Err(ScenarioError::new(
-                        "network.loss.values",
-                        format!(
-                            "entry {i} is {v}; a loss trace holds only 0 (delivered) and 1 (lost)"
-                        ),
-                    ));
-                }
-            }
-        }
-
-        let d = &self.network.delay;
-        finite("network.delay.min", d.min)?;
-        finite("network.delay.max", d.max)?;
-        if d.min < 0.0 {
-            return Err(ScenarioError::new(
-                "network.delay.min",
-                format!("must be ≥ 0, got {}", d.min),
-            ));
-        }
-        if d.max < d.min {
-            return Err(ScenarioError::new(
-                "network.delay.max",
-                format!(
-                    "τM = {} must be ≥ τm = network.delay.min = {}",
-                    d.max, d.min
-                ),
-            ));
-        }
-        if d.kind == DelayKind::Trace {
-            let Some(values) = &d.values else {
-                let problem = if d.file.is_some() {
-                    "the trace file was not loaded (only the binaries read files)"
-                } else {
-                    "kind = \"trace\" needs `values = [...]` or `file = \"...\"`"
-                };
-                return Err(ScenarioError::new("network.delay.values", problem));
-            };
-            if values.is_empty() {
-                return Err(ScenarioError::new(
-                    "network.delay.values",
-                    "must not be empty",
-                ));
-            }
-            if let Some((i, v)) = values
-                .iter()
-                .enumerate()
-                .find(|(_, v)| !v.is_finite() || **v < 0.0)
-            {
-                return Err(ScenarioError::new(
-                    "network.delay.values",
-                    format!("entry {i} is {v}; delays must be finite and ≥ 0"),
-                ));
-            }
-            if d.max > 0.0 {
-                if let Some(v) = values.iter().find(|v| **v > d.max) {
-                    return Err(ScenarioError::new(
-                        "network.delay.max",
-                        format!("the trace has a delay {v} above τM = {}", d.max),
-                    ));
-                }
-            }
-            if let Some(v) = values.iter().find(|v| **v < d.min) {
-                return Err(ScenarioError::new(
-                    "network.delay.min",
-                    format!("the trace has a delay {v} below τm = {}", d.min),
-                ));
-            }
-        }
-
+        validate_trigger("trigger", &self.trigger, m)?;
+        validate_loss("network.loss", &self.network.loss)?;
+        validate_delay("network.delay", &self.network.delay)?;
         let e = &self.experiment;
         if e.x0.len() != n1 + n2 {
             return Err(ScenarioError::new(
@@ -264,6 +285,7 @@ impl Scenario {
                 ),
             ));
         }
+        let t = &self.trigger;
         let ratio = t.h / e.dt;
         if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 * ratio.max(1.0) {
             return Err(ScenarioError::new(
@@ -273,6 +295,21 @@ impl Scenario {
                     e.dt, t.h
                 ),
             ));
+        }
+        if let Some(a) = &self.actuation {
+            validate_trigger("actuation", &a.trigger(m), m)?;
+            validate_loss("actuation.loss", &a.loss)?;
+            validate_delay("actuation.delay", &a.delay)?;
+            let ratio = a.h / e.dt;
+            if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 * ratio.max(1.0) {
+                return Err(ScenarioError::new(
+                    "actuation.h",
+                    format!(
+                        "must be a multiple of experiment.dt = {} (h/dt = {ratio})",
+                        e.dt
+                    ),
+                ));
+            }
         }
         let states = crate::sim::TraceLayout::plant_state_names(&plant);
         e.metric

@@ -1,4 +1,5 @@
-//! The closed loop of Σ1 and Σ2 with u1 = −y2 (direct) and u2 = ŷ1 (held), plus the
+//! The closed loop of Σ1 and Σ2 with u1 = −y2 (direct, or −ŷ2 held when the actuation is
+//! networked) and u2 = ŷ1 (held), plus the
 //! quadrature states of the metric. Also the per-process grid step functions that the
 //! distributed emulator calls, so that lock-step runs are bit-identical to `grid`.
 
@@ -152,13 +153,24 @@ impl ClosedLoop {
         self.n1 + self.n2 + QUADRATURE_STATES
     }
 
-    /// ξ̇ and the quadrature rates with u2 = ŷ1 held.
+    /// ξ̇ and the quadrature rates with u2 = ŷ1 held, and u1 = −y2 (direct) or
+    /// u1 = −ŷ2 held (`y2_hat`, networked actuation).
     #[inline]
-    pub fn rhs(&mut self, t: f64, y: &[f64], y_hat: &[f64], dy: &mut [f64]) {
+    pub fn rhs(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        y_hat: &[f64],
+        y2_hat: Option<&[f64]>,
+        dy: &mut [f64],
+    ) {
         let (n1, n2) = (self.n1, self.n2);
         let x1 = &y[..n1];
         let x2 = &y[n1..n1 + n2];
-        self.controller.output(x2, &mut self.y2);
+        match y2_hat {
+            Some(held) => self.y2.copy_from_slice(held),
+            None => self.controller.output(x2, &mut self.y2),
+        }
         for (u, v) in self.u1.iter_mut().zip(&self.y2) {
             *u = -v;
         }

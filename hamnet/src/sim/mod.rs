@@ -107,6 +107,8 @@ pub struct SimResult {
     pub metrics: Metrics,
     /// The packet log: every transmitted packet and what became of it.
     pub packets: Vec<PacketRecord>,
+    /// The actuation channel's packet log (empty when the actuation is direct).
+    pub actuation_packets: Vec<PacketRecord>,
     /// The time series on the dt grid, when [`SimOptions::trace`] asked for it.
     pub trace: Option<Trace>,
 }
@@ -159,6 +161,33 @@ pub fn link_for(s: &Scenario, timing: Timing) -> NetworkLink {
     )
 }
 
+/// The actuation channel's link (controller → plant), when the scenario networks it: its
+/// own trigger, and delays and losses from their own streams of `network.seed`.
+pub fn actuation_link_for(s: &Scenario, timing: Timing) -> Option<NetworkLink> {
+    let a = s.actuation.as_ref()?;
+    let (delay, loss, rule) = s.actuation_models()?;
+    let omega = s.actuation_omega()?;
+    Some(NetworkLink::new(
+        Trigger::with_rule(a.sigma, omega, rule),
+        Channel {
+            delays: DelayGenerator::on_stream(
+                delay,
+                s.network.seed,
+                crate::loss::ACTUATION_DELAY_STREAM,
+            ),
+            losses: LossGenerator::on_stream(
+                loss,
+                s.network.seed,
+                crate::loss::ACTUATION_LOSS_STREAM,
+            ),
+            first_packet_undelayed: a.first_packet_undelayed,
+            drop_stale: a.drop_stale,
+            ack: a.ack,
+        },
+        timing,
+    ))
+}
+
 /// Index of the last sampling instant in [0, T] and the time of sample ℓ (the one that
 /// falls on T within rounding is put exactly on T).
 pub fn sample_schedule(s: &Scenario) -> (u64, impl Fn(u64) -> f64) {
@@ -178,6 +207,7 @@ fn metrics_from(
     integrator: Integrator,
     indices: [f64; 3],
     st: LinkStats,
+    actuation: Option<LinkStats>,
     final_state: Vec<f64>,
     final_h1: f64,
 ) -> Metrics {
@@ -196,6 +226,7 @@ fn metrics_from(
         dropped: st.dropped_stale,
         lost: st.lost,
         longest_loss_burst: st.longest_loss_burst,
+        actuation,
         final_state,
         final_h1,
     }
@@ -210,6 +241,28 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
     let mut y_hat = vec![0.0; m];
     let mut y1 = vec![0.0; m];
     let mut link = link_for(s, Timing::Continuous);
+    // The actuation channel: y2 sampled every h2 (its own schedule), ŷ2 held by the plant.
+    let mut act = actuation_link_for(s, Timing::Continuous);
+    let act_schedule = s.actuation.as_ref().map(|a| {
+        let (h2, t_end) = (a.h, s.experiment.duration);
+        let last = s.last_actuation_sample().unwrap_or(0);
+        (last, move |l: u64| {
+            let t = l as f64 * h2;
+            if (t - t_end).abs() <= 1e-9 * t_end {
+                t_end
+            } else {
+                t
+            }
+        })
+    });
+    let mut next_act = 0u64;
+    // Until its first actuation packet arrives the plant holds y2(0), as in the grid.
+    let mut y2_hat: Option<Vec<f64>> = act.as_ref().map(|_| {
+        let mut y20 = vec![0.0; m];
+        cl.controller.output(&s.experiment.x0[n1..nx], &mut y20);
+        y20
+    });
+    let mut act_packets: Vec<PacketRecord> = Vec::new();
     let layout = TraceLayout::new(&cl.plant, &cl.controller);
     let (last_sample, sample_time) = sample_schedule(s);
     let t_end = s.experiment.duration;
@@ -237,6 +290,23 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
             }
             next_sample += 1;
         }
+        if let (Some(a), Some((last, at))) = (act.as_mut(), act_schedule.as_ref()) {
+            if next_act <= *last && at(next_act) <= t {
+                cl.controller.output(&y[n1..nx], &mut y2);
+                if let Some(p) = a.on_sample(next_act, 0, t, &y2) {
+                    act_packets.push(PacketRecord::in_flight(&p));
+                }
+                next_act += 1;
+            }
+            let held = y2_hat.as_mut().expect("held with the channel");
+            a.release_through_time(t, |p, fate| {
+                if fate == Fate::Applied {
+                    held.copy_from_slice(&p.y);
+                    act_packets[p.seq as usize].t_applied = Some(t);
+                }
+                Ok::<_, SimError>(())
+            })?;
+        }
         link.release_through_time(t, |p, fate| {
             if fate == Fate::Applied {
                 y_hat.copy_from_slice(&p.y);
@@ -251,7 +321,10 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
         }
         if t >= t_end {
             if let Some(tr) = trace.as_mut() {
-                cl.controller.output(&y[n1..nx], &mut y2);
+                match &y2_hat {
+                    Some(held) => y2.copy_from_slice(held),
+                    None => cl.controller.output(&y[n1..nx], &mut y2),
+                }
                 let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
                 layout.merged_row(
                     &mut row,
@@ -273,6 +346,14 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
         if let Some(p) = link.next_in_flight() {
             t_next = t_next.min(p.t_arrival);
         }
+        if let (Some(a), Some((last, at))) = (act.as_ref(), act_schedule.as_ref()) {
+            if next_act <= *last {
+                t_next = t_next.min(at(next_act));
+            }
+            if let Some(p) = a.next_in_flight() {
+                t_next = t_next.min(p.t_arrival);
+            }
+        }
         if t_next > t {
             let record_steps = trace.is_some();
             let mut steps: Vec<(f64, Vec<f64>)> = Vec::new();
@@ -280,7 +361,8 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
                 steps.push((t, y.clone()));
             }
             {
-                let mut f = |tt: f64, yy: &[f64], dy: &mut [f64]| cl.rhs(tt, yy, &y_hat, dy);
+                let held2 = y2_hat.as_deref();
+                let mut f = |tt: f64, yy: &[f64], dy: &mut [f64]| cl.rhs(tt, yy, &y_hat, held2, dy);
                 let mut observe = |tt: f64, yy: &[f64]| {
                     if record_steps {
                         steps.push((tt, yy.to_vec()));
@@ -320,8 +402,8 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
                     let (ta, ya) = (&steps[seg].0, &steps[seg].1);
                     let (tb, yb) = (&steps[seg + 1].0, &steps[seg + 1].1);
                     if evaluated != Some(seg) {
-                        cl.rhs(*ta, ya, &y_hat, &mut fa);
-                        cl.rhs(*tb, yb, &y_hat, &mut fb);
+                        cl.rhs(*ta, ya, &y_hat, y2_hat.as_deref(), &mut fa);
+                        cl.rhs(*tb, yb, &y_hat, y2_hat.as_deref(), &mut fb);
                         evaluated = Some(seg);
                     }
                     let hh = tb - ta;
@@ -335,7 +417,10 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
                     for i in 0..nx {
                         xi[i] = h00 * ya[i] + h10 * hh * fa[i] + h01 * yb[i] + h11 * hh * fb[i];
                     }
-                    cl.controller.output(&xi[n1..], &mut y2);
+                    match &y2_hat {
+                        Some(held) => y2.copy_from_slice(held),
+                        None => cl.controller.output(&xi[n1..], &mut y2),
+                    }
                     let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
                     layout.merged_row(
                         &mut row,
@@ -359,12 +444,14 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
         opts.integrator,
         [y[nx], y[nx + 1], y[nx + 2]],
         link.stats(),
+        act.as_ref().map(NetworkLink::stats),
         y[..nx].to_vec(),
         final_h1,
     );
     Ok(SimResult {
         metrics,
         packets,
+        actuation_packets: act_packets,
         trace,
     })
 }
@@ -402,12 +489,14 @@ pub fn run_grid_into(s: &Scenario, sink: &mut dyn RowSink) -> Result<SimResult, 
         Integrator::Grid,
         run.plant.indices(),
         run.network.link().stats(),
+        run.network.actuation_link().map(NetworkLink::stats),
         final_state,
         run.plant.energy(),
     );
     Ok(SimResult {
         metrics,
         packets: run.packets,
+        actuation_packets: run.actuation_packets,
         trace: None,
     })
 }

@@ -235,3 +235,63 @@ fn the_dynamic_trigger_sends_fewer_packets_than_the_static_rule_on_the_paper() {
         st.transmissions
     );
 }
+
+#[test]
+fn every_integrator_runs_the_actuation_channel_and_the_direct_loop_is_unchanged_without_it() {
+    let act = "actuation={h=0.05,sigma=0.01,delay={kind=\"uniform\",max=0.02}}";
+    let s = paper(&[act]);
+    let mut ises = Vec::new();
+    for integ in [Integrator::Exact, Integrator::Rk4, Integrator::Grid] {
+        let r = simulate(&s, SimOptions::with(integ)).unwrap();
+        let a = r.metrics.actuation.expect("actuation counters");
+        assert_eq!(a.samples, 401, "{integ:?}: T/h2 + 1 samples of y2");
+        assert_eq!(r.actuation_packets.len() as u64, a.transmissions);
+        assert!(
+            r.metrics.final_h1 < 1e-3,
+            "{integ:?}: {}",
+            r.metrics.final_h1
+        );
+        ises.push(r.metrics.ise);
+    }
+    assert!((ises[0] - ises[2]).abs() / ises[0] < 5e-3, "{ises:?}");
+    // A networked actuation with σ2 = 0 and no delay is close to the direct loop.
+    let direct = simulate(&paper(&[]), SimOptions::default())
+        .unwrap()
+        .metrics;
+    assert!(direct.actuation.is_none());
+    let fast = simulate(
+        &paper(&["actuation={h=0.001,sigma=0.0}", "experiment.dt=0.001"]),
+        SimOptions::default(),
+    )
+    .unwrap()
+    .metrics;
+    assert!(
+        (fast.ise - direct.ise).abs() / direct.ise < 1e-2,
+        "{} vs {}",
+        fast.ise,
+        direct.ise
+    );
+}
+
+#[test]
+fn actuation_keys_are_validated_with_their_names() {
+    let key = |o: &str| {
+        Scenario::from_toml_str(crate::PAPER_SCENARIO, &[o.to_string()])
+            .unwrap_err()
+            .key
+    };
+    assert_eq!(key("actuation={h=0.0505}"), "actuation.h");
+    assert_eq!(key("actuation={h=0.05,sigma=-1}"), "actuation.sigma");
+    assert_eq!(
+        key("actuation={h=0.05,loss={kind=\"bernoulli\",p=2}}"),
+        "actuation.loss.p"
+    );
+    assert_eq!(
+        key("actuation={h=0.05,kind=\"dynamic\",lambda=0.5,theta=1}"),
+        "actuation.theta"
+    );
+    assert_eq!(
+        key("actuation={h=0.05,delay={kind=\"uniform\",min=-1}}"),
+        "actuation.delay.min"
+    );
+}

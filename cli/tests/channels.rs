@@ -1,6 +1,6 @@
-//! Packet loss and the dynamic trigger through `hamnet launch`: the lock-step run stays
-//! bit-identical to the grid simulation, the realtime run within tolerance, and the gate
-//! says what the certificate does not cover. Every test has its own run id, a watchdog,
+//! Packet loss, the dynamic trigger and the networked actuation channel through
+//! `hamnet launch`: the lock-step run stays bit-identical to the grid simulation, the
+//! realtime run within tolerance, and the gate says what the certificate does not cover. Every test has its own run id, a watchdog,
 //! and checks that nothing of its run is left in /dev/shm.
 
 use std::path::{Path, PathBuf};
@@ -279,6 +279,104 @@ fn a_dynamic_trigger_launch_is_bit_identical_and_sends_less_than_the_static_rule
         "dynamic {} vs static {}",
         v["transmissions"],
         stat["transmissions"]
+    );
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+const ACTUATION: &str = "actuation={h=0.05,sigma=0.01,delay={kind=\"uniform\",max=0.02},loss={kind=\"bernoulli\",p=0.1},ack=true}";
+
+fn count_fate(path: &Path, fate: &str) -> usize {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .filter(|l| l.split(',').nth(6) == Some(fate))
+        .count()
+}
+
+#[test]
+fn a_lockstep_launch_with_the_actuation_channel_is_bit_identical_to_the_grid() {
+    let run = run_id("act-lock");
+    let _guard = RunGuard::new(&run);
+    let dir = scratch(&run);
+    let o = launch(&run, &dir, &[ACTUATION], &["--uncertified"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v = json(&o);
+    assert_eq!(v["comparison"]["bit_identical"], true, "{v}");
+    let sim = grid_sim(&[ACTUATION]);
+    assert_eq!(v["actuation"], sim["actuation"]);
+    let a = &v["actuation"];
+    assert!(a["transmissions"].as_u64().unwrap() > 50, "{a}");
+    assert!(a["lost"].as_u64().unwrap() > 0, "{a}");
+    let log = dir.join("actuation.csv");
+    assert_eq!(count_fate(&log, "lost") as u64, a["lost"].as_u64().unwrap());
+    assert_eq!(
+        count_fate(&log, "applied") as u64,
+        a["delivered"].as_u64().unwrap()
+    );
+    // The recording exports the actuation channel's packets again.
+    let o = output_with_watchdog(
+        Command::new(env!("CARGO_BIN_EXE_hamnet"))
+            .args(["export", "--csv"])
+            .arg(&dir)
+            .arg("--out")
+            .arg(dir.join("export")),
+        Duration::from_secs(60),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The same packets, field by field (numbers compared as numbers: the process and
+    // the export may print them in different notations).
+    let fields = |path: &Path| -> Vec<Vec<String>> {
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .map(|l| {
+                l.split(',')
+                    .map(|f| f.parse::<f64>().map_or(f.to_string(), |x| format!("{x:e}")))
+                    .collect()
+            })
+            .collect()
+    };
+    assert_eq!(fields(&dir.join("export/actuation.csv")), fields(&log));
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_realtime_launch_with_the_actuation_channel_stays_within_tolerance() {
+    let run = run_id("act-rt");
+    let _guard = RunGuard::new(&run);
+    let dir = scratch(&run);
+    let o = launch(
+        &run,
+        &dir,
+        &[ACTUATION, "experiment.duration=4"],
+        &["--uncertified", "--mode", "realtime", "--speed", "4"],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v = json(&o);
+    assert_eq!(
+        v["comparison"]["within_tolerance"], true,
+        "{}",
+        v["comparison"]
+    );
+    // The trigger decisions may differ by a few near the end of a realtime run; the
+    // counts of the two channels are those of a run that went through the network.
+    let a = &v["actuation"];
+    assert!(a["samples"].as_u64().unwrap() == 81, "{a}");
+    assert_eq!(
+        count_fate(&dir.join("actuation.csv"), "lost") as u64,
+        a["lost"].as_u64().unwrap()
     );
     assert_no_leftovers(&run);
     std::fs::remove_dir_all(dir).unwrap();
