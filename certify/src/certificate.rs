@@ -4,6 +4,9 @@
 use crate::check::{check, CertifyError, CheckResult, Form, Problem, Verdict};
 use crate::coverage::{coverage, Coverage};
 use crate::lmi::{Decision, Params};
+use crate::two_channel::{
+    check_two_channel, verify_two_channel, ChannelParams, TwoChannelDecision, TwoChannelMatrices,
+};
 use crate::verify::verify;
 use hamnet::interconnection::Interconnection;
 use hamnet::{Condition, Scenario};
@@ -62,10 +65,36 @@ pub struct Report {
     /// Trigger weight Ω, row by row; only when certified.
     #[serde(rename = "Omega", skip_serializing_if = "Option::is_none")]
     pub omega: Option<Vec<Vec<f64>>>,
+    /// The networked actuation channel's part of a two-channel certificate (P, Q, Ω above
+    /// are then P, Q1, Ω1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actuation: Option<ActuationReport>,
     /// SHA-256 of the scenario's canonical TOML: what a launch compares with the scenario it runs.
     pub scenario_hash: hamnet::ScenarioHash,
     /// Version of hamnet that wrote the report.
     pub hamnet_version: String,
+}
+
+/// The actuation channel in a report: its parameters, bound and (when certified) Q2, Ω2.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActuationReport {
+    /// Trigger threshold σ2.
+    pub sigma: f64,
+    /// Sampling period h2 (s).
+    pub h: f64,
+    /// Maximum delay τ2M (s).
+    pub tau_max: f64,
+    /// δ2M = (d2+1)h2 + τ2M (s).
+    pub delta_max: f64,
+    /// With loss: the most consecutive lost transmissions assumed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_consecutive_losses: Option<u64>,
+    /// Q2 of the actuation delay's V₂ term; only when certified.
+    #[serde(rename = "Q2", default, skip_serializing_if = "Option::is_none")]
+    pub q2: Option<Vec<Vec<f64>>>,
+    /// Ω2, the actuation trigger's weight; only when certified.
+    #[serde(rename = "Omega2", default, skip_serializing_if = "Option::is_none")]
+    pub omega2: Option<Vec<Vec<f64>>>,
 }
 
 fn rows(a: &DMatrix<f64>) -> Vec<Vec<f64>> {
@@ -109,11 +138,71 @@ pub fn check_scenario(
     form: Form,
 ) -> Result<Report, CertifyError> {
     let (pb, par) = problem_of(s, condition)?;
-    if let Coverage::NotCovered(why) = coverage(s) {
-        return Ok(not_covered(s, &pb, par, form, why));
+    match coverage(s) {
+        Coverage::NotCovered(why) => Ok(not_covered(s, &pb, par, form, why)),
+        Coverage::Covered {
+            actuation: Some(bound),
+            max_consecutive_losses,
+            ..
+        } => {
+            let a = s
+                .actuation
+                .as_ref()
+                .expect("covered with an actuation channel");
+            let act = ChannelParams {
+                sigma: a.sigma,
+                delta_max: bound.delta_max,
+            };
+            let r = check_two_channel(&pb, par, act)?;
+            let certified = r.verdict == Verdict::Certified;
+            let dec = r.decision.as_ref().filter(|_| certified);
+            let (tau_min, tau_max) = s.delay_bounds();
+            Ok(Report {
+                verdict: r.verdict,
+                condition: pb.condition,
+                proves: pb.proves().into(),
+                form: Form::Xi,
+                sigma: par.sigma,
+                h: s.trigger.h,
+                tau_min,
+                tau_max,
+                delta_max: par.delta_max,
+                max_consecutive_losses,
+                margin: r.margin,
+                solver_status: r.solver_status.clone(),
+                solve_time_s: r.solve_time_s,
+                iterations: r.iterations,
+                reason: if form == Form::Schur {
+                    format!(
+                        "{} (the two-channel LMI is posed in the xi form only)",
+                        r.reason
+                    )
+                } else {
+                    r.reason.clone()
+                },
+                vertices: pb.vertices.len(),
+                lambda: None,
+                p: dec.map(|d| rows(&d.p)),
+                q: dec.map(|d| rows(&d.q1)),
+                omega: dec.map(|d| rows(&d.omega1)),
+                actuation: Some(ActuationReport {
+                    sigma: a.sigma,
+                    h: a.h,
+                    tau_max: a.delay.model().bounds().1,
+                    delta_max: bound.delta_max,
+                    max_consecutive_losses: bound.max_consecutive_losses,
+                    q2: dec.map(|d| rows(&d.q2)),
+                    omega2: dec.map(|d| rows(&d.omega2)),
+                }),
+                scenario_hash: s.hash(),
+                hamnet_version: env!("CARGO_PKG_VERSION").into(),
+            })
+        }
+        Coverage::Covered { .. } => {
+            let r = check(&pb, par, form)?;
+            Ok(report(s, &pb, &r))
+        }
     }
-    let r = check(&pb, par, form)?;
-    Ok(report(s, &pb, &r))
 }
 
 /// The report of a scenario the theorem does not cover: nothing was solved.
@@ -140,6 +229,7 @@ fn not_covered(s: &Scenario, pb: &Problem, par: Params, form: Form, why: String)
         p: None,
         q: None,
         omega: None,
+        actuation: None,
         scenario_hash: s.hash(),
         hamnet_version: env!("CARGO_PKG_VERSION").into(),
     }
@@ -177,6 +267,7 @@ pub fn report(s: &Scenario, pb: &Problem, r: &CheckResult) -> Report {
         p: dec.map(|d| rows(&d.p)),
         q: dec.map(|d| rows(&d.q)),
         omega: dec.map(|d| rows(&d.omega)),
+        actuation: None,
         scenario_hash: s.hash(),
         hamnet_version: env!("CARGO_PKG_VERSION").into(),
     }
@@ -238,6 +329,47 @@ pub fn confirm(cert: &Report, s: &Scenario) -> Result<f64, CertificateMismatch> 
     let n = pb.ic.n();
     if d.p.shape() != (n, n) || d.q.shape() != (n, n) || d.omega.shape() != (pb.ic.m, pb.ic.m) {
         return Err(CertificateMismatch::Missing);
+    }
+    if let Coverage::Covered {
+        actuation: Some(bound),
+        ..
+    } = coverage(s)
+    {
+        let a = s
+            .actuation
+            .as_ref()
+            .expect("covered with an actuation channel");
+        let act = cert
+            .actuation
+            .as_ref()
+            .ok_or(CertificateMismatch::Missing)?;
+        let (Some(q2), Some(o2)) = (
+            act.q2.as_deref().and_then(matrix),
+            act.omega2.as_deref().and_then(matrix),
+        ) else {
+            return Err(CertificateMismatch::Missing);
+        };
+        if q2.shape() != (n, n) || o2.shape() != (pb.ic.m, pb.ic.m) {
+            return Err(CertificateMismatch::Missing);
+        }
+        let tc = TwoChannelMatrices::new(&pb.ic);
+        let decision = TwoChannelDecision {
+            p: d.p,
+            q1: d.q,
+            q2,
+            omega1: d.omega,
+            omega2: o2,
+        };
+        let act_par = ChannelParams {
+            sigma: a.sigma,
+            delta_max: bound.delta_max,
+        };
+        let v = verify_two_channel(&tc, &pb.vertices, par, act_par, &decision);
+        return if v.confirmed {
+            Ok(v.margin)
+        } else {
+            Err(CertificateMismatch::Rejected(v.margin))
+        };
     }
     let v = verify(&pb.ic, &pb.vertices, par, &d);
     if v.confirmed {
@@ -310,5 +442,54 @@ mod tests {
             confirm(&bad, &s),
             Err(CertificateMismatch::NotCertified("undecided"))
         );
+    }
+
+    fn two_channel() -> Scenario {
+        Scenario::from_toml_str(
+            hamnet::PAPER_SCENARIO,
+            &["actuation={h=0.005,sigma=0.01,delay={kind=\"uniform\",max=0.005}}".into()],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_two_channel_certificate_is_confirmed_and_a_tampered_one_rejected() {
+        let s = two_channel();
+        let r = check_scenario(&s, Condition::Global, Form::Xi).unwrap();
+        assert_eq!(r.verdict, Verdict::Certified, "{}", r.reason);
+        let a = r.actuation.as_ref().expect("the actuation channel's part");
+        assert!((a.delta_max - 0.01).abs() < 1e-12);
+        assert!(confirm(&r, &s).unwrap() > 0.0);
+        // A round trip through JSON keeps it confirmable.
+        let back: Report = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
+        assert!(confirm(&back, &s).is_ok());
+        let mut t = r.clone();
+        for row in t.actuation.as_mut().unwrap().q2.as_mut().unwrap() {
+            for v in row {
+                *v *= 1e-3;
+            }
+        }
+        assert!(matches!(
+            confirm(&t, &s),
+            Err(CertificateMismatch::Rejected(_))
+        ));
+        let mut t = r.clone();
+        t.actuation.as_mut().unwrap().omega2 = None;
+        assert_eq!(confirm(&t, &s), Err(CertificateMismatch::Missing));
+        // The single-channel certificate of the paper says nothing about the two-channel loop.
+        let single = check_scenario(&paper(), Condition::Global, Form::Xi).unwrap();
+        assert!(confirm(&single, &s).is_err());
+    }
+
+    #[test]
+    fn a_slow_actuation_channel_is_not_certified_globally_where_the_direct_loop_is() {
+        let s = Scenario::from_toml_str(
+            hamnet::PAPER_SCENARIO,
+            &["actuation={h=0.05,sigma=0.01,delay={kind=\"uniform\",max=0.05}}".into()],
+        )
+        .unwrap();
+        let r = check_scenario(&s, Condition::Global, Form::Xi).unwrap();
+        assert_ne!(r.verdict, Verdict::Certified);
+        assert!(r.p.is_none() && r.actuation.unwrap().q2.is_none());
     }
 }

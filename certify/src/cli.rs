@@ -160,6 +160,18 @@ fn load(c: &ScenarioArgs) -> Result<(Scenario, Condition), CliError> {
     Ok((s, condition))
 }
 
+/// The σ and τ searches are of the single-channel LMI: a scenario with a networked
+/// actuation channel is checked with `certify check` (the two-channel LMI).
+fn single_channel(s: &Scenario, command: &str) -> Result<(), CliError> {
+    if s.actuation.is_some() {
+        return Err(CliError::BadInput(format!(
+            "{command} searches the single-channel LMI, and this scenario networks the actuation \
+             channel ([actuation]): use `certify check` (two-channel LMI)"
+        )));
+    }
+    Ok(())
+}
+
 fn json<T: serde::Serialize>(v: &T) -> String {
     serde_json::to_string_pretty(v).expect("reports serialise")
 }
@@ -204,6 +216,18 @@ pub fn report_text(r: &Report) -> String {
         r.proves,
         r.form.name()
     );
+    if let Some(a) = &r.actuation {
+        s.push_str(&format!(
+            "  actuation channel: sigma2 = {}, h2 = {}, tau2M = {} (delta2_max = {}){}\n",
+            short(a.sigma),
+            short(a.h),
+            short(a.tau_max),
+            short(a.delta_max),
+            a.max_consecutive_losses.map_or(String::new(), |d| format!(
+                ", assumes at most {d} consecutive lost transmissions"
+            ))
+        ));
+    }
     if let Some(d) = r.max_consecutive_losses {
         s.push_str(&format!(
             "  assumes at most {d} consecutive lost transmissions (acknowledged): delta_max = ({d}+1)h + tauM\n"
@@ -252,6 +276,7 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
             tol,
         } => {
             let (s, condition) = load(common)?;
+            single_channel(&s, "max-sigma")?;
             let (pb, _) = problem_of(&s, condition)?;
             let r = max_sigma(&pb, delta_max, common.form, *tol)?;
             if common.json {
@@ -290,6 +315,7 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
         }
         Command::MaxDelay { common, sigma, tol } => {
             let (s, condition) = load(common)?;
+            single_channel(&s, "max-delay")?;
             let (pb, _) = problem_of(&s, condition)?;
             // δ_M = h_eff + τM: h_eff = (d+1)h with at most d consecutive acknowledged losses.
             let h_eff = match coverage(&s) {

@@ -16,9 +16,14 @@
 //!   eᵀΩe < σ y1ᵀΩy1 + η/θ with η ≥ 0, so the condition the LMI's S-procedure relies on
 //!   does not hold at the samples; the static certificate proves nothing about it.
 //!
+//! With a networked actuation channel, each channel is judged by the same rules (its own
+//! trigger kind, loss, `ack` and `certify.actuation_max_consecutive_losses`), and the
+//! two-channel LMI (`two_channel/`, docs/two-channel-lmi.md) is posed at both bounds.
+//!
 //! The verdict of a scenario that is not covered is `not-covered` with one of these reasons;
 //! no LMI is solved for it and a launch refuses it without `--uncertified`.
 
+use hamnet::loss::LossModel;
 use hamnet::scenario::TriggerKind;
 use hamnet::Scenario;
 
@@ -27,69 +32,140 @@ use hamnet::Scenario;
 pub enum Coverage {
     /// The LMI at `delta_max` proves the loop stable (when it is feasible).
     Covered {
-        /// The delay bound δ_M the LMI is posed at.
+        /// The delay bound δ_M of the sensor channel the LMI is posed at.
         delta_max: f64,
-        /// With loss: the most consecutive losses the certificate assumes.
+        /// With loss: the most consecutive losses the certificate assumes (sensor channel).
         max_consecutive_losses: Option<u64>,
+        /// With a networked actuation channel: its bound and assumption (two-channel LMI).
+        actuation: Option<ChannelBound>,
     },
     /// No certificate of this kind says anything about the scenario; why.
     NotCovered(String),
 }
 
-/// Decides what the theorem covers for scenario `s`.
-pub fn coverage(s: &Scenario) -> Coverage {
-    if s.actuation.is_some() {
-        return Coverage::NotCovered(
-            "the two-channel loop ([actuation]) is not covered by the single-channel LMI".into(),
-        );
+/// The delay bound of one channel and the loss assumption it rests on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChannelBound {
+    /// δ_M = (d+1)h + τM (d = 0 without loss).
+    pub delta_max: f64,
+    /// d, when the channel loses packets.
+    pub max_consecutive_losses: Option<u64>,
+}
+
+/// One channel as the coverage rules see it.
+struct ChannelView<'a> {
+    /// "sensor" or "actuation".
+    name: &'a str,
+    /// The keys of its trigger kind, its ack and its loss bound, for the reasons.
+    keys: [&'a str; 3],
+    kind: TriggerKind,
+    loss: LossModel,
+    ack: bool,
+    assumed: Option<u64>,
+    h: f64,
+    tau_max: f64,
+}
+
+/// What one channel needs for the theorem: the static rule, and loss only with
+/// acknowledgements and a bound on consecutive losses.
+fn channel_bound(c: ChannelView) -> Result<ChannelBound, String> {
+    let ChannelView {
+        name,
+        keys,
+        kind,
+        loss,
+        ack,
+        assumed,
+        h,
+        tau_max,
+    } = c;
+    let [kind_key, ack_key, losses_key] = keys;
+    if kind == TriggerKind::Dynamic {
+        return Err(format!(
+            "the dynamic trigger rule ({name} channel) is not covered: between transmissions it \
+             allows e'Ωe up to σ·y'Ωy + η/θ, so the static condition the LMI relies on does not \
+             hold at the samples (set {kind_key} = \"static\" to certify)"
+        ));
     }
-    if s.trigger.kind == TriggerKind::Dynamic {
-        return Coverage::NotCovered(
-            "the dynamic trigger rule is not covered: between transmissions it allows \
-             e'Ωe up to σ·y1'Ωy1 + η/θ, so the static condition the LMI relies on does not \
-             hold at the samples (use kind = \"static\" to certify)"
-                .into(),
-        );
-    }
-    let (h, tau_max) = (s.trigger.h, s.delay_bounds().1);
-    let loss = s.loss_model();
     if loss.is_none() {
-        return Coverage::Covered {
+        return Ok(ChannelBound {
             delta_max: h + tau_max,
             max_consecutive_losses: None,
-        };
+        });
     }
-    if !s.network.ack {
-        return Coverage::NotCovered(
-            "packet loss with network.ack = false is not covered: the sensor triggers against \
+    if !ack {
+        return Err(format!(
+            "packet loss with {ack_key} = false is not covered: the sensor triggers against \
              the last value it sent, so one lost packet can silence the trigger for ever while \
-             the controller holds an older value (set network.ack = true and \
-             certify.max_consecutive_losses)"
-                .into(),
-        );
+             the receiver holds an older value (set {ack_key} = true and {losses_key})"
+        ));
     }
-    let model_burst = loss.max_burst();
-    let d = match (s.certify.max_consecutive_losses, model_burst) {
+    let d = match (assumed, loss.max_burst()) {
         (Some(d), Some(b)) if b > d => {
-            return Coverage::NotCovered(format!(
-                "the loss trace has {b} consecutive losses, more than \
-                 certify.max_consecutive_losses = {d}"
+            return Err(format!(
+                "the {name} loss trace has {b} consecutive losses, more than {losses_key} = {d}"
             ))
         }
         (Some(d), _) => d,
         (None, Some(b)) => b,
         (None, None) => {
-            return Coverage::NotCovered(
-                "this loss model can lose any number of packets in a row: set \
-                 certify.max_consecutive_losses = d to certify under the assumption of at \
-                 most d (δ_M = (d+1)h + τM; the run records whether it held)"
-                    .into(),
-            )
+            return Err(format!(
+                "this {name} loss model can lose any number of packets in a row: set \
+                 {losses_key} = d to certify under the assumption of at most d \
+                 (δ_M = (d+1)h + τM; the run records whether it held)"
+            ))
         }
     };
-    Coverage::Covered {
+    Ok(ChannelBound {
         delta_max: (d + 1) as f64 * h + tau_max,
         max_consecutive_losses: Some(d),
+    })
+}
+
+/// Decides what the theorem covers for scenario `s`.
+pub fn coverage(s: &Scenario) -> Coverage {
+    let sensor = channel_bound(ChannelView {
+        name: "sensor",
+        keys: [
+            "trigger.kind",
+            "network.ack",
+            "certify.max_consecutive_losses",
+        ],
+        kind: s.trigger.kind,
+        loss: s.loss_model(),
+        ack: s.network.ack,
+        assumed: s.certify.max_consecutive_losses,
+        h: s.trigger.h,
+        tau_max: s.delay_bounds().1,
+    });
+    let sensor = match sensor {
+        Ok(b) => b,
+        Err(why) => return Coverage::NotCovered(why),
+    };
+    let actuation = match &s.actuation {
+        None => None,
+        Some(a) => match channel_bound(ChannelView {
+            name: "actuation",
+            keys: [
+                "actuation.kind",
+                "actuation.ack",
+                "certify.actuation_max_consecutive_losses",
+            ],
+            kind: a.kind,
+            loss: a.loss.model(),
+            ack: a.ack,
+            assumed: s.certify.actuation_max_consecutive_losses,
+            h: a.h,
+            tau_max: a.delay.model().bounds().1,
+        }) {
+            Ok(b) => Some(b),
+            Err(why) => return Coverage::NotCovered(why),
+        },
+    };
+    Coverage::Covered {
+        delta_max: sensor.delta_max,
+        max_consecutive_losses: sensor.max_consecutive_losses,
+        actuation,
     }
 }
 
@@ -107,6 +183,7 @@ mod tests {
             Coverage::Covered {
                 delta_max,
                 max_consecutive_losses,
+                ..
             } => (delta_max, max_consecutive_losses),
             Coverage::NotCovered(why) => panic!("not covered: {why}"),
         }
@@ -165,5 +242,43 @@ mod tests {
             "trigger.theta=5.0",
         ]);
         assert!(reason(coverage(&dynamic)).contains("dynamic"));
+    }
+
+    #[test]
+    fn each_channel_is_judged_by_the_same_rules() {
+        let act = |extra: &str| {
+            paper(&[&format!(
+                "actuation={{h=0.05,delay={{kind=\"uniform\",max=0.02}}{extra}}}"
+            )])
+        };
+        match coverage(&act("")) {
+            Coverage::Covered {
+                actuation: Some(b), ..
+            } => {
+                assert!((b.delta_max - 0.07).abs() < 1e-12);
+                assert_eq!(b.max_consecutive_losses, None);
+            }
+            c => panic!("{c:?}"),
+        }
+        assert!(
+            reason(coverage(&act(",loss={kind=\"bernoulli\",p=0.1}"))).contains("actuation.ack")
+        );
+        assert!(
+            reason(coverage(&act(",kind=\"dynamic\",lambda=0.9,theta=5.0")))
+                .contains("actuation.kind")
+        );
+        let s = paper(&[
+            "actuation={h=0.05,loss={kind=\"bernoulli\",p=0.1},ack=true}",
+            "certify.actuation_max_consecutive_losses=1",
+        ]);
+        match coverage(&s) {
+            Coverage::Covered {
+                actuation: Some(b), ..
+            } => {
+                assert!((b.delta_max - 0.1).abs() < 1e-12, "{}", b.delta_max);
+                assert_eq!(b.max_consecutive_losses, Some(1));
+            }
+            c => panic!("{c:?}"),
+        }
     }
 }

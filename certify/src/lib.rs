@@ -17,6 +17,7 @@ pub mod packing;
 pub mod search;
 pub mod solve;
 pub mod table1;
+pub mod two_channel;
 pub mod verify;
 
 pub use check::{check, CertifyError, CheckResult, Form, Problem, Verdict};

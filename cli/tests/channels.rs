@@ -381,3 +381,36 @@ fn a_realtime_launch_with_the_actuation_channel_stays_within_tolerance() {
     assert_no_leftovers(&run);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn a_two_channel_loop_the_lmi_certifies_launches_without_uncertified() {
+    let run = run_id("act-cert");
+    let _guard = RunGuard::new(&run);
+    let dir = scratch(&run);
+    // A fast actuation channel: h2 = 5 ms, τ2 ≤ 5 ms, acknowledged loss of at most one in
+    // a row: δ2M = 2·0.005 + 0.005 = 0.015, certified by the two-channel LMI (global).
+    let sets = [
+        "actuation={h=0.005,sigma=0.01,delay={kind=\"uniform\",max=0.005},loss={kind=\"trace\",values=[0,0,0,1]},ack=true}",
+        "experiment.duration=5",
+    ];
+    let o = launch(&run, &dir, &sets, &[]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v = json(&o);
+    assert_eq!(
+        v["certificate"]["verdict"], "certified",
+        "{}",
+        v["certificate"]
+    );
+    assert!((v["certificate"]["actuation_delta_max"].as_f64().unwrap() - 0.015).abs() < 1e-12);
+    assert_eq!(v["certificate"]["actuation_max_consecutive_losses"], 1);
+    assert_eq!(v["comparison"]["bit_identical"], true);
+    assert_eq!(v["actuation_loss"]["within_certificate_assumption"], true);
+    assert_eq!(v["actuation_loss"]["longest_burst"], 1);
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -449,7 +449,8 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
             "NOT met"
         }
     );
-    if let Some(l) = &m.loss {
+    for (l, channel) in [(&m.loss, "loss"), (&m.actuation_loss, "actuation loss")] {
+        let Some(l) = l else { continue };
         let verdict = match (l.assumed_max_consecutive_losses, l.within_certificate_assumption) {
             (Some(d), Some(true)) => format!("within the certificate's assumption (≤ {d})"),
             (Some(d), _) => format!(
@@ -459,7 +460,7 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
         };
         let _ = writeln!(
             s,
-            "loss              {} lost, longest burst {}: {verdict}",
+            "{channel:<18}{} lost, longest burst {}: {verdict}",
             l.lost, l.longest_burst
         );
     }

@@ -84,6 +84,12 @@ pub struct Gate {
     /// With loss: the most consecutive lost transmissions the certificate assumes.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_consecutive_losses: Option<u64>,
+    /// With a networked actuation channel: its δ2M (s), as the two-channel LMI was posed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub actuation_delta_max: Option<f64>,
+    /// With actuation loss: the most consecutive lost actuation transmissions assumed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub actuation_max_consecutive_losses: Option<u64>,
     /// The run was started with `--uncertified` although the verdict is not certified.
     pub uncertified_launch: bool,
 }
@@ -104,14 +110,12 @@ pub struct LossRecord {
 }
 
 impl LossRecord {
-    fn of(metrics: &hamnet::metrics::Metrics, gate: &Gate) -> Self {
+    fn of(lost: u64, longest_burst: u64, assumed: Option<u64>) -> Self {
         Self {
-            lost: metrics.lost,
-            longest_burst: metrics.longest_loss_burst,
-            assumed_max_consecutive_losses: gate.max_consecutive_losses,
-            within_certificate_assumption: gate
-                .max_consecutive_losses
-                .map(|d| metrics.longest_loss_burst <= d),
+            lost,
+            longest_burst,
+            assumed_max_consecutive_losses: assumed,
+            within_certificate_assumption: assumed.map(|d| longest_burst <= d),
         }
     }
 }
@@ -141,6 +145,9 @@ pub struct Manifest {
     /// Packet loss of the run (present when the scenario has a loss model).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub loss: Option<LossRecord>,
+    /// Packet loss of the actuation channel (present when it has a loss model).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub actuation_loss: Option<LossRecord>,
     /// The summary each process wrote (`<role>.json`): plant, network and controller.
     pub processes: Vec<transport::summary::ProcessSummary>,
     /// The whole command: start-up, certify, run, collection, comparison (s).
@@ -364,7 +371,22 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         metrics: collected.metrics.clone(),
         reference: reference.metrics.clone(),
         comparison: collected.comparison.clone(),
-        loss: (!scenario.loss_model().is_none()).then(|| LossRecord::of(&collected.metrics, &gate)),
+        loss: (!scenario.loss_model().is_none()).then(|| {
+            let m = &collected.metrics;
+            LossRecord::of(m.lost, m.longest_loss_burst, gate.max_consecutive_losses)
+        }),
+        actuation_loss: scenario
+            .actuation
+            .as_ref()
+            .filter(|a| !a.loss.model().is_none())
+            .and(collected.metrics.actuation)
+            .map(|a| {
+                LossRecord::of(
+                    a.lost,
+                    a.longest_loss_burst,
+                    gate.actuation_max_consecutive_losses,
+                )
+            }),
         processes: collected.summaries.clone(),
         wall_time_s: wall,
         simulated_per_wall: scenario.experiment.duration / wall,
@@ -398,6 +420,9 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         v["comparison"] = serde_json::to_value(&manifest.comparison).expect("json");
         if let Some(loss) = &manifest.loss {
             v["loss"] = serde_json::to_value(loss).expect("json");
+        }
+        if let Some(loss) = &manifest.actuation_loss {
+            v["actuation_loss"] = serde_json::to_value(loss).expect("json");
         }
         v["reference"] = serde_json::to_value(&manifest.reference).expect("json");
         v["timing"] = serde_json::to_value(&collected.timing).expect("json");
@@ -439,6 +464,11 @@ fn gate_of(r: &Report, uncertified: bool) -> Gate {
         reason: r.reason.clone(),
         delta_max: r.delta_max,
         max_consecutive_losses: r.max_consecutive_losses,
+        actuation_delta_max: r.actuation.as_ref().map(|a| a.delta_max),
+        actuation_max_consecutive_losses: r
+            .actuation
+            .as_ref()
+            .and_then(|a| a.max_consecutive_losses),
         uncertified_launch: uncertified && r.verdict != Verdict::Certified,
     }
 }

@@ -382,6 +382,9 @@ pub struct CertifyConfig {
     /// other lossy model is not covered.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_consecutive_losses: Option<u64>,
+    /// The same for the actuation channel (with `actuation.loss` and `actuation.ack`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actuation_max_consecutive_losses: Option<u64>,
 }
 
 fn default_seed() -> u64 {

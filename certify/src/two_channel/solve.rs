@@ -1,0 +1,238 @@
+//! The two-channel LMI as a Clarabel SDP, with the conventions of `crate::solve`:
+//! decision vector x = (P, Q1, Q2, Ω1, Ω2 as upper triangles, t); maximise the margin t
+//! subject to t ≥ [`MARGIN_EPS`], t ≤ 1 (scaling every decision matrix up scales every
+//! margin, so the cap keeps the problem bounded), P, Q1, Q2, Ω1, Ω2 ⪰ tI and
+//! −Ξᵣ,v ⪰ tI at every Hessian vertex v, Ξᵣ the ν-reduced two-channel Ξ.
+
+use super::matrices::{reduced_xi, ChannelParams, TwoChannelDecision, TwoChannelMatrices};
+use crate::packing::{pack, packed_len};
+use crate::solve::{SolverSetupError, MARGIN_EPS};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use nalgebra::DMatrix;
+
+extern "C" {
+    /// OpenBLAS's global thread-count setter (libopenblas is linked by `openblas-src`).
+    /// The cones here are at most 17×17, where BLAS threads only add wake-up latency.
+    fn openblas_set_num_threads(num_threads: std::os::raw::c_int);
+}
+
+/// One BLAS thread for this process, set once (as `crate::solve` does for its solves).
+fn single_threaded_blas() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // SAFETY: a plain setter of OpenBLAS's global configuration, with no pointers
+        // and no preconditions, called once before this module's first solve.
+        unsafe { openblas_set_num_threads(1) }
+    });
+}
+
+/// What one two-channel solve returned.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TwoChannelSolve {
+    /// Clarabel's final status.
+    pub status: SolverStatus,
+    /// The decision matrices, when the solver returned a (possibly inaccurate) point
+    /// (`Solved` or `AlmostSolved`).
+    pub decision: Option<TwoChannelDecision>,
+    /// The solver's margin t (NaN without a point).
+    pub margin: f64,
+    /// Wall time of Clarabel's setup and solve (s).
+    pub solve_time_s: f64,
+    /// Interior-point iterations.
+    pub iterations: u32,
+}
+
+/// Where each decision matrix sits in x: P, Q1, Q2 (n×n), Ω1, Ω2 (m×m), then t.
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    n: usize,
+    m: usize,
+}
+
+impl Layout {
+    /// (offset, size) of the five matrices, in the order P, Q1, Q2, Ω1, Ω2.
+    fn blocks(self) -> [(usize, usize); 5] {
+        let (pn, pm) = (packed_len(self.n), packed_len(self.m));
+        [
+            (0, self.n),
+            (pn, self.n),
+            (2 * pn, self.n),
+            (3 * pn, self.m),
+            (3 * pn + pm, self.m),
+        ]
+    }
+    fn t(self) -> usize {
+        3 * packed_len(self.n) + 2 * packed_len(self.m)
+    }
+    fn len(self) -> usize {
+        self.t() + 1
+    }
+    /// The symmetric k×k matrix whose upper triangle (column by column) is x[off..].
+    fn sym(x: &[f64], off: usize, k: usize) -> DMatrix<f64> {
+        let mut a = DMatrix::zeros(k, k);
+        let mut idx = off;
+        for j in 0..k {
+            for i in 0..=j {
+                a[(i, j)] = x[idx];
+                a[(j, i)] = x[idx];
+                idx += 1;
+            }
+        }
+        a
+    }
+    fn decision(self, x: &[f64]) -> TwoChannelDecision {
+        let [p, q1, q2, o1, o2] = self.blocks().map(|(off, k)| Self::sym(x, off, k));
+        TwoChannelDecision {
+            p,
+            q1,
+            q2,
+            omega1: o1,
+            omega2: o2,
+        }
+    }
+}
+
+/// The constraint data s = b − Ax ∈ K, accumulated column by column.
+struct Constraints {
+    columns: Vec<Vec<(usize, f64)>>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+}
+
+impl Constraints {
+    fn new(nvars: usize) -> Self {
+        Self {
+            columns: vec![Vec::new(); nvars],
+            b: Vec::new(),
+            cones: Vec::new(),
+        }
+    }
+
+    /// Imposes pack(F(x)) ∈ cone for an affine F given by evaluation: F(0) is the
+    /// constant, F(e_k) − F(0) the coefficient of x_k. Clarabel's s = b − Ax, so
+    /// b = pack(F(0)) and A[:, k] = −(pack(F(e_k)) − pack(F(0))).
+    fn impose(&mut self, nvars: usize, cone: SupportedConeT<f64>, f: impl Fn(&[f64]) -> Vec<f64>) {
+        let row0 = self.b.len();
+        let mut x = vec![0.0; nvars];
+        let c = f(&x);
+        for k in 0..nvars {
+            x[k] = 1.0;
+            let fk = f(&x);
+            x[k] = 0.0;
+            for (r, (a, b)) in fk.iter().zip(&c).enumerate() {
+                let coef = a - b;
+                if coef != 0.0 {
+                    self.columns[k].push((row0 + r, -coef));
+                }
+            }
+        }
+        self.b.extend(c);
+        self.cones.push(cone);
+    }
+
+    fn matrix(&self) -> CscMatrix<f64> {
+        let mut colptr = Vec::with_capacity(self.columns.len() + 1);
+        colptr.push(0);
+        let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+        for col in &self.columns {
+            for &(r, v) in col {
+                rowval.push(r);
+                nzval.push(v);
+            }
+            colptr.push(rowval.len());
+        }
+        CscMatrix::new(self.b.len(), self.columns.len(), colptr, rowval, nzval)
+    }
+}
+
+/// Solves the two-channel LMI (ν-reduced Ξ) at every Hessian in `vertices`.
+pub fn solve_two_channel(
+    tc: &TwoChannelMatrices,
+    vertices: &[DMatrix<f64>],
+    sensor: ChannelParams,
+    actuation: ChannelParams,
+) -> Result<TwoChannelSolve, SolverSetupError> {
+    single_threaded_blas();
+    let layout = Layout {
+        n: tc.n(),
+        m: tc.m(),
+    };
+    let nvars = layout.len();
+    let t = layout.t();
+    let mut cons = Constraints::new(nvars);
+    // t − ε ≥ 0, 1 − t ≥ 0.
+    cons.impose(nvars, SupportedConeT::NonnegativeConeT(1), |x| {
+        vec![x[t] - MARGIN_EPS]
+    });
+    cons.impose(nvars, SupportedConeT::NonnegativeConeT(1), |x| {
+        vec![1.0 - x[t]]
+    });
+    // P, Q1, Q2, Ω1, Ω2 − tI ⪰ 0.
+    for (off, k) in layout.blocks() {
+        cons.impose(nvars, SupportedConeT::PSDTriangleConeT(k), |x| {
+            pack(&(Layout::sym(x, off, k) - DMatrix::identity(k, k) * x[t]))
+        });
+    }
+    // −Ξᵣ,v − tI ⪰ 0 at every vertex.
+    let k = 3 * layout.n + 2 * layout.m;
+    for hess in vertices {
+        cons.impose(nvars, SupportedConeT::PSDTriangleConeT(k), |x| {
+            let xi = reduced_xi(tc, hess, sensor, actuation, &layout.decision(x));
+            debug_assert_eq!(xi.nrows(), k);
+            pack(&(-xi - DMatrix::identity(k, k) * x[t]))
+        });
+    }
+    let a = cons.matrix();
+    let p = CscMatrix::zeros((nvars, nvars));
+    let mut q = vec![0.0; nvars];
+    q[t] = -1.0; // minimise −t
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(200)
+        .chordal_decomposition_enable(false)
+        .presolve_enable(false)
+        .build()
+        .expect("static settings are valid");
+    let started = std::time::Instant::now();
+    let mut solver = DefaultSolver::new(&p, &q, &a, &cons.b, &cons.cones, settings)
+        .map_err(|e| SolverSetupError(format!("{e:?}")))?;
+    solver.solve();
+    let sol = &solver.solution;
+    let has_point = matches!(
+        sol.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    );
+    Ok(TwoChannelSolve {
+        status: sol.status,
+        decision: has_point.then(|| layout.decision(&sol.x)),
+        margin: if has_point { sol.x[t] } else { f64::NAN },
+        solve_time_s: started.elapsed().as_secs_f64(),
+        iterations: sol.iterations,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_layout_places_the_five_matrices_without_overlap() {
+        let l = Layout { n: 3, m: 2 };
+        let b = l.blocks();
+        for w in b.windows(2) {
+            assert_eq!(w[0].0 + packed_len(w[0].1), w[1].0);
+        }
+        assert_eq!(b[4].0 + packed_len(2), l.t());
+        let x: Vec<f64> = (0..l.len()).map(|k| k as f64).collect();
+        let d = l.decision(&x);
+        assert_eq!(d.p[(0, 0)], 0.0);
+        assert_eq!(d.q1[(0, 0)], 6.0);
+        assert_eq!(d.q2[(2, 2)], 17.0);
+        assert_eq!(d.omega1[(0, 1)], 19.0);
+        assert_eq!(d.omega2[(1, 1)], 23.0);
+        assert_eq!(l.t(), 24);
+    }
+}
