@@ -117,7 +117,7 @@ pub fn problem_of(s: &Scenario, condition: Condition) -> Result<(Problem, Params
     let plant = s.build_plant()?;
     let controller = s.build_controller()?;
     let ic = Interconnection::new(&plant, &controller)?;
-    let pb = Problem::new(ic, condition)?;
+    let pb = Problem::new(ic, condition)?.with_trigger_weights(s.omega(), s.actuation_omega());
     let delta_max = match coverage(s) {
         Coverage::Covered { delta_max, .. } => delta_max,
         Coverage::NotCovered(_) => s.delta_max(),
@@ -295,9 +295,23 @@ pub enum CertificateMismatch {
         "the certificate's P, Q, Ω do not pass re-verification for this scenario (margin {0:e})"
     )]
     Rejected(f64),
+    /// The certificate's Ω is not a positive multiple of the scenario's trigger weight:
+    /// it would be about another trigger rule than the one that runs.
+    #[error("the certificate's Ω is not a positive multiple of the trigger's omega{0}")]
+    OmegaNotTrigger(&'static str),
     /// The scenario cannot be put to the theorem (bad input).
     #[error("{0}")]
     Certify(#[from] CertifyError),
+}
+
+/// Whether `cert` = ω·`trigger` for some ω > 0 (to a relative 1e-9): the S-procedure
+/// weight of a certificate must be the weight of the trigger rule that runs.
+pub fn is_positive_multiple(cert: &DMatrix<f64>, trigger: &DMatrix<f64>) -> bool {
+    if cert.shape() != trigger.shape() {
+        return false;
+    }
+    let w = cert.trace() / trigger.trace();
+    w.is_finite() && w > 0.0 && (cert - trigger * w).amax() <= 1e-9 * cert.amax()
 }
 
 /// Re-checks a stored certificate against the scenario about to run: same hash, and its
@@ -330,6 +344,9 @@ pub fn confirm(cert: &Report, s: &Scenario) -> Result<f64, CertificateMismatch> 
     if d.p.shape() != (n, n) || d.q.shape() != (n, n) || d.omega.shape() != (pb.ic.m, pb.ic.m) {
         return Err(CertificateMismatch::Missing);
     }
+    if !is_positive_multiple(&d.omega, &pb.omega) {
+        return Err(CertificateMismatch::OmegaNotTrigger(""));
+    }
     if let Coverage::Covered {
         actuation: Some(bound),
         ..
@@ -351,6 +368,9 @@ pub fn confirm(cert: &Report, s: &Scenario) -> Result<f64, CertificateMismatch> 
         };
         if q2.shape() != (n, n) || o2.shape() != (pb.ic.m, pb.ic.m) {
             return Err(CertificateMismatch::Missing);
+        }
+        if !is_positive_multiple(&o2, &pb.actuation_omega) {
+            return Err(CertificateMismatch::OmegaNotTrigger(" (actuation)"));
         }
         let tc = TwoChannelMatrices::new(&pb.ic);
         let decision = TwoChannelDecision {
@@ -491,5 +511,63 @@ mod tests {
         let r = check_scenario(&s, Condition::Global, Form::Xi).unwrap();
         assert_ne!(r.verdict, Verdict::Certified);
         assert!(r.p.is_none() && r.actuation.unwrap().q2.is_none());
+    }
+
+    /// A loop with two outputs, where Ω does not cancel in the trigger rule.
+    fn two_outputs(omega: &str) -> Scenario {
+        let o: Vec<String> = [
+            "plant={kind=\"linear\",j=[[0.0,1.0],[-1.0,0.0]],r=[[0.1,0.0],[0.0,0.5]],g=[[1.0,0.0],[0.0,1.0]],m=[[1.0,0.0],[0.0,1.0]]}",
+            "controller={kind=\"linear\",j=[[0.0,0.0],[0.0,0.0]],r=[[1.0,0.0],[0.0,1.0]],g=[[1.0,0.0],[0.0,1.0]],m=[[3.0,0.0],[0.0,3.0]]}",
+            "experiment.x0=[1.0,0.0,0.0,0.0]",
+            "experiment.metric=\"H\"",
+            "trigger.sigma=0.05",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([format!("trigger.omega={omega}")])
+        .collect();
+        Scenario::from_toml_str(hamnet::PAPER_SCENARIO, &o).unwrap()
+    }
+
+    #[test]
+    fn with_two_outputs_the_certificate_is_about_the_triggers_own_omega() {
+        for omega in ["[[1.0,0.0],[0.0,1.0]]", "[[1.0,0.0],[0.0,1000.0]]"] {
+            let s = two_outputs(omega);
+            let r = check_scenario(&s, Condition::Global, Form::Xi).unwrap();
+            if r.verdict != Verdict::Certified {
+                continue;
+            }
+            let cert = matrix(r.omega.as_ref().unwrap()).unwrap();
+            assert!(
+                is_positive_multiple(&cert, &s.omega()),
+                "{omega}: Ω = {cert}"
+            );
+            assert!(confirm(&r, &s).is_ok());
+            // A certificate whose Ω is not the trigger's is refused even if Ξ passes.
+            let mut t = r.clone();
+            t.omega = Some(vec![vec![cert[(0, 0)], 0.0], vec![0.0, cert[(0, 0)] * 0.5]]);
+            assert_eq!(
+                confirm(&t, &s),
+                Err(CertificateMismatch::OmegaNotTrigger(""))
+            );
+        }
+        // With Ω = diag(1, 1000) the trigger is a different rule, and its verdict or margin
+        // differs from Ω = I (before, the LMI picked its own Ω and gave the same answer).
+        let a = check_scenario(
+            &two_outputs("[[1.0,0.0],[0.0,1.0]]"),
+            Condition::Global,
+            Form::Xi,
+        )
+        .unwrap();
+        let b = check_scenario(
+            &two_outputs("[[1.0,0.0],[0.0,1000.0]]"),
+            Condition::Global,
+            Form::Xi,
+        )
+        .unwrap();
+        assert!(
+            a.verdict != b.verdict || a.margin != b.margin,
+            "{a:?}\n{b:?}"
+        );
     }
 }

@@ -120,6 +120,11 @@ pub struct Problem {
     pub vertices: Vec<DMatrix<f64>>,
     /// The Hessian is constant, so the local condition is already global.
     pub constant_hessian: bool,
+    /// The sensor trigger's weight Ω (m×m): the certificate's Ω is a positive multiple of
+    /// it, so it is about the rule that runs (identity unless a scenario says otherwise).
+    pub omega: DMatrix<f64>,
+    /// The actuation trigger's weight Ω2 (m×m; used by the two-channel LMI only).
+    pub actuation_omega: DMatrix<f64>,
 }
 
 impl Problem {
@@ -136,12 +141,28 @@ impl Problem {
             Condition::Local => vec![ic.hessian_at_equilibrium.clone()],
             Condition::Global => ic.hessian_vertices.clone(),
         };
+        let m = ic.m;
         Ok(Self {
             ic,
             condition,
             vertices,
             constant_hessian,
+            omega: DMatrix::identity(m, m),
+            actuation_omega: DMatrix::identity(m, m),
         })
+    }
+
+    /// The same problem for triggers with weights `omega` (sensor) and `actuation_omega`.
+    pub fn with_trigger_weights(
+        mut self,
+        omega: DMatrix<f64>,
+        actuation_omega: Option<DMatrix<f64>>,
+    ) -> Self {
+        self.omega = omega;
+        if let Some(o) = actuation_omega {
+            self.actuation_omega = o;
+        }
+        self
     }
 
     /// What a certificate of this problem proves.
@@ -265,7 +286,7 @@ pub fn check(pb: &Problem, par: Params, form: Form) -> Result<CheckResult, Certi
             pb,
             par,
             form,
-            solve(&pb.ic, &pb.vertices, par, Constrained::Xi)?,
+            solve(&pb.ic, &pb.vertices, par, &pb.omega, Constrained::Xi)?,
             None,
         )),
         Form::Schur => {
@@ -274,7 +295,13 @@ pub fn check(pb: &Problem, par: Params, form: Form) -> Result<CheckResult, Certi
             let mut all_infeasible = true;
             let mut last = None;
             for lambda in schur_lambdas() {
-                let out = solve(&pb.ic, &pb.vertices, par, Constrained::Schur { lambda })?;
+                let out = solve(
+                    &pb.ic,
+                    &pb.vertices,
+                    par,
+                    &pb.omega,
+                    Constrained::Schur { lambda },
+                )?;
                 total_time += out.solve_time_s;
                 iterations += out.iterations;
                 all_infeasible &= out.status == SolverStatus::PrimalInfeasible;
@@ -429,9 +456,14 @@ mod tests {
             SolverStatus::MaxTime,
         ] {
             // Even with a perfectly good point attached, an unsure status is undecided.
-            let good =
-                crate::solve::solve(&pb.ic, &pb.vertices, par, crate::solve::Constrained::Xi)
-                    .unwrap();
+            let good = crate::solve::solve(
+                &pb.ic,
+                &pb.vertices,
+                par,
+                &pb.omega,
+                crate::solve::Constrained::Xi,
+            )
+            .unwrap();
             let out = SolveOutcome { status, ..good };
             assert_eq!(
                 judge(&pb, par, Form::Xi, out, None).verdict,

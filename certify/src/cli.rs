@@ -216,6 +216,11 @@ pub fn report_text(r: &Report) -> String {
         r.proves,
         r.form.name()
     );
+    if r.omega.as_ref().is_some_and(|o| o.len() > 1) {
+        s.push_str(
+            "  Ω is a positive multiple of trigger.omega: the S-procedure weight is the trigger's own, so the certificate covers the rule that runs\n",
+        );
+    }
     if let Some(a) = &r.actuation {
         s.push_str(&format!(
             "  actuation channel: sigma2 = {}, h2 = {}, tau2M = {} (delta2_max = {}){}\n",

@@ -61,15 +61,16 @@ pub struct SolveOutcome {
     pub iterations: u32,
 }
 
-/// Layout of the decision vector.
-struct Layout {
+/// Layout of the decision vector: P and Q packed, then the scale ω of Ω = ω·Ω_trigger
+/// (the trigger's own weight: the certificate is about the rule that runs), then t.
+struct Layout<'a> {
     n: usize,
-    m: usize,
+    omega: &'a DMatrix<f64>,
 }
 
-impl Layout {
+impl Layout<'_> {
     fn sym_len(&self) -> usize {
-        2 * packed_len(self.n) + packed_len(self.m)
+        2 * packed_len(self.n) + 1
     }
     fn len(&self) -> usize {
         self.sym_len() + 1
@@ -79,7 +80,7 @@ impl Layout {
     }
     /// The decision matrices of x (the margin t ignored).
     fn decision(&self, x: &[f64]) -> Decision {
-        let (n, m) = (self.n, self.m);
+        let n = self.n;
         let sym = |v: &[f64], k: usize| {
             let mut a = DMatrix::zeros(k, k);
             let mut idx = 0;
@@ -92,11 +93,11 @@ impl Layout {
             }
             a
         };
-        let (pl, ml) = (packed_len(n), packed_len(m));
+        let pl = packed_len(n);
         Decision {
             p: sym(&x[..pl], n),
             q: sym(&x[pl..2 * pl], n),
-            omega: sym(&x[2 * pl..2 * pl + ml], m),
+            omega: self.omega * x[2 * pl],
         }
     }
     fn unit(&self, k: usize) -> Vec<f64> {
@@ -157,15 +158,19 @@ fn affine<F: Fn(&[f64]) -> DMatrix<f64>>(layout: &Layout, f: F) -> (Vec<f64>, Ve
     (c, lin)
 }
 
-/// Solves the LMI at every vertex in `vertices`.
+/// Solves the LMI at every vertex in `vertices`, with the S-procedure weight Ω a positive
+/// multiple of the trigger's `omega` (for one output every Ω is; for several, the
+/// certificate then covers the rule the trigger runs, not one with another weight).
 pub fn solve(
     ic: &Interconnection,
     vertices: &[DMatrix<f64>],
     par: Params,
+    omega: &DMatrix<f64>,
     what: Constrained,
 ) -> Result<SolveOutcome, SolverSetupError> {
     single_threaded_blas();
-    let layout = Layout { n: ic.n(), m: ic.m };
+    let m = ic.m;
+    let layout = Layout { n: ic.n(), omega };
     let nv = layout.len();
     let t = layout.t();
     let mut rows = Rows {
@@ -180,7 +185,7 @@ pub fn solve(
     lt[t] = vec![-1.0];
     rows.add(vec![1.0], &lt, SupportedConeT::NonnegativeConeT(1));
     // P − tI, Q − tI, Ω − tI ⪰ 0.
-    for (which, k) in [(0usize, layout.n), (1, layout.n), (2, layout.m)] {
+    for (which, k) in [(0usize, layout.n), (1, layout.n), (2, m)] {
         let (c, lin) = affine(&layout, |x| {
             let d = layout.decision(x);
             let a = [d.p, d.q, d.omega][which].clone();
@@ -201,9 +206,9 @@ pub fn solve(
             -f - DMatrix::identity(k, k) * x[t]
         });
         let k = match what {
-            Constrained::Xi => 2 * layout.n + layout.m,
-            Constrained::FullXi => 3 * layout.n + layout.m,
-            Constrained::Schur { .. } => 3 * layout.n + layout.m,
+            Constrained::Xi => 2 * layout.n + m,
+            Constrained::FullXi => 3 * layout.n + m,
+            Constrained::Schur { .. } => 3 * layout.n + m,
         };
         rows.add(c, &lin, SupportedConeT::PSDTriangleConeT(k));
     }

@@ -153,7 +153,13 @@ pub fn check_two_channel(
         "actuation delta_max = h2 + tau2_max",
     )?;
     let tc = TwoChannelMatrices::new(&pb.ic);
-    let out = solve_two_channel(&tc, &pb.vertices, sensor, actuation)?;
+    let out = solve_two_channel(
+        &tc,
+        &pb.vertices,
+        sensor,
+        actuation,
+        (&pb.omega, &pb.actuation_omega),
+    )?;
     Ok(judge(pb, &tc, sensor, actuation, out))
 }
 
@@ -349,10 +355,16 @@ mod tests {
     fn a_tampered_decision_is_rejected_by_the_re_verification() {
         let pb = paper_global();
         let tc = TwoChannelMatrices::new(&pb.ic);
-        let good = solve_two_channel(&tc, &pb.vertices, SENSOR, FAST_ACTUATION)
-            .unwrap()
-            .decision
-            .unwrap();
+        let good = solve_two_channel(
+            &tc,
+            &pb.vertices,
+            SENSOR,
+            FAST_ACTUATION,
+            (&pb.omega, &pb.actuation_omega),
+        )
+        .unwrap()
+        .decision
+        .unwrap();
         assert!(verify_two_channel(&tc, &pb.vertices, SENSOR, FAST_ACTUATION, &good).confirmed);
         let small_q2 = TwoChannelDecision {
             q2: &good.q2 * 1e-3,
@@ -386,7 +398,14 @@ mod tests {
     fn the_reduced_and_full_forms_agree_on_negative_definiteness_at_the_solvers_point() {
         let pb = paper_global();
         let tc = TwoChannelMatrices::new(&pb.ic);
-        let out = solve_two_channel(&tc, &pb.vertices, SENSOR, FAST_ACTUATION).unwrap();
+        let out = solve_two_channel(
+            &tc,
+            &pb.vertices,
+            SENSOR,
+            FAST_ACTUATION,
+            (&pb.omega, &pb.actuation_omega),
+        )
+        .unwrap();
         assert_eq!(out.status, SolverStatus::Solved);
         let d = out.decision.unwrap();
         for h in &pb.vertices {
@@ -453,7 +472,14 @@ mod tests {
     fn the_solver_statuses_map_to_two_channel_verdicts_without_optimism() {
         let pb = paper_global();
         let tc = TwoChannelMatrices::new(&pb.ic);
-        let good = solve_two_channel(&tc, &pb.vertices, SENSOR, FAST_ACTUATION).unwrap();
+        let good = solve_two_channel(
+            &tc,
+            &pb.vertices,
+            SENSOR,
+            FAST_ACTUATION,
+            (&pb.omega, &pb.actuation_omega),
+        )
+        .unwrap();
         assert_eq!(
             judge(&pb, &tc, SENSOR, FAST_ACTUATION, good.clone()).verdict,
             Verdict::Certified

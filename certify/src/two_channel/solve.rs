@@ -45,27 +45,28 @@ pub struct TwoChannelSolve {
     pub iterations: u32,
 }
 
-/// Where each decision matrix sits in x: P, Q1, Q2 (n×n), Ω1, Ω2 (m×m), then t.
+/// Where each decision sits in x: P, Q1, Q2 (n×n) packed, then the scales ω1, ω2 of Ω_i = ω_i·Ω_trigger,i (each trigger's own
+/// weight: the certificate is about the rules that run), then t.
 #[derive(Debug, Clone, Copy)]
-struct Layout {
+struct Layout<'a> {
     n: usize,
-    m: usize,
+    omega1: &'a DMatrix<f64>,
+    omega2: &'a DMatrix<f64>,
 }
 
-impl Layout {
-    /// (offset, size) of the five matrices, in the order P, Q1, Q2, Ω1, Ω2.
-    fn blocks(self) -> [(usize, usize); 5] {
-        let (pn, pm) = (packed_len(self.n), packed_len(self.m));
-        [
-            (0, self.n),
-            (pn, self.n),
-            (2 * pn, self.n),
-            (3 * pn, self.m),
-            (3 * pn + pm, self.m),
-        ]
+impl Layout<'_> {
+    /// (offset, size) of P, Q1, Q2.
+    fn blocks(self) -> [(usize, usize); 3] {
+        let pn = packed_len(self.n);
+        [(0, self.n), (pn, self.n), (2 * pn, self.n)]
+    }
+    /// Offsets of ω1 and ω2.
+    fn scales(self) -> [usize; 2] {
+        let pn = packed_len(self.n);
+        [3 * pn, 3 * pn + 1]
     }
     fn t(self) -> usize {
-        3 * packed_len(self.n) + 2 * packed_len(self.m)
+        3 * packed_len(self.n) + 2
     }
     fn len(self) -> usize {
         self.t() + 1
@@ -84,13 +85,14 @@ impl Layout {
         a
     }
     fn decision(self, x: &[f64]) -> TwoChannelDecision {
-        let [p, q1, q2, o1, o2] = self.blocks().map(|(off, k)| Self::sym(x, off, k));
+        let [p, q1, q2] = self.blocks().map(|(off, k)| Self::sym(x, off, k));
+        let [s1, s2] = self.scales();
         TwoChannelDecision {
             p,
             q1,
             q2,
-            omega1: o1,
-            omega2: o2,
+            omega1: self.omega1 * x[s1],
+            omega2: self.omega2 * x[s2],
         }
     }
 }
@@ -148,17 +150,21 @@ impl Constraints {
     }
 }
 
-/// Solves the two-channel LMI (ν-reduced Ξ) at every Hessian in `vertices`.
+/// Solves the two-channel LMI (ν-reduced Ξ) at every Hessian in `vertices`, with each
+/// S-procedure weight a positive multiple of its trigger's weight (`omegas` = (Ω1, Ω2)).
 pub fn solve_two_channel(
     tc: &TwoChannelMatrices,
     vertices: &[DMatrix<f64>],
     sensor: ChannelParams,
     actuation: ChannelParams,
+    omegas: (&DMatrix<f64>, &DMatrix<f64>),
 ) -> Result<TwoChannelSolve, SolverSetupError> {
     single_threaded_blas();
+    let m = tc.m();
     let layout = Layout {
         n: tc.n(),
-        m: tc.m(),
+        omega1: omegas.0,
+        omega2: omegas.1,
     };
     let nvars = layout.len();
     let t = layout.t();
@@ -176,8 +182,15 @@ pub fn solve_two_channel(
             pack(&(Layout::sym(x, off, k) - DMatrix::identity(k, k) * x[t]))
         });
     }
+    for which in 0..2 {
+        cons.impose(nvars, SupportedConeT::PSDTriangleConeT(m), |x| {
+            let d = layout.decision(x);
+            let o = if which == 0 { d.omega1 } else { d.omega2 };
+            pack(&(o - DMatrix::identity(m, m) * x[t]))
+        });
+    }
     // −Ξᵣ,v − tI ⪰ 0 at every vertex.
-    let k = 3 * layout.n + 2 * layout.m;
+    let k = 3 * layout.n + 2 * m;
     for hess in vertices {
         cons.impose(nvars, SupportedConeT::PSDTriangleConeT(k), |x| {
             let xi = reduced_xi(tc, hess, sensor, actuation, &layout.decision(x));
@@ -219,20 +232,27 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_layout_places_the_five_matrices_without_overlap() {
-        let l = Layout { n: 3, m: 2 };
+    fn the_layout_places_p_q1_q2_and_the_two_weight_scales_without_overlap() {
+        let o1 = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1000.0]);
+        let o2 = DMatrix::identity(2, 2);
+        let l = Layout {
+            n: 3,
+            omega1: &o1,
+            omega2: &o2,
+        };
         let b = l.blocks();
         for w in b.windows(2) {
             assert_eq!(w[0].0 + packed_len(w[0].1), w[1].0);
         }
-        assert_eq!(b[4].0 + packed_len(2), l.t());
+        assert_eq!(l.scales(), [18, 19]);
+        assert_eq!(l.t(), 20);
         let x: Vec<f64> = (0..l.len()).map(|k| k as f64).collect();
         let d = l.decision(&x);
         assert_eq!(d.p[(0, 0)], 0.0);
         assert_eq!(d.q1[(0, 0)], 6.0);
         assert_eq!(d.q2[(2, 2)], 17.0);
-        assert_eq!(d.omega1[(0, 1)], 19.0);
-        assert_eq!(d.omega2[(1, 1)], 23.0);
-        assert_eq!(l.t(), 24);
+        // Each Ω is its trigger's weight times its scale.
+        assert_eq!(d.omega1, &o1 * 18.0);
+        assert_eq!(d.omega2, &o2 * 19.0);
     }
 }
