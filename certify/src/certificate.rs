@@ -160,7 +160,7 @@ pub fn check_scenario(
             Ok(Report {
                 verdict: r.verdict,
                 condition: pb.condition,
-                proves: pb.proves().into(),
+                proves: pb.proves(),
                 form: Form::Xi,
                 sigma: par.sigma,
                 h: s.trigger.h,
@@ -243,7 +243,7 @@ pub fn report(s: &Scenario, pb: &Problem, r: &CheckResult) -> Report {
     Report {
         verdict: r.verdict,
         condition: pb.condition,
-        proves: pb.proves().into(),
+        proves: pb.proves(),
         form: r.form,
         sigma: r.params.sigma,
         h: s.trigger.h,

@@ -165,12 +165,22 @@ impl Problem {
         self
     }
 
-    /// What a certificate of this problem proves.
-    pub fn proves(&self) -> &'static str {
-        if self.constant_hessian || self.condition == Condition::Global {
-            "global asymptotic stability"
-        } else {
-            "local asymptotic stability (Hessian at the equilibrium only)"
+    /// What a certificate of this problem proves, checked against the model: global
+    /// asymptotic stability only when H is radially unbounded with a unique minimum and
+    /// the LMI holds on the whole Hessian polytope; otherwise, for the all-vertex
+    /// condition, convergence of every trajectory to the set {∇H = 0} (with ξ = 0 locally
+    /// asymptotically stable, since ∇²H(0) lies in the polytope); for the local condition,
+    /// local asymptotic stability.
+    pub fn proves(&self) -> String {
+        let everywhere = self.constant_hessian || self.condition == Condition::Global;
+        match (&self.ic.energy, everywhere) {
+            (hamnet::ph::EnergyShape::Proper, true) => "global asymptotic stability".into(),
+            (hamnet::ph::EnergyShape::CriticalSet(set), true) => format!(
+                "every trajectory converges to the equilibrium set {{∇H = 0}} = {{{set}}}; \
+                 ξ = 0 is locally asymptotically stable (H is not radially unbounded with a \
+                 unique minimum, so not global asymptotic stability)"
+            ),
+            (_, false) => "local asymptotic stability (Hessian at the equilibrium only)".into(),
         }
     }
 }
@@ -375,6 +385,9 @@ mod tests {
         }
         fn constant_structure(&self) -> Option<ConstantStructure> {
             None
+        }
+        fn energy_shape(&self) -> hamnet::ph::EnergyShape {
+            hamnet::ph::EnergyShape::Proper
         }
         fn hessian_bounds(&self) -> HessianBounds {
             HessianBounds::constant(DMatrix::identity(2, 2))

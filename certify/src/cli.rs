@@ -33,7 +33,9 @@ pub struct Cli {
 pub enum ConditionArg {
     /// Hessian at the equilibrium only: local asymptotic stability.
     Local,
-    /// Every vertex of the Hessian polytope: global asymptotic stability.
+    /// Every vertex of the Hessian polytope (the all-vertex condition): global asymptotic
+    /// stability when H is radially unbounded with a unique minimum, otherwise convergence
+    /// to the set {∇H = 0}.
     Global,
 }
 
@@ -205,13 +207,18 @@ fn short(x: f64) -> String {
 /// The human-readable report: verdict and parameters on one line, the reason and solver
 /// statistics on the next.
 pub fn report_text(r: &Report) -> String {
+    // A loop that is not covered has no delay bound: none is printed.
+    let bound = if r.verdict == Verdict::NotCovered {
+        "no delay bound".to_string()
+    } else {
+        format!("delta_max = {}", short(r.delta_max))
+    };
     let mut s = format!(
-        "{}: sigma = {}, h = {}, tauM = {} (delta_max = {}), condition {} ({}), form {}\n",
+        "{}: sigma = {}, h = {}, tauM = {} ({bound}), condition {} ({}), form {}\n",
         r.verdict.name(),
         short(r.sigma),
         short(r.h),
         short(r.tau_max),
-        short(r.delta_max),
         r.condition.name(),
         r.proves,
         r.form.name()
@@ -282,6 +289,9 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
         } => {
             let (s, condition) = load(common)?;
             single_channel(&s, "max-sigma")?;
+            if let Coverage::NotCovered(why) = coverage(&s) {
+                return Err(CliError::BadInput(why));
+            }
             let (pb, _) = problem_of(&s, condition)?;
             let r = max_sigma(&pb, delta_max, common.form, *tol)?;
             if common.json {
@@ -396,7 +406,7 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
                 writeln!(
                     out,
                     "{}",
-                    line("hamnet global (Thm 2)", show(&t.sigma_max_global))
+                    line("hamnet all-vertex (Thm 2)", show(&t.sigma_max_global))
                 )
                 .map_err(io)?;
                 writeln!(

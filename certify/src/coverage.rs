@@ -100,6 +100,12 @@ fn channel_bound(c: ChannelView) -> Result<ChannelBound, String> {
              the receiver holds an older value (set {ack_key} = true and {losses_key})"
         ));
     }
+    if loss.loses_forever() {
+        return Err(format!(
+            "this {name} loss model loses every packet from some point on (a trace of 1s, \
+             p = 1, or an absorbing lossy state): no bound on consecutive losses holds"
+        ));
+    }
     let d = match (assumed, loss.max_burst()) {
         (Some(d), Some(b)) if b > d => {
             return Err(format!(
@@ -280,5 +286,24 @@ mod tests {
             }
             c => panic!("{c:?}"),
         }
+    }
+
+    #[test]
+    fn a_model_that_loses_everything_is_not_covered_whatever_bound_is_assumed() {
+        for loss in [
+            "network.loss={kind=\"trace\",values=[1]}",
+            "network.loss={kind=\"bernoulli\",p=1.0}",
+        ] {
+            let s = paper(&[loss, "network.ack=true", "certify.max_consecutive_losses=2"]);
+            assert!(
+                reason(coverage(&s)).contains("loses every packet"),
+                "{loss}"
+            );
+        }
+        let s = paper(&[
+            "actuation={h=0.005,loss={kind=\"trace\",values=[1]},ack=true}",
+            "certify.actuation_max_consecutive_losses=0",
+        ]);
+        assert!(reason(coverage(&s)).contains("actuation loss model loses every packet"));
     }
 }

@@ -224,7 +224,7 @@ pub fn run_tradeoff(args: &TradeoffArgs, out: &mut dyn Write) -> Result<(), CliE
             y_label: "σ".into(),
             series: vec![
                 Series::new(
-                    "certified, global (Thm 2)",
+                    "certified, all-vertex (Thm 2)",
                     SeriesKind::Line,
                     pts(&t.sigma_max_global),
                 ),

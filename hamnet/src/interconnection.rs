@@ -50,6 +50,9 @@ pub struct Interconnection {
     pub n2: usize,
     /// Port dimension (of y1, u2 and e).
     pub m: usize,
+    /// H = H1 + H2 radially unbounded with a unique minimum (both are); otherwise the
+    /// set {∇H = 0} in the models' state names.
+    pub energy: crate::ph::EnergyShape,
 }
 
 impl Interconnection {
@@ -102,6 +105,19 @@ impl Interconnection {
         let b2 = controller.hessian_bounds();
         let lower = block_diag(&b1.lower, &b2.lower);
         let upper = block_diag(&b1.upper, &b2.upper);
+        use crate::ph::EnergyShape;
+        let part = |shape: EnergyShape, side: &str| match shape {
+            EnergyShape::Proper => format!("{side} state 0"),
+            EnergyShape::CriticalSet(set) => set,
+        };
+        let energy = match (plant.energy_shape(), controller.energy_shape()) {
+            (EnergyShape::Proper, EnergyShape::Proper) => EnergyShape::Proper,
+            (e1, e2) => EnergyShape::CriticalSet(format!(
+                "{}; {}",
+                part(e1, "plant"),
+                part(e2, "controller")
+            )),
+        };
         Ok(Self {
             a,
             a_d,
@@ -112,6 +128,7 @@ impl Interconnection {
             n1,
             n2,
             m,
+            energy,
         })
     }
 

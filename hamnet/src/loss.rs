@@ -88,6 +88,27 @@ impl LossModel {
         }
     }
 
+    /// Whether the model is certain to lose every packet from some point on (a trace of
+    /// 1s, p = 1, or a Gilbert–Elliott chain that ends in a state losing everything): no
+    /// bound on consecutive losses can then be assumed.
+    pub fn loses_forever(&self) -> bool {
+        match self {
+            LossModel::None => false,
+            LossModel::Bernoulli { p } => *p >= 1.0,
+            LossModel::GilbertElliott {
+                p_good_bad,
+                p_bad_good,
+                loss_good,
+                loss_bad,
+            } => {
+                let good_forever = *loss_good >= 1.0 && (*p_good_bad == 0.0 || *loss_bad >= 1.0);
+                let bad_absorbing = *loss_bad >= 1.0 && *p_bad_good == 0.0 && *p_good_bad > 0.0;
+                good_forever || bad_absorbing
+            }
+            LossModel::Replay(v) => v.iter().all(|&l| l),
+        }
+    }
+
     /// Whether the model never loses a packet.
     pub fn is_none(&self) -> bool {
         self.max_burst() == Some(0)
@@ -297,6 +318,26 @@ mod tests {
         assert_eq!(r(&[1, 1, 0, 0, 1]), Some(3));
         assert_eq!(r(&[0, 0, 0]), Some(0));
         assert_eq!(r(&[1, 1]), None);
+    }
+
+    #[test]
+    fn models_that_lose_everything_are_known_as_such() {
+        assert!(LossModel::Replay(vec![true]).loses_forever());
+        assert!(!LossModel::Replay(vec![true, false]).loses_forever());
+        assert!(LossModel::Bernoulli { p: 1.0 }.loses_forever());
+        assert!(!LossModel::Bernoulli { p: 0.99 }.loses_forever());
+        let ge = |p_good_bad, p_bad_good, loss_good, loss_bad| LossModel::GilbertElliott {
+            p_good_bad,
+            p_bad_good,
+            loss_good,
+            loss_bad,
+        };
+        assert!(ge(0.1, 0.0, 0.0, 1.0).loses_forever(), "bad is absorbing");
+        assert!(
+            ge(0.0, 0.5, 1.0, 0.0).loses_forever(),
+            "good loses all, never leaves"
+        );
+        assert!(!ge(0.1, 0.4, 0.0, 1.0).loses_forever());
     }
 
     #[test]

@@ -38,6 +38,9 @@ pub struct Trigger {
     memory: Option<Vec<f64>>,
     /// The memory before the last transmission: what an acknowledged loss reverts to.
     previous: Option<Vec<f64>>,
+    /// eᵀΩe against `previous` at the last transmission: what η would have subtracted had
+    /// the sample not been sent (an acknowledged loss puts it back).
+    unsent_error: f64,
 }
 
 impl Trigger {
@@ -60,6 +63,7 @@ impl Trigger {
             eta,
             memory: None,
             previous: None,
+            unsent_error: 0.0,
         }
     }
 
@@ -95,10 +99,12 @@ impl Trigger {
         let (send, gamma_after) = match &self.memory {
             None => {
                 let (_, yy) = self.forms(y, y);
+                self.unsent_error = 0.0;
                 (true, self.sigma * yy)
             }
             Some(last) => {
                 let (ee, yy) = self.forms(last, y);
+                self.unsent_error = ee;
                 let gamma = self.sigma * yy - ee;
                 let send = match self.rule {
                     TriggerRule::Static => gamma <= 0.0,
@@ -122,11 +128,15 @@ impl Trigger {
     }
 
     /// The network acknowledged that the last transmission was lost: from the next sample
-    /// on, the trigger compares against the value the controller actually holds (η, updated
-    /// as for a transmission, is left alone).
+    /// on, the trigger compares against the value the controller actually holds, and η is
+    /// updated as for a sample that was not sent (e⁺ = e against that value), clamped at 0
+    /// so that η ≥ 0 stays an invariant.
     pub fn revert_last_transmission(&mut self) {
         std::mem::swap(&mut self.previous, &mut self.memory);
         self.previous = None;
+        if let TriggerRule::Dynamic { .. } = self.rule {
+            self.eta = (self.eta - self.unsent_error).max(0.0);
+        }
     }
 
     /// The sensor's memory ŷ, `None` before the first sample.
@@ -262,5 +272,21 @@ mod tests {
         // Compared with 1.0 again, 0.45 is far enough to send (0.3025 ≥ 0.05).
         assert!(t.decide(&[0.45]));
         assert_eq!(t.last_sent(), Some(&[0.45][..]));
+    }
+
+    #[test]
+    fn an_acknowledged_loss_updates_eta_as_for_a_sample_that_was_not_sent() {
+        // σ = 0.25, λ = 0.5, θ = 2: sample 1.0 (first, sent): η = 0.5·0 + 0.25 = 0.25.
+        // Sample 0.4: e = 0.6, Γ = 0.25·0.16 − 0.36 = −0.32, η + θΓ = −0.39 ≤ 0: sent,
+        // η = 0.125 + 0.04 = 0.165. Lost and acknowledged: e⁺ = 0.6 after all, so
+        // η = 0.125 + 0.04 − 0.36 < 0 → clamped to 0.
+        let mut d = dynamic(0.25, 0.5, 2.0, 0.0);
+        assert!(d.decide(&[1.0]));
+        assert!((d.eta() - 0.25).abs() < 1e-15);
+        assert!(d.decide(&[0.4]));
+        assert!((d.eta() - 0.165).abs() < 1e-15);
+        d.revert_last_transmission();
+        assert_eq!(d.eta(), 0.0);
+        assert_eq!(d.last_sent(), Some(&[1.0][..]));
     }
 }

@@ -181,6 +181,10 @@ impl PortHamiltonian for LinearPh {
     fn hessian_bounds(&self) -> HessianBounds {
         HessianBounds::constant(self.m.clone())
     }
+    /// H = ½xᵀMx with M ≻ 0 (validated): radially unbounded, unique minimum at 0.
+    fn energy_shape(&self) -> super::EnergyShape {
+        super::EnergyShape::Proper
+    }
     #[inline]
     fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         let n = x.len();

@@ -56,6 +56,17 @@ pub struct StateLabel {
     pub unit: &'static str,
 }
 
+/// What the shape of H lets a decreasing Lyapunov–Krasovskii functional conclude.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EnergyShape {
+    /// H is radially unbounded with its unique minimum at 0 (∇H = 0 only there): V
+    /// decreasing along every trajectory proves global asymptotic stability.
+    Proper,
+    /// H has other critical points: V decreasing proves convergence to the set {∇H = 0},
+    /// described here in the model's state names ("q = kπ, p = 0").
+    CriticalSet(String),
+}
+
 /// A port-Hamiltonian system. Implementations must keep the fast slice methods
 /// (`gradient`, `dynamics`, `output`) consistent with the matrix accessors; the
 /// property tests of each implementation check exactly that.
@@ -82,6 +93,8 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
     fn constant_structure(&self) -> Option<ConstantStructure>;
     /// Bounds of the Hessian entries over the state space (Assumption 4).
     fn hessian_bounds(&self) -> HessianBounds;
+    /// Whether H is radially unbounded with a unique minimum, or where else ∇H vanishes.
+    fn energy_shape(&self) -> EnergyShape;
 
     /// Names and units of the state variables, when the model knows them (traces,
     /// figures and reports use them; otherwise they number the states).

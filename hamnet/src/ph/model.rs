@@ -28,6 +28,9 @@ impl PortHamiltonian for Model {
     fn state_dim(&self) -> usize {
         each!(self, s => s.state_dim())
     }
+    fn energy_shape(&self) -> super::EnergyShape {
+        each!(self, s => s.energy_shape())
+    }
     fn port_dim(&self) -> usize {
         each!(self, s => s.port_dim())
     }

@@ -65,6 +65,11 @@ impl PortHamiltonian for Pendulum {
             g: self.input_matrix(&[0.0, 0.0]),
         })
     }
+    /// H1 = p²/2 + 1 − cos q is periodic in q: ∇H1 = (sin q, p) vanishes at every
+    /// q = kπ, p = 0 (the upright position q = π included), and H1 is bounded in q.
+    fn energy_shape(&self) -> super::EnergyShape {
+        super::EnergyShape::CriticalSet("q = kπ (k ∈ ℤ, the upright q = π included), p = 0".into())
+    }
     /// cos q ∈ [−1, 1]; the rest of the Hessian is constant.
     fn hessian_bounds(&self) -> HessianBounds {
         HessianBounds {

@@ -259,9 +259,10 @@ pub enum LossConfig {
     },
     /// A recorded pattern, 1 = lost, 0 = delivered, replayed cyclically.
     Trace {
-        /// The pattern; filled in from `file` when absent.
+        /// The pattern (0 or 1 each; read as numbers so that a wrong one is named by
+        /// validation); filled in from `file` when absent.
         #[serde(default, skip_serializing_if = "Option::is_none")]
-        values: Option<Vec<i64>>,
+        values: Option<Vec<f64>>,
         /// A loss list file (0/1 per line), relative to the scenario file.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         file: Option<String>,
@@ -355,7 +356,9 @@ pub struct ExperimentConfig {
 pub enum Condition {
     /// Hessian at the equilibrium only: local asymptotic stability (Theorem 1).
     Local,
-    /// Every vertex of the Hessian polytope: global asymptotic stability (Theorem 2).
+    /// Every vertex of the Hessian polytope (Theorem 2, the all-vertex condition): global
+    /// asymptotic stability when H is radially unbounded with a unique minimum, otherwise
+    /// convergence of every trajectory to the set {∇H = 0}.
     #[default]
     Global,
 }
@@ -642,7 +645,7 @@ impl LossConfig {
                 loss_bad: *loss_bad,
             },
             LossConfig::Trace { values, .. } => {
-                LossModel::Replay(values.iter().flatten().map(|&v| v == 1).collect())
+                LossModel::Replay(values.iter().flatten().map(|&v| v == 1.0).collect())
             }
         }
     }

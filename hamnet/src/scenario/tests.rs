@@ -392,3 +392,14 @@ fn new_keys_left_at_their_defaults_do_not_change_the_scenario_hash() {
     .unwrap();
     assert_eq!(explicit.hash(), s.hash());
 }
+
+#[test]
+fn a_loss_trace_entry_that_is_not_0_or_1_is_named_by_its_key() {
+    for bad in ["[0.5]", "[0, 2]", "[-1]"] {
+        let e = with(&[&format!("network.loss={{kind=\"trace\",values={bad}}}")]).unwrap_err();
+        assert_eq!(e.key, "network.loss.values", "{bad}: {e}");
+    }
+    let e = with(&["actuation={h=0.05,delay={kind=\"uniform\",min=0.05,max=0.01}}"]).unwrap_err();
+    assert_eq!(e.key, "actuation.delay.max");
+    assert!(e.problem.contains("actuation.delay.min"), "{e}");
+}

@@ -53,7 +53,7 @@ fn validate_trigger(
         return Err(ScenarioError::new(
             format!("{at}.omega"),
             format!(
-                "must be {m}×{m} (the dimension of y1), got {}×{}",
+                "must be {m}×{m} (the port dimension m), got {}×{}",
                 omega.nrows(),
                 omega.ncols()
             ),
@@ -147,7 +147,11 @@ fn validate_loss(at: &str, loss: &LossConfig) -> Result<(), ScenarioError> {
                     "must not be empty",
                 ));
             }
-            if let Some((i, v)) = values.iter().enumerate().find(|(_, v)| !matches!(v, 0 | 1)) {
+            if let Some((i, v)) = values
+                .iter()
+                .enumerate()
+                .find(|(_, v)| **v != 0.0 && **v != 1.0)
+            {
                 return Err(ScenarioError::new(
                     format!("{at}.values"),
                     format!("entry {i} is {v}; a loss trace holds only 0 (delivered) and 1 (lost)"),
@@ -173,10 +177,7 @@ fn validate_delay(at: &str, delay: &super::DelayConfig) -> Result<(), ScenarioEr
     if d.max < d.min {
         return Err(ScenarioError::new(
             format!("{at}.max"),
-            format!(
-                "τM = {} must be ≥ τm = network.delay.min = {}",
-                d.max, d.min
-            ),
+            format!("τM = {} must be ≥ τm = {at}.min = {}", d.max, d.min),
         ));
     }
     if d.kind == DelayKind::Trace {
