@@ -65,6 +65,20 @@ pub struct Report {
     /// Trigger weight Ω, row by row; only when certified.
     #[serde(rename = "Omega", skip_serializing_if = "Option::is_none")]
     pub omega: Option<Vec<Vec<f64>>>,
+    /// Regional certificates: the plant's box (state name → [lo, hi]) the Hessian was
+    /// bounded over.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub region: Option<std::collections::BTreeMap<String, [f64; 2]>>,
+    /// Regional certificates: the level c of the certified region of attraction {V ≤ c}.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub roa_level: Option<f64>,
+    /// Regional certificates: V(x0) = H(x0) + ∇H(x0)ᵀP∇H(x0) (constant initial history).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub v_x0: Option<f64>,
+    /// Regional certificates: whether x0 lies in the certified region (V(x0) < c); a launch
+    /// needs it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x0_inside: Option<bool>,
     /// The networked actuation channel's part of a two-channel certificate (P, Q, Ω above
     /// are then P, Q1, Ω1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -138,6 +152,14 @@ pub fn check_scenario(
     form: Form,
 ) -> Result<Report, CertifyError> {
     let (pb, par) = problem_of(s, condition)?;
+    if condition == Condition::Region && s.actuation.is_some() {
+        return Err(CertifyError::Parameter {
+            name: "certify.condition",
+            requirement:
+                "local or global with [actuation] (the regional certificate is single-channel)",
+            value: f64::NAN,
+        });
+    }
     match coverage(s) {
         Coverage::NotCovered(why) => Ok(not_covered(s, &pb, par, form, why)),
         Coverage::Covered {
@@ -194,9 +216,36 @@ pub fn check_scenario(
                     q2: dec.map(|d| rows(&d.q2)),
                     omega2: dec.map(|d| rows(&d.omega2)),
                 }),
+                region: None,
+                roa_level: None,
+                v_x0: None,
+                x0_inside: None,
                 scenario_hash: s.hash(),
                 hamnet_version: env!("CARGO_PKG_VERSION").into(),
             })
+        }
+        Coverage::Covered { .. } if condition == Condition::Region => {
+            let o = crate::region::check_region(s, &pb, par, form)?;
+            let mut rep = report(s, &o.problem, &o.check);
+            let names = hamnet::sim::TraceLayout::plant_state_names(&s.build_plant()?);
+            rep.region = Some(
+                o.plant_box
+                    .0
+                    .iter()
+                    .zip(&names)
+                    .filter_map(|(b, n)| b.map(|(lo, hi)| (n.clone(), [lo, hi])))
+                    .collect(),
+            );
+            rep.roa_level = Some(o.level);
+            rep.v_x0 = o.v_x0.is_finite().then_some(o.v_x0);
+            rep.x0_inside = Some(o.x0_inside());
+            if rep.verdict == Verdict::Certified && !o.x0_inside() {
+                rep.reason = format!(
+                    "{}; but x0 is outside the certified region (V(x0) = {:.4} ≥ c = {:.4})",
+                    rep.reason, o.v_x0, o.level
+                );
+            }
+            Ok(rep)
         }
         Coverage::Covered { .. } => {
             let r = check(&pb, par, form)?;
@@ -230,6 +279,10 @@ fn not_covered(s: &Scenario, pb: &Problem, par: Params, form: Form, why: String)
         q: None,
         omega: None,
         actuation: None,
+        region: None,
+        roa_level: None,
+        v_x0: None,
+        x0_inside: None,
         scenario_hash: s.hash(),
         hamnet_version: env!("CARGO_PKG_VERSION").into(),
     }
@@ -268,6 +321,10 @@ pub fn report(s: &Scenario, pb: &Problem, r: &CheckResult) -> Report {
         q: dec.map(|d| rows(&d.q)),
         omega: dec.map(|d| rows(&d.omega)),
         actuation: None,
+        region: None,
+        roa_level: None,
+        v_x0: None,
+        x0_inside: None,
         scenario_hash: s.hash(),
         hamnet_version: env!("CARGO_PKG_VERSION").into(),
     }
@@ -299,6 +356,14 @@ pub enum CertificateMismatch {
     /// it would be about another trigger rule than the one that runs.
     #[error("the certificate's Ω is not a positive multiple of the trigger's omega{0}")]
     OmegaNotTrigger(&'static str),
+    /// A regional certificate whose region of attraction does not contain x0.
+    #[error("x0 is outside the certified region of attraction (V(x0) = {v_x0} ≥ c = {level})")]
+    X0Outside {
+        /// V(x0) with the certificate's P.
+        v_x0: f64,
+        /// The level c of the box.
+        level: f64,
+    },
     /// The scenario cannot be put to the theorem (bad input).
     #[error("{0}")]
     Certify(#[from] CertifyError),
@@ -346,6 +411,32 @@ pub fn confirm(cert: &Report, s: &Scenario) -> Result<f64, CertificateMismatch> 
     }
     if !is_positive_multiple(&d.omega, &pb.omega) {
         return Err(CertificateMismatch::OmegaNotTrigger(""));
+    }
+    if cert.condition == Condition::Region {
+        // Re-derive everything from the recorded box: its vertices, its level, V(x0).
+        let region = cert.region.as_ref().ok_or(CertificateMismatch::Missing)?;
+        let plant = s.build_plant().map_err(CertifyError::from)?;
+        let controller = s.build_controller().map_err(CertifyError::from)?;
+        let names = hamnet::sim::TraceLayout::plant_state_names(&plant);
+        let mut b = hamnet::ph::StateBox::unbounded(names.len());
+        for (name, [lo, hi]) in region {
+            let i = names
+                .iter()
+                .position(|n| n == name)
+                .ok_or(CertificateMismatch::Missing)?;
+            b.0[i] = Some((*lo, *hi));
+        }
+        let vertices = hamnet::interconnection::region_vertices(&plant, &controller, &b);
+        let v = verify(&pb.ic, &vertices, par, &d);
+        if !v.confirmed {
+            return Err(CertificateMismatch::Rejected(v.margin));
+        }
+        let level = hamnet::ph::PortHamiltonian::level_inside(&plant, &b).unwrap_or(0.0);
+        let v_x0 = crate::region::v_at_x0(s, &d.p)?;
+        if v_x0 >= level {
+            return Err(CertificateMismatch::X0Outside { v_x0, level });
+        }
+        return Ok(v.margin);
     }
     if let Coverage::Covered {
         actuation: Some(bound),
@@ -569,5 +660,30 @@ mod tests {
             a.verdict != b.verdict || a.margin != b.margin,
             "{a:?}\n{b:?}"
         );
+    }
+
+    #[test]
+    fn a_regional_certificate_is_confirmed_from_its_box_and_refused_when_tampered() {
+        let s = Scenario::from_toml_str(
+            hamnet::PAPER_SCENARIO,
+            &[
+                "trigger.sigma=0.2".into(),
+                "certify.condition=\"region\"".into(),
+            ],
+        )
+        .unwrap();
+        let r = check_scenario(&s, Condition::Region, Form::Xi).unwrap();
+        assert_eq!(r.verdict, Verdict::Certified, "{}", r.reason);
+        assert_eq!(r.x0_inside, Some(true));
+        assert!(r.v_x0.unwrap() < r.roa_level.unwrap());
+        assert!(confirm(&r, &s).is_ok());
+        // A wider box than certified: its vertices reject the P, Q, Ω (or its level
+        // no longer bounds x0): either way not confirmed.
+        let mut t = r.clone();
+        t.region = Some([("q".to_string(), [-3.1, 3.1])].into_iter().collect());
+        assert!(confirm(&t, &s).is_err());
+        // The all-vertex condition does not certify this σ: the region is what does.
+        let g = check_scenario(&s, Condition::Global, Form::Xi).unwrap();
+        assert_ne!(g.verdict, Verdict::Certified);
     }
 }

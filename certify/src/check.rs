@@ -125,6 +125,9 @@ pub struct Problem {
     pub omega: DMatrix<f64>,
     /// The actuation trigger's weight Ω2 (m×m; used by the two-channel LMI only).
     pub actuation_omega: DMatrix<f64>,
+    /// Regional certificates: ∇H(x0), whose ∇H(x0)ᵀP∇H(x0) the solver minimises (so that
+    /// V(x0) is as small as the certificate allows) instead of maximising the margin.
+    pub energy_gradient_at_x0: Option<nalgebra::DVector<f64>>,
 }
 
 impl Problem {
@@ -137,9 +140,11 @@ impl Problem {
         }
         let constant_hessian =
             ic.hessian_vertices.len() == 1 && ic.hessian_vertices[0] == ic.hessian_at_equilibrium;
+        // A regional problem starts from the global vertices; `on_region` replaces them
+        // with the box's.
         let vertices = match condition {
             Condition::Local => vec![ic.hessian_at_equilibrium.clone()],
-            Condition::Global => ic.hessian_vertices.clone(),
+            Condition::Global | Condition::Region => ic.hessian_vertices.clone(),
         };
         let m = ic.m;
         Ok(Self {
@@ -149,7 +154,17 @@ impl Problem {
             constant_hessian,
             omega: DMatrix::identity(m, m),
             actuation_omega: DMatrix::identity(m, m),
+            energy_gradient_at_x0: None,
         })
+    }
+
+    /// The regional problem: the LMI at the Hessian vertices of a box, minimising
+    /// ∇H(x0)ᵀP∇H(x0) for `w0` = ∇H(x0).
+    pub fn on_region(mut self, vertices: Vec<DMatrix<f64>>, w0: nalgebra::DVector<f64>) -> Self {
+        self.condition = Condition::Region;
+        self.vertices = vertices;
+        self.energy_gradient_at_x0 = Some(w0);
+        self
     }
 
     /// The same problem for triggers with weights `omega` (sensor) and `actuation_omega`.
@@ -173,6 +188,11 @@ impl Problem {
     /// local asymptotic stability.
     pub fn proves(&self) -> String {
         let everywhere = self.constant_hessian || self.condition == Condition::Global;
+        if self.condition == Condition::Region && !self.constant_hessian {
+            return "asymptotic stability of ξ = 0 from every state in the certified region of \
+                    attraction {V ≤ c} (inside the box; constant initial history)"
+                .into();
+        }
         match (&self.ic.energy, everywhere) {
             (hamnet::ph::EnergyShape::Proper, true) => "global asymptotic stability".into(),
             (hamnet::ph::EnergyShape::CriticalSet(set), true) => format!(
@@ -296,7 +316,14 @@ pub fn check(pb: &Problem, par: Params, form: Form) -> Result<CheckResult, Certi
             pb,
             par,
             form,
-            solve(&pb.ic, &pb.vertices, par, &pb.omega, Constrained::Xi)?,
+            solve(
+                &pb.ic,
+                &pb.vertices,
+                par,
+                &pb.omega,
+                pb.energy_gradient_at_x0.as_ref(),
+                Constrained::Xi,
+            )?,
             None,
         )),
         Form::Schur => {
@@ -310,6 +337,7 @@ pub fn check(pb: &Problem, par: Params, form: Form) -> Result<CheckResult, Certi
                     &pb.vertices,
                     par,
                     &pb.omega,
+                    pb.energy_gradient_at_x0.as_ref(),
                     Constrained::Schur { lambda },
                 )?;
                 total_time += out.solve_time_s;
@@ -474,6 +502,7 @@ mod tests {
                 &pb.vertices,
                 par,
                 &pb.omega,
+                None,
                 crate::solve::Constrained::Xi,
             )
             .unwrap();

@@ -33,6 +33,9 @@ pub struct Cli {
 pub enum ConditionArg {
     /// Hessian at the equilibrium only: local asymptotic stability.
     Local,
+    /// Every vertex of the Hessian polytope over a box of the plant's state
+    /// (`certify.region`, or searched around x0): a certified region of attraction.
+    Region,
     /// Every vertex of the Hessian polytope (the all-vertex condition): global asymptotic
     /// stability when H is radially unbounded with a unique minimum, otherwise convergence
     /// to the set {∇H = 0}.
@@ -43,6 +46,7 @@ impl From<ConditionArg> for Condition {
     fn from(c: ConditionArg) -> Self {
         match c {
             ConditionArg::Local => Condition::Local,
+            ConditionArg::Region => Condition::Region,
             ConditionArg::Global => Condition::Global,
         }
     }
@@ -228,6 +232,19 @@ pub fn report_text(r: &Report) -> String {
             "  Ω is a positive multiple of trigger.omega: the S-procedure weight is the trigger's own, so the certificate covers the rule that runs\n",
         );
     }
+    if let (Some(region), Some(c)) = (&r.region, r.roa_level) {
+        let boxed: Vec<String> = region
+            .iter()
+            .map(|(k, [lo, hi])| format!("{k} ∈ [{}, {}]", short(*lo), short(*hi)))
+            .collect();
+        s.push_str(&format!(
+            "  region {}: certified region of attraction {{V ≤ {:.4}}}; V(x0) = {}; x0 inside: {}\n",
+            if boxed.is_empty() { "(unbounded)".to_string() } else { boxed.join(", ") },
+            c,
+            r.v_x0.map_or("-".into(), |v| format!("{v:.4}")),
+            if r.x0_inside == Some(true) { "yes" } else { "no" }
+        ));
+    }
     if let Some(a) = &r.actuation {
         s.push_str(&format!(
             "  actuation channel: sigma2 = {}, h2 = {}, tau2M = {} (delta2_max = {}){}\n",
@@ -276,11 +293,13 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
             } else {
                 write!(out, "{}", report_text(&r)).map_err(io)?;
             }
-            Ok(if r.verdict == Verdict::Certified {
-                0
-            } else {
-                1
-            })
+            Ok(
+                if r.verdict == Verdict::Certified && r.x0_inside != Some(false) {
+                    0
+                } else {
+                    1
+                },
+            )
         }
         Command::MaxSigma {
             common,

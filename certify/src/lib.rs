@@ -14,6 +14,7 @@ pub mod cli;
 pub mod coverage;
 pub mod lmi;
 pub mod packing;
+pub mod region;
 pub mod search;
 pub mod solve;
 pub mod table1;

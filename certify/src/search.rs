@@ -359,7 +359,8 @@ mod tests {
                     sigma,
                     delta_max: delta,
                 };
-                let out = solve(&ic, &pb.vertices, par, &pb.omega, Constrained::FullXi).unwrap();
+                let out =
+                    solve(&ic, &pb.vertices, par, &pb.omega, None, Constrained::FullXi).unwrap();
                 out.status == SolverStatus::Solved
                     && crate::verify::verify(&ic, &pb.vertices, par, out.decision.as_ref().unwrap())
                         .confirmed

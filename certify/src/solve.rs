@@ -31,6 +31,10 @@ fn single_threaded_blas() {
 /// The margin every strict inequality is imposed with: Ξ ⪯ −εI, P, Q, Ω ⪰ εI.
 pub const MARGIN_EPS: f64 = 1e-6;
 
+/// The margin of a regional solve, which minimises V(x0) rather than maximising the
+/// margin: without a larger floor its point would sit at ε, on the boundary.
+pub const REGION_MARGIN: f64 = 1e-4;
+
 /// Which matrix the solver constrains.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Constrained {
@@ -161,11 +165,14 @@ fn affine<F: Fn(&[f64]) -> DMatrix<f64>>(layout: &Layout, f: F) -> (Vec<f64>, Ve
 /// Solves the LMI at every vertex in `vertices`, with the S-procedure weight Ω a positive
 /// multiple of the trigger's `omega` (for one output every Ω is; for several, the
 /// certificate then covers the rule the trigger runs, not one with another weight).
+/// Maximises the margin t, or with `minimise_at` = ∇H(x0), minimises ∇H(x0)ᵀP∇H(x0)
+/// (a regional certificate's V(x0) − H(x0)) subject to t ≥ ε.
 pub fn solve(
     ic: &Interconnection,
     vertices: &[DMatrix<f64>],
     par: Params,
     omega: &DMatrix<f64>,
+    minimise_at: Option<&nalgebra::DVector<f64>>,
     what: Constrained,
 ) -> Result<SolveOutcome, SolverSetupError> {
     single_threaded_blas();
@@ -181,7 +188,12 @@ pub fn solve(
     // t − ε ≥ 0 and 1 − t ≥ 0.
     let mut lt = vec![vec![0.0]; nv];
     lt[t] = vec![1.0];
-    rows.add(vec![-MARGIN_EPS], &lt, SupportedConeT::NonnegativeConeT(1));
+    let floor = if minimise_at.is_some() {
+        REGION_MARGIN
+    } else {
+        MARGIN_EPS
+    };
+    rows.add(vec![-floor], &lt, SupportedConeT::NonnegativeConeT(1));
     lt[t] = vec![-1.0];
     rows.add(vec![1.0], &lt, SupportedConeT::NonnegativeConeT(1));
     // P − tI, Q − tI, Ω − tI ⪰ 0.
@@ -215,7 +227,21 @@ pub fn solve(
     let a = rows.matrix();
     let p = CscMatrix::zeros((nv, nv));
     let mut q = vec![0.0; nv];
-    q[t] = -1.0;
+    match minimise_at {
+        // Maximise the margin t.
+        None => q[t] = -1.0,
+        // Minimise w0ᵀPw0 (linear in P's entries), with a slight preference for margin so
+        // the point is not on the boundary of the feasible set.
+        Some(w0) => {
+            let zero = vec![0.0; nv];
+            let at = |x: &[f64]| (w0.transpose() * layout.decision(x).p * w0)[(0, 0)];
+            let base = at(&zero);
+            for (k, qk) in q.iter_mut().enumerate() {
+                *qk = at(&layout.unit(k)) - base;
+            }
+            q[t] = -1e-3;
+        }
+    }
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(200)

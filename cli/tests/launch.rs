@@ -877,3 +877,47 @@ fn a_second_process_for_a_role_already_running_is_told_the_pid_that_holds_it() {
     assert_only_the_management_segment_left(&run);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn a_regional_certificate_lets_the_papers_own_experiment_launch_and_refuses_a_start_outside() {
+    let run = run_id("region");
+    let _guard = guard(&run);
+    let dir = scratch(&run);
+    let o = launch(
+        &run,
+        &dir,
+        &[
+            "--set",
+            "trigger.sigma=0.2",
+            "--set",
+            "certify.condition=\"region\"",
+        ],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v = json(&o);
+    assert_eq!(v["certificate"]["verdict"], "certified");
+    assert_eq!(v["certificate"]["x0_inside"], true);
+    assert!(v["certificate"]["roa_level"].as_f64().unwrap() > 1.0);
+    let o = launch(
+        &run,
+        &dir,
+        &[
+            "--set",
+            "trigger.sigma=0.2",
+            "--set",
+            "certify.condition=\"region\"",
+            "--set",
+            "experiment.x0=[2.8,2.0,0.0]",
+        ],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("outside the certified region"), "{err}");
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -138,6 +138,21 @@ impl Interconnection {
     }
 }
 
+/// The vertices of the Hessian polytope of H = H1 + H2 when the plant's state stays in
+/// `plant_box` (a regional certificate; the controller's Hessian bounds are its global ones).
+pub fn region_vertices(
+    plant: &dyn PortHamiltonian,
+    controller: &dyn PortHamiltonian,
+    plant_box: &crate::ph::StateBox,
+) -> Vec<DMatrix<f64>> {
+    let b1 = plant.hessian_bounds_in(plant_box);
+    let b2 = controller.hessian_bounds();
+    box_vertices(
+        &block_diag(&b1.lower, &b2.lower),
+        &block_diag(&b1.upper, &b2.upper),
+    )
+}
+
 fn block_diag(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
     let (n1, n2) = (a.nrows(), b.nrows());
     let mut out = DMatrix::zeros(n1 + n2, n1 + n2);

@@ -90,6 +90,12 @@ pub struct Gate {
     /// With actuation loss: the most consecutive lost actuation transmissions assumed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub actuation_max_consecutive_losses: Option<u64>,
+    /// Regional certificates: the level c of the certified region of attraction.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub roa_level: Option<f64>,
+    /// Regional certificates: whether x0 is inside it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub x0_inside: Option<bool>,
     /// The run was started with `--uncertified` although the verdict is not certified.
     pub uncertified_launch: bool,
 }
@@ -236,6 +242,19 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
             e => CliError::BadInput(e.to_string()),
         })?;
     let gate = gate_of(&report, args.uncertified);
+    // A regional certificate covers the run only when x0 is inside its region.
+    if report.verdict == Verdict::Certified && report.x0_inside == Some(false) {
+        if !args.uncertified {
+            return Err(CliError::Refused(format!(
+                "refusing to launch: {}. Pass --uncertified to launch anyway.",
+                report.reason
+            )));
+        }
+        let _ = writeln!(
+            std::io::stderr(),
+            "hamnet: WARNING: launching from outside the certified region of attraction; stability is NOT guaranteed. This is recorded in run.json."
+        );
+    }
     if report.verdict != Verdict::Certified {
         if !args.uncertified {
             return Err(CliError::Refused(format!(
@@ -469,6 +488,9 @@ fn gate_of(r: &Report, uncertified: bool) -> Gate {
             .actuation
             .as_ref()
             .and_then(|a| a.max_consecutive_losses),
-        uncertified_launch: uncertified && r.verdict != Verdict::Certified,
+        roa_level: r.roa_level,
+        x0_inside: r.x0_inside,
+        uncertified_launch: uncertified
+            && (r.verdict != Verdict::Certified || r.x0_inside == Some(false)),
     }
 }

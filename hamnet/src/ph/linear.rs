@@ -185,6 +185,19 @@ impl PortHamiltonian for LinearPh {
     fn energy_shape(&self) -> super::EnergyShape {
         super::EnergyShape::Proper
     }
+    /// On {½xᵀMx ≤ c}, |x_i| ≤ sqrt(2c (M⁻¹)_ii): c_i = a_i² / (2 (M⁻¹)_ii) keeps state i
+    /// within its half-width a_i.
+    fn level_inside(&self, b: &super::StateBox) -> Option<f64> {
+        let inv = self.m.clone().try_inverse()?;
+        let mut c = f64::INFINITY;
+        for (i, bound) in b.0.iter().enumerate() {
+            if let Some((lo, hi)) = bound {
+                let a = (-lo).min(*hi).max(0.0);
+                c = c.min(a * a / (2.0 * inv[(i, i)]));
+            }
+        }
+        Some(c)
+    }
     #[inline]
     fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         let n = x.len();

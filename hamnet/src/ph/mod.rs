@@ -56,6 +56,26 @@ pub struct StateLabel {
     pub unit: &'static str,
 }
 
+/// A box of the state space: for each state, an interval [lo, hi] containing 0, or
+/// `None` (unbounded). Regional certificates bound the Hessian over it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateBox(pub Vec<Option<(f64, f64)>>);
+
+impl StateBox {
+    /// No bound on any of `n` states.
+    pub fn unbounded(n: usize) -> Self {
+        Self(vec![None; n])
+    }
+
+    /// Whether `x` lies in the box.
+    pub fn contains(&self, x: &[f64]) -> bool {
+        self.0
+            .iter()
+            .zip(x)
+            .all(|(b, v)| b.is_none_or(|(lo, hi)| lo <= *v && *v <= hi))
+    }
+}
+
 /// What the shape of H lets a decreasing Lyapunov–Krasovskii functional conclude.
 #[derive(Debug, Clone, PartialEq)]
 pub enum EnergyShape {
@@ -95,6 +115,22 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
     fn hessian_bounds(&self) -> HessianBounds;
     /// Whether H is radially unbounded with a unique minimum, or where else ∇H vanishes.
     fn energy_shape(&self) -> EnergyShape;
+    /// Bounds of the Hessian over the states in `b` (default: the global bounds, valid for
+    /// any box).
+    fn hessian_bounds_in(&self, _b: &StateBox) -> HessianBounds {
+        self.hessian_bounds()
+    }
+    /// The largest level c such that the connected component of {H ≤ c} that contains 0
+    /// lies in `b` (∞ when nothing is bounded), or `None` when the model cannot say.
+    fn level_inside(&self, _b: &StateBox) -> Option<f64> {
+        None
+    }
+    /// The state whose range the Hessian depends on, with the largest half-width a
+    /// symmetric box around 0 may have (the pendulum: q, up to π): what a search for a
+    /// regional certificate widens. `None`: the Hessian is constant or the model cannot say.
+    fn region_axis(&self) -> Option<(usize, f64)> {
+        None
+    }
 
     /// Names and units of the state variables, when the model knows them (traces,
     /// figures and reports use them; otherwise they number the states).

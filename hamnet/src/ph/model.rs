@@ -28,6 +28,15 @@ impl PortHamiltonian for Model {
     fn state_dim(&self) -> usize {
         each!(self, s => s.state_dim())
     }
+    fn hessian_bounds_in(&self, b: &super::StateBox) -> super::HessianBounds {
+        each!(self, s => s.hessian_bounds_in(b))
+    }
+    fn level_inside(&self, b: &super::StateBox) -> Option<f64> {
+        each!(self, s => s.level_inside(b))
+    }
+    fn region_axis(&self) -> Option<(usize, f64)> {
+        each!(self, s => s.region_axis())
+    }
     fn energy_shape(&self) -> super::EnergyShape {
         each!(self, s => s.energy_shape())
     }

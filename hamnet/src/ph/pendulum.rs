@@ -1,7 +1,9 @@
 //! The damped normalised pendulum Σ1 of the paper's Section IV:
 //! x = (q, p), H = p²/2 + 1 − cos q, J = [[0,1],[−1,0]], R = diag(0, ζ), G = [0; 1].
 
-use super::{ConstantStructure, HessianBounds, PortHamiltonian, StateLabel, StructureError};
+use super::{
+    ConstantStructure, HessianBounds, PortHamiltonian, StateBox, StateLabel, StructureError,
+};
 use nalgebra::{dmatrix, DMatrix};
 
 /// The damped normalised pendulum, state x = (q, p).
@@ -27,6 +29,27 @@ impl Pendulum {
     pub fn zeta(&self) -> f64 {
         self.zeta
     }
+}
+
+/// The range of cos over [lo, hi].
+fn cos_range(lo: f64, hi: f64) -> (f64, f64) {
+    use std::f64::consts::PI;
+    if hi - lo >= 2.0 * PI {
+        return (-1.0, 1.0);
+    }
+    let (a, b) = (lo.cos(), hi.cos());
+    let (mut min, mut max) = (a.min(b), a.max(b));
+    // Interior extrema: cos = 1 at 2kπ, cos = −1 at (2k+1)π.
+    let k0 = (lo / PI).ceil() as i64;
+    let k1 = (hi / PI).floor() as i64;
+    for k in k0..=k1 {
+        if k.rem_euclid(2) == 0 {
+            max = 1.0;
+        } else {
+            min = -1.0;
+        }
+    }
+    (min, max)
 }
 
 impl PortHamiltonian for Pendulum {
@@ -69,6 +92,44 @@ impl PortHamiltonian for Pendulum {
     /// q = kπ, p = 0 (the upright position q = π included), and H1 is bounded in q.
     fn energy_shape(&self) -> super::EnergyShape {
         super::EnergyShape::CriticalSet("q = kπ (k ∈ ℤ, the upright q = π included), p = 0".into())
+    }
+    /// cos q over the box's q interval (the rest of the Hessian is constant).
+    fn hessian_bounds_in(&self, b: &StateBox) -> HessianBounds {
+        let Some((lo, hi)) = b.0.first().copied().flatten() else {
+            return self.hessian_bounds();
+        };
+        let (lo_c, hi_c) = cos_range(lo, hi);
+        HessianBounds {
+            lower: dmatrix![lo_c, 0.0; 0.0, 1.0],
+            upper: dmatrix![hi_c, 0.0; 0.0, 1.0],
+        }
+    }
+    /// {H1 ≤ c} around 0 stays in |q| < a for c ≤ 1 − cos a (a ≤ π) and in |p| < b for
+    /// c ≤ b²/2.
+    fn level_inside(&self, b: &StateBox) -> Option<f64> {
+        let mut c = f64::INFINITY;
+        if let Some((lo, hi)) = b.0.first().copied().flatten() {
+            let a = (-lo).min(hi);
+            if a <= 0.0 {
+                return Some(0.0);
+            }
+            c = c.min(if a >= std::f64::consts::PI {
+                2.0
+            } else {
+                1.0 - a.cos()
+            });
+        } else {
+            // No bound on q: the component around 0 must not reach over the top (H1 = 2).
+            c = c.min(2.0);
+        }
+        if let Some((lo, hi)) = b.0.get(1).copied().flatten() {
+            let m = (-lo).min(hi).max(0.0);
+            c = c.min(0.5 * m * m);
+        }
+        Some(c)
+    }
+    fn region_axis(&self) -> Option<(usize, f64)> {
+        Some((0, std::f64::consts::PI))
     }
     /// cos q ∈ [−1, 1]; the rest of the Hessian is constant.
     fn hessian_bounds(&self) -> HessianBounds {

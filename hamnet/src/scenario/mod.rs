@@ -356,6 +356,10 @@ pub struct ExperimentConfig {
 pub enum Condition {
     /// Hessian at the equilibrium only: local asymptotic stability (Theorem 1).
     Local,
+    /// Every vertex of the Hessian polytope over a box of the plant's state
+    /// (`certify.region`, or one searched for around x0): a certified region of attraction
+    /// {V ≤ c} inside the box, and whether x0 is in it.
+    Region,
     /// Every vertex of the Hessian polytope (Theorem 2, the all-vertex condition): global
     /// asymptotic stability when H is radially unbounded with a unique minimum, otherwise
     /// convergence of every trajectory to the set {∇H = 0}.
@@ -368,13 +372,14 @@ impl Condition {
     pub fn name(self) -> &'static str {
         match self {
             Condition::Local => "local",
+            Condition::Region => "region",
             Condition::Global => "global",
         }
     }
 }
 
 /// What certification checks before a launch.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct CertifyConfig {
     /// The LMI condition that must hold (default global).
@@ -388,6 +393,11 @@ pub struct CertifyConfig {
     /// The same for the actuation channel (with `actuation.loss` and `actuation.ack`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub actuation_max_consecutive_losses: Option<u64>,
+    /// `condition = "region"`: the box of the plant's state the Hessian is bounded over,
+    /// as state name → [lo, hi] with lo < 0 < hi (`region = { q = [-1.9, 1.9] }`). Absent:
+    /// certify searches for a box around x0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub region: Option<std::collections::BTreeMap<String, [f64; 2]>>,
 }
 
 fn default_seed() -> u64 {
@@ -679,6 +689,33 @@ impl Scenario {
     /// Number of grid steps per sampling period (h / dt, validated to be an integer).
     pub fn steps_per_sample(&self) -> u64 {
         (self.trigger.h / self.experiment.dt).round() as u64
+    }
+
+    /// The box of `certify.region` over the plant's states (`None` without one).
+    pub fn region_box(&self) -> Result<Option<crate::ph::StateBox>, ScenarioError> {
+        let Some(region) = &self.certify.region else {
+            return Ok(None);
+        };
+        let plant = self.build_plant()?;
+        let names = crate::sim::TraceLayout::plant_state_names(&plant);
+        let mut b = crate::ph::StateBox::unbounded(names.len());
+        for (name, [lo, hi]) in region {
+            let key = format!("certify.region.{name}");
+            let i = names.iter().position(|n| n == name).ok_or_else(|| {
+                ScenarioError::new(
+                    &key,
+                    format!("`{name}` is not a plant state ({})", names.join(", ")),
+                )
+            })?;
+            if !(lo.is_finite() && hi.is_finite() && *lo < 0.0 && *hi > 0.0) {
+                return Err(ScenarioError::new(
+                    &key,
+                    format!("must be [lo, hi] with lo < 0 < hi, got [{lo}, {hi}]"),
+                ));
+            }
+            b.0[i] = Some((*lo, *hi));
+        }
+        Ok(Some(b))
     }
 
     /// The metric signal resolved against the plant's states.

@@ -312,6 +312,7 @@ impl Scenario {
                 ));
             }
         }
+        self.region_box()?;
         let states = crate::sim::TraceLayout::plant_state_names(&plant);
         e.metric
             .resolve(&states)
