@@ -1,8 +1,10 @@
 //! The `hamnet` command. `main.rs` only forwards its arguments here so that tests can
 //! drive every subcommand in-process. Exit status: 0 success, 1 the run failed, 2 bad
-//! input, 3 `launch` refused an uncertified configuration.
+//! input, 3 `launch` refused an uncertified configuration, 4 a launch outside its
+//! tolerance, 5 `falsify` found a trajectory that does not converge.
 
 pub mod export_cmd;
+pub mod falsify_cmd;
 pub mod launch;
 pub mod recording_io;
 pub mod report_cmd;
@@ -46,6 +48,8 @@ pub enum Command {
     Tradeoff(tradeoff_cmd::TradeoffArgs),
     /// The CSV files of a run, from its recording (trace, plant, controller, packets).
     Export(export_cmd::ExportArgs),
+    /// Search for a trajectory that does not converge (worst-case delays, energy levels).
+    Falsify(falsify_cmd::FalsifyArgs),
 }
 
 /// Why a command failed; the variant decides the exit status.
@@ -64,6 +68,9 @@ pub enum CliError {
     /// lock-step, indices off by more than 5 % in realtime): exit 4.
     #[error("{0}")]
     OutOfTolerance(String),
+    /// `falsify` found a trajectory that does not converge: exit 5.
+    #[error("{0}")]
+    Falsified(String),
     /// `launch` was stopped by a signal (Ctrl-C, SIGTERM, SIGHUP): exit 128 + the signal
     /// (130, 143, 129), after the run was stopped and its processes' traces written.
     #[error("{why}")]
@@ -76,7 +83,8 @@ pub enum CliError {
 }
 
 impl CliError {
-    /// The exit status: 1 failed, 2 bad input, 3 refused, 4 out of tolerance, 128 + the
+    /// The exit status: 1 failed, 2 bad input, 3 refused, 4 out of tolerance, 5 falsified,
+    /// 128 + the
     /// signal when signalled.
     pub fn exit_code(&self) -> u8 {
         match self {
@@ -84,6 +92,7 @@ impl CliError {
             CliError::Failed(_) => 1,
             CliError::Refused(_) => 3,
             CliError::OutOfTolerance(_) => 4,
+            CliError::Falsified(_) => 5,
             CliError::Signalled { signal, .. } => (128 + signal).clamp(0, 255) as u8,
         }
     }
@@ -128,6 +137,7 @@ where
         Command::Sweep(a) => sweep_cmd::run_sweep(&a, &mut std::io::stdout()),
         Command::Tradeoff(a) => tradeoff_cmd::run_tradeoff(&a, &mut std::io::stdout()),
         Command::Export(a) => export_cmd::run_export(&a, &mut std::io::stdout()),
+        Command::Falsify(a) => falsify_cmd::run_falsify(&a, &mut std::io::stdout()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -45,6 +45,9 @@ pub struct TradeoffArgs {
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Candidate runs of each `falsify` search behind the falsified curve (0: no curve).
+    #[arg(long, default_value_t = 40)]
+    pub falsify_runs: usize,
 }
 
 /// Per δ_M: the paper's σ, the certified σ_max (local and global) and the simulated
@@ -61,6 +64,10 @@ pub struct Tradeoff {
     pub sigma_max_global: Vec<Option<f64>>,
     /// Largest σ with every seed converging (h = δ_M/2, τ uniform on (0, δ_M/2]).
     pub sigma_stable_empirical: Vec<Option<f64>>,
+    /// Smallest σ at which `falsify` (worst-case delays in [0, δ_M/2], energy levels; the
+    /// same h) finds a trajectory that does not converge; None when none is found up to
+    /// σ = 100 (or `--falsify-runs 0`).
+    pub sigma_falsified: Vec<Option<f64>>,
     /// Delay seeds per simulated point.
     pub seeds: u64,
     /// Horizon of the convergence runs [s].
@@ -69,13 +76,13 @@ pub struct Tradeoff {
     pub threshold: f64,
 }
 
-fn all_converge(
+/// The scenario tree of the point (σ, δ_M): h = τM = δ_M/2, τ uniform on (0, h], dt = h/100.
+fn point(
     base: &toml::Table,
     sigma: f64,
     delta: f64,
     args: &TradeoffArgs,
-) -> Result<bool, CliError> {
-    // The point (everything but the seed) once; h = τM = δ_M/2, dt = h/100 divides h.
+) -> Result<toml::Table, CliError> {
     let h = delta / 2.0;
     let mut point = base.clone();
     for ov in [
@@ -88,6 +95,62 @@ fn all_converge(
         let (k, v) = hamnet::scenario::parse_override(&ov)?;
         hamnet::scenario::apply_override(&mut point, &k, v)?;
     }
+    Ok(point)
+}
+
+/// Whether `falsify` finds a non-converging trajectory at (σ, δ_M).
+fn falsified_at(
+    base: &toml::Table,
+    sigma: f64,
+    delta: f64,
+    args: &TradeoffArgs,
+) -> Result<bool, CliError> {
+    let s = Scenario::from_table(point(base, sigma, delta, args)?)?;
+    let budget = hamnet::falsify::Budget {
+        runs: args.falsify_runs,
+        horizon: args.duration,
+        ..hamnet::falsify::Budget::default()
+    };
+    let f = hamnet::falsify::falsify(&s, budget).map_err(|e| {
+        CliError::Failed(format!(
+            "falsify at sigma = {sigma}, delta_max = {delta}: {e}"
+        ))
+    })?;
+    Ok(f.counterexamples > 0)
+}
+
+/// Smallest σ at which falsify finds a counterexample: doubling from 0.05, then bisection
+/// to 1/256 of the bracket (a search, not a proof: falsification need not be monotone in σ).
+fn falsified(base: &toml::Table, delta: f64, args: &TradeoffArgs) -> Result<Option<f64>, CliError> {
+    if args.falsify_runs == 0 {
+        return Ok(None);
+    }
+    if falsified_at(base, 0.0, delta, args)? {
+        return Ok(Some(0.0));
+    }
+    let (mut lo, mut hi) = (0.0, 0.05);
+    while !falsified_at(base, hi, delta, args)? {
+        lo = hi;
+        hi *= 2.0;
+        if hi > 100.0 {
+            return Ok(None);
+        }
+    }
+    let tol = (hi - lo) / 256.0;
+    let b = certify::bisect::bisect(lo, hi, (), tol, |sigma| {
+        falsified_at(base, sigma, delta, args).map(|f| (!f).then_some(()))
+    })?;
+    Ok(Some(b.hi))
+}
+
+fn all_converge(
+    base: &toml::Table,
+    sigma: f64,
+    delta: f64,
+    args: &TradeoffArgs,
+) -> Result<bool, CliError> {
+    // The point (everything but the seed) once.
+    let point = point(base, sigma, delta, args)?;
     for seed in 1..=args.seeds {
         let mut t = point.clone();
         t.get_mut("network")
@@ -178,8 +241,10 @@ pub fn tradeoff(args: &TradeoffArgs) -> Result<Tradeoff, CliError> {
     let base_table: toml::Table =
         toml::from_str(&base.to_canonical_toml()).expect("a canonical scenario parses");
     let mut emp = Vec::new();
+    let mut fals = Vec::new();
     for d in &deltas {
         emp.push(empirical(&base_table, *d, args)?);
+        fals.push(falsified(&base_table, *d, args)?);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -198,6 +263,7 @@ pub fn tradeoff(args: &TradeoffArgs) -> Result<Tradeoff, CliError> {
         sigma_max_local: local,
         sigma_max_global: global,
         sigma_stable_empirical: emp,
+        sigma_falsified: fals,
         seeds: args.seeds,
         duration: args.duration,
         threshold: args.threshold,
@@ -243,6 +309,11 @@ pub fn run_tradeoff(args: &TradeoffArgs, out: &mut dyn Write) -> Result<(), CliE
                     SeriesKind::Line,
                     pts(&t.sigma_stable_empirical),
                 ),
+                Series::new(
+                    "falsified: smallest σ with a non-converging trajectory found",
+                    SeriesKind::Line,
+                    pts(&t.sigma_falsified),
+                ),
             ],
         };
         render(&fig, &dir.join("tradeoff")).map_err(|e| CliError::Failed(e.to_string()))?;
@@ -258,19 +329,20 @@ pub fn run_tradeoff(args: &TradeoffArgs, out: &mut dyn Write) -> Result<(), CliE
         let f = |v: &Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
         writeln!(
             out,
-            "{:<10}{:>10}{:>12}{:>12}{:>14}",
-            "delta_max", "paper", "cert local", "cert global", "simulated"
+            "{:<10}{:>10}{:>12}{:>12}{:>14}{:>12}",
+            "delta_max", "paper", "cert local", "cert global", "simulated", "falsified"
         )
         .map_err(io)?;
         for i in 0..t.delta_max.len() {
             writeln!(
                 out,
-                "{:<10}{:>10}{:>12}{:>12}{:>14}",
+                "{:<10}{:>10}{:>12}{:>12}{:>14}{:>12}",
                 t.delta_max[i],
                 f(&t.paper[i]),
                 f(&t.sigma_max_local[i]),
                 f(&t.sigma_max_global[i]),
-                f(&t.sigma_stable_empirical[i])
+                f(&t.sigma_stable_empirical[i]),
+                f(&t.sigma_falsified[i])
             )
             .map_err(io)?;
         }
@@ -278,6 +350,12 @@ pub fn run_tradeoff(args: &TradeoffArgs, out: &mut dyn Write) -> Result<(), CliE
             out,
             "simulated: largest σ (doubling, then bisection) for which all {} seeds reach H1 < {:e} by T = {} s, with h = τM = δ_M/2",
             t.seeds, t.threshold, t.duration
+        )
+        .map_err(io)?;
+        writeln!(
+            out,
+            "falsified: smallest σ at which `hamnet falsify` ({} candidates: worst-case delays in [0, τM], energy levels up to H1 = 1.9) finds a run with ‖∇H(T)‖ > 1e-3",
+            args.falsify_runs
         )
         .map_err(io)?;
     }

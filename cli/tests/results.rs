@@ -282,6 +282,10 @@ fn the_tradeoff_figure_puts_the_certified_region_below_the_simulated_one() {
             global <= local && local <= sim,
             "global {global}, local {local}, simulated {sim}"
         );
+        // A certificate is sound only if the falsifier finds nothing below it: the
+        // all-vertex certificate claims convergence from every initial state.
+        let falsified = v["sigma_falsified"][i].as_f64().unwrap();
+        assert!(global < falsified, "global {global}, falsified {falsified}");
     }
     assert_eq!(v["paper"][0], 2.19);
     assert_png(&dir.join("tradeoff.png"));
