@@ -262,7 +262,8 @@ pub fn falsify(s: &Scenario, budget: Budget) -> Result<Falsification, FalsifyErr
                 })
             }
         };
-        let counterexample = !(final_gradient <= budget.tolerance);
+        // NaN counts as not converged.
+        let counterexample = final_gradient.is_nan() || final_gradient > budget.tolerance;
         counterexamples += usize::from(counterexample);
         let cand = Candidate {
             index,
