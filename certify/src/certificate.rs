@@ -128,6 +128,12 @@ fn matrix(r: &[Vec<f64>]) -> Option<DMatrix<f64>> {
 
 /// The problem and parameters a scenario poses.
 pub fn problem_of(s: &Scenario, condition: Condition) -> Result<(Problem, Params), CertifyError> {
+    if condition == Condition::Region && s.actuation.is_some() {
+        return Err(CertifyError::Unsupported(
+            "certify.condition = \"region\" is single-channel: with [actuation] use local or global"
+                .into(),
+        ));
+    }
     let plant = s.build_plant()?;
     let controller = s.build_controller()?;
     let ic = Interconnection::new(&plant, &controller)?;
@@ -152,14 +158,6 @@ pub fn check_scenario(
     form: Form,
 ) -> Result<Report, CertifyError> {
     let (pb, par) = problem_of(s, condition)?;
-    if condition == Condition::Region && s.actuation.is_some() {
-        return Err(CertifyError::Parameter {
-            name: "certify.condition",
-            requirement:
-                "local or global with [actuation] (the regional certificate is single-channel)",
-            value: f64::NAN,
-        });
-    }
     match coverage(s) {
         Coverage::NotCovered(why) => Ok(not_covered(s, &pb, par, form, why)),
         Coverage::Covered {
@@ -367,6 +365,14 @@ pub enum CertificateMismatch {
     /// The scenario cannot be put to the theorem (bad input).
     #[error("{0}")]
     Certify(#[from] CertifyError),
+}
+
+impl Report {
+    /// Whether a launch may run under this report: certified, and for a regional
+    /// certificate with x0 inside its region of attraction.
+    pub fn admits_run(&self) -> bool {
+        self.verdict == Verdict::Certified && self.x0_inside != Some(false)
+    }
 }
 
 /// Whether `cert` = ω·`trigger` for some ω > 0 (to a relative 1e-9): the S-procedure

@@ -96,6 +96,9 @@ pub enum CertifyError {
     /// A search tolerance finer than the solver's resolution.
     #[error(transparent)]
     Tolerance(#[from] crate::bisect::BadTolerance),
+    /// The scenario asks for a combination certify does not pose (with the reason).
+    #[error("{0}")]
+    Unsupported(String),
     /// σ, δ_M or h out of range.
     #[error("{name} must be {requirement}, got {value}")]
     Parameter {

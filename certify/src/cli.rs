@@ -168,7 +168,13 @@ fn load(c: &ScenarioArgs) -> Result<(Scenario, Condition), CliError> {
 
 /// The σ and τ searches are of the single-channel LMI: a scenario with a networked
 /// actuation channel is checked with `certify check` (the two-channel LMI).
-fn single_channel(s: &Scenario, command: &str) -> Result<(), CliError> {
+fn single_channel(s: &Scenario, condition: Condition, command: &str) -> Result<(), CliError> {
+    if condition == Condition::Region {
+        return Err(CliError::BadInput(format!(
+            "{command} searches the LMI on fixed vertices; a regional certificate (its box, \
+             its region of attraction) is checked with `certify check --condition region`"
+        )));
+    }
     if s.actuation.is_some() {
         return Err(CliError::BadInput(format!(
             "{command} searches the single-channel LMI, and this scenario networks the actuation \
@@ -293,13 +299,7 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
             } else {
                 write!(out, "{}", report_text(&r)).map_err(io)?;
             }
-            Ok(
-                if r.verdict == Verdict::Certified && r.x0_inside != Some(false) {
-                    0
-                } else {
-                    1
-                },
-            )
+            Ok(if r.admits_run() { 0 } else { 1 })
         }
         Command::MaxSigma {
             common,
@@ -307,7 +307,7 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
             tol,
         } => {
             let (s, condition) = load(common)?;
-            single_channel(&s, "max-sigma")?;
+            single_channel(&s, condition, "max-sigma")?;
             if let Coverage::NotCovered(why) = coverage(&s) {
                 return Err(CliError::BadInput(why));
             }
@@ -349,7 +349,7 @@ pub fn run(cmd: &Command, out: &mut dyn Write) -> Result<u8, CliError> {
         }
         Command::MaxDelay { common, sigma, tol } => {
             let (s, condition) = load(common)?;
-            single_channel(&s, "max-delay")?;
+            single_channel(&s, condition, "max-delay")?;
             let (pb, _) = problem_of(&s, condition)?;
             // δ_M = h_eff + τM: h_eff = (d+1)h with at most d consecutive acknowledged losses.
             let h_eff = match coverage(&s) {

@@ -48,7 +48,8 @@ fn lyapunov_blocks(
     [t11, t21, t41]
 }
 
-fn set_sym(out: &mut DMatrix<f64>, r: usize, c: usize, block: &DMatrix<f64>) {
+/// Writes `block` at (r, c) of a symmetric matrix and its transpose at (c, r).
+pub(crate) fn set_sym(out: &mut DMatrix<f64>, r: usize, c: usize, block: &DMatrix<f64>) {
     out.view_mut((r, c), block.shape()).copy_from(block);
     if r != c {
         out.view_mut((c, r), (block.ncols(), block.nrows()))

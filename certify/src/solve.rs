@@ -14,12 +14,13 @@ use nalgebra::DMatrix;
 
 extern "C" {
     /// OpenBLAS's thread-count setter (exported by libopenblas, which `openblas-src`
-    /// links). The matrices here are at most 10×10, where BLAS threads only add
-    /// wake-up latency and system time.
+    /// links).
     fn openblas_set_num_threads(num_threads: std::os::raw::c_int);
 }
 
-fn single_threaded_blas() {
+/// One BLAS thread for this process, set once before the first solve (the cones here are
+/// at most 17×17, where BLAS threads only add wake-up latency); every solver calls it.
+pub(crate) fn single_threaded_blas() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // SAFETY: a plain setter of OpenBLAS's global configuration, called once

@@ -4,7 +4,6 @@
 //! iceoryx2 ports. In lock-step the network's horizon tells it how far it may run ahead,
 //! and its outputs go to the plant in batches: one message round per sampling period.
 
-use hamnet::link::Packet;
 use hamnet::ph::PortHamiltonian;
 use hamnet::roles::{ControllerRole, Delivery, Output, TickRole};
 use hamnet::sim::TraceLayout;
@@ -106,17 +105,7 @@ impl Ports for ControllerPorts {
                     self.ipc_latency.push(now as i64 - msg.sent_ns as i64);
                     self.excess
                         .push(now as i64 - self.clock.deadline_ns(msg.t_arrival) as i64);
-                    let m = (msg.m as usize).min(msg.y.len());
-                    Delivery::Packet(Packet {
-                        seq: msg.seq,
-                        sample_index: msg.sample_index,
-                        t_sample: msg.t_sample,
-                        delay: msg.delay,
-                        t_arrival: msg.t_arrival,
-                        apply_tick: msg.apply_tick,
-                        y: msg.y[..m].to_vec(),
-                        lost: false,
-                    })
+                    Delivery::Packet(msg.packet())
                 }
                 net_kind::HORIZON => Delivery::Horizon(msg.horizon_tick),
                 // The plant's (networked actuation): not for the controller.

@@ -3,7 +3,6 @@
 //! actuation deliveries when the actuation is networked) behind iceoryx2 ports. It owns
 //! no trigger and no delay; the scheduler of the run's mode drives it.
 
-use hamnet::link::Packet;
 use hamnet::ph::PortHamiltonian;
 use hamnet::roles::{Delivery, Output, PlantInput, PlantRole, Port, Sample, TickRole};
 use hamnet::sim::TraceLayout;
@@ -99,19 +98,7 @@ impl Ports for PlantPorts {
             while let Some(msg) = net.receive().map_err(ipc("network"))? {
                 n += 1;
                 let d = match msg.kind {
-                    net_kind::ACTUATION_DELIVERY => {
-                        let m = (msg.m as usize).min(msg.y.len());
-                        Delivery::Packet(Packet {
-                            seq: msg.seq,
-                            sample_index: msg.sample_index,
-                            t_sample: msg.t_sample,
-                            delay: msg.delay,
-                            t_arrival: msg.t_arrival,
-                            apply_tick: msg.apply_tick,
-                            y: msg.y[..m].to_vec(),
-                            lost: false,
-                        })
-                    }
+                    net_kind::ACTUATION_DELIVERY => Delivery::Packet(msg.packet()),
                     net_kind::HORIZON => Delivery::Horizon(msg.horizon_tick),
                     // The controller's sensor deliveries.
                     net_kind::DELIVERY => continue,

@@ -104,6 +104,24 @@ pub struct NetMsg {
     pub y: [f64; MAX_PORT],
 }
 
+impl NetMsg {
+    /// The packet a delivery message carries (sensor or actuation), as the core's
+    /// [`hamnet::link::Packet`].
+    pub fn packet(&self) -> hamnet::link::Packet {
+        let m = (self.m as usize).min(self.y.len());
+        hamnet::link::Packet {
+            seq: self.seq,
+            sample_index: self.sample_index,
+            t_sample: self.t_sample,
+            delay: self.delay,
+            t_arrival: self.t_arrival,
+            apply_tick: self.apply_tick,
+            y: self.y[..m].to_vec(),
+            lost: false,
+        }
+    }
+}
+
 /// Subscriber buffer of the outputs service for a run with `steps_per_sample` ticks per
 /// sampling period: every subscriber (the plant; the network, with networked actuation)
 /// asks for the same, so whichever process creates the service, the others can open it.

@@ -16,6 +16,7 @@
 //! Ξ: (w, w_d1, …, w_dk, e1, …, ek). For k = 1 both are the orderings of `crate::lmi`.
 //! The derivation is in `docs/two-channel-lmi.md`.
 
+use crate::lmi::set_sym;
 use crate::lmi::Params;
 use hamnet::interconnection::Interconnection;
 use nalgebra::DMatrix;
@@ -153,14 +154,6 @@ pub struct Channel<'a> {
 impl Channel<'_> {
     fn m(&self) -> usize {
         self.a_e.ncols()
-    }
-}
-
-fn set_sym(out: &mut DMatrix<f64>, r: usize, c: usize, block: &DMatrix<f64>) {
-    out.view_mut((r, c), block.shape()).copy_from(block);
-    if r != c {
-        out.view_mut((c, r), (block.ncols(), block.nrows()))
-            .copy_from(&block.transpose());
     }
 }
 

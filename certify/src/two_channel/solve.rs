@@ -6,28 +6,12 @@
 
 use super::matrices::{reduced_xi, ChannelParams, TwoChannelDecision, TwoChannelMatrices};
 use crate::packing::{pack, packed_len};
-use crate::solve::{SolverSetupError, MARGIN_EPS};
+use crate::solve::{single_threaded_blas, SolverSetupError, MARGIN_EPS};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 use nalgebra::DMatrix;
-
-extern "C" {
-    /// OpenBLAS's global thread-count setter (libopenblas is linked by `openblas-src`).
-    /// The cones here are at most 17×17, where BLAS threads only add wake-up latency.
-    fn openblas_set_num_threads(num_threads: std::os::raw::c_int);
-}
-
-/// One BLAS thread for this process, set once (as `crate::solve` does for its solves).
-fn single_threaded_blas() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // SAFETY: a plain setter of OpenBLAS's global configuration, with no pointers
-        // and no preconditions, called once before this module's first solve.
-        unsafe { openblas_set_num_threads(1) }
-    });
-}
 
 /// What one two-channel solve returned.
 #[derive(Debug, Clone, PartialEq)]

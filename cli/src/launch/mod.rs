@@ -243,7 +243,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         })?;
     let gate = gate_of(&report, args.uncertified);
     // A regional certificate covers the run only when x0 is inside its region.
-    if report.verdict == Verdict::Certified && report.x0_inside == Some(false) {
+    if report.verdict == Verdict::Certified && !report.admits_run() {
         if !args.uncertified {
             return Err(CliError::Refused(format!(
                 "refusing to launch: {}. Pass --uncertified to launch anyway.",
@@ -490,7 +490,6 @@ fn gate_of(r: &Report, uncertified: bool) -> Gate {
             .and_then(|a| a.max_consecutive_losses),
         roa_level: r.roa_level,
         x0_inside: r.x0_inside,
-        uncertified_launch: uncertified
-            && (r.verdict != Verdict::Certified || r.x0_inside == Some(false)),
+        uncertified_launch: uncertified && !r.admits_run(),
     }
 }

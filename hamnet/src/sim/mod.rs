@@ -191,15 +191,23 @@ pub fn actuation_link_for(s: &Scenario, timing: Timing) -> Option<NetworkLink> {
 /// Index of the last sampling instant in [0, T] and the time of sample ℓ (the one that
 /// falls on T within rounding is put exactly on T).
 pub fn sample_schedule(s: &Scenario) -> (u64, impl Fn(u64) -> f64) {
-    let (h, t_end) = (s.trigger.h, s.experiment.duration);
-    (s.last_sample(), move |l: u64| {
+    (
+        s.last_sample(),
+        schedule_at(s.trigger.h, s.experiment.duration),
+    )
+}
+
+/// The time of sample ℓ of a channel sampled every `h` up to `t_end` (a sample that
+/// falls on T within rounding is put exactly on T).
+fn schedule_at(h: f64, t_end: f64) -> impl Fn(u64) -> f64 {
+    move |l: u64| {
         let t = l as f64 * h;
         if (t - t_end).abs() <= 1e-9 * t_end {
             t_end
         } else {
             t
         }
-    })
+    }
 }
 
 fn metrics_from(
@@ -244,16 +252,10 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
     // The actuation channel: y2 sampled every h2 (its own schedule), ŷ2 held by the plant.
     let mut act = actuation_link_for(s, Timing::Continuous);
     let act_schedule = s.actuation.as_ref().map(|a| {
-        let (h2, t_end) = (a.h, s.experiment.duration);
-        let last = s.last_actuation_sample().unwrap_or(0);
-        (last, move |l: u64| {
-            let t = l as f64 * h2;
-            if (t - t_end).abs() <= 1e-9 * t_end {
-                t_end
-            } else {
-                t
-            }
-        })
+        (
+            s.last_actuation_sample().unwrap_or(0),
+            schedule_at(a.h, s.experiment.duration),
+        )
     });
     let mut next_act = 0u64;
     // Until its first actuation packet arrives the plant holds y2(0), as in the grid.
