@@ -270,6 +270,9 @@ pub fn tradeoff(args: &TradeoffArgs) -> Result<Tradeoff, CliError> {
     })
 }
 
+/// The largest σ the figure shows for the falsified curve.
+const FIGURE_SIGMA_CAP: f64 = 2.5;
+
 /// Runs `hamnet tradeoff`: the table (or JSON) on `out`; with `--out`, the figure and
 /// tradeoff.json.
 pub fn run_tradeoff(args: &TradeoffArgs, out: &mut dyn Write) -> Result<(), CliError> {
@@ -309,10 +312,17 @@ pub fn run_tradeoff(args: &TradeoffArgs, out: &mut dyn Write) -> Result<(), CliE
                     SeriesKind::Line,
                     pts(&t.sigma_stable_empirical),
                 ),
+                // Falsified σ far above the rest would flatten the figure: points above
+                // FIGURE_SIGMA_CAP are left to the table and tradeoff.json.
                 Series::new(
-                    "falsified: smallest σ with a non-converging trajectory found",
-                    SeriesKind::Line,
-                    pts(&t.sigma_falsified),
+                    format!(
+                        "falsified: smallest σ with a non-converging run found (≤ {FIGURE_SIGMA_CAP} shown)"
+                    ),
+                    SeriesKind::Markers,
+                    pts(&t.sigma_falsified)
+                        .into_iter()
+                        .filter(|(_, s)| *s <= FIGURE_SIGMA_CAP)
+                        .collect(),
                 ),
             ],
         };
@@ -354,7 +364,7 @@ pub fn run_tradeoff(args: &TradeoffArgs, out: &mut dyn Write) -> Result<(), CliE
         .map_err(io)?;
         writeln!(
             out,
-            "falsified: smallest σ at which `hamnet falsify` ({} candidates: worst-case delays in [0, τM], energy levels up to H1 = 1.9) finds a run with ‖∇H(T)‖ > 1e-3",
+            "falsified: smallest σ at which `hamnet falsify` ({} candidates: worst-case delays in [0, τM], energy levels up to H1 = 1.9) finds a run that does not converge (‖∇H(T)‖ > 1e-3 and not halved over the second half of T); '-': none up to σ = 100",
             args.falsify_runs
         )
         .map_err(io)?;

@@ -284,8 +284,10 @@ fn the_tradeoff_figure_puts_the_certified_region_below_the_simulated_one() {
         );
         // A certificate is sound only if the falsifier finds nothing below it: the
         // all-vertex certificate claims convergence from every initial state.
-        let falsified = v["sigma_falsified"][i].as_f64().unwrap();
-        assert!(global < falsified, "global {global}, falsified {falsified}");
+        // (None: no non-converging trajectory found up to σ = 100.)
+        if let Some(falsified) = v["sigma_falsified"][i].as_f64() {
+            assert!(global < falsified, "global {global}, falsified {falsified}");
+        }
     }
     assert_eq!(v["paper"][0], 2.19);
     assert_png(&dir.join("tradeoff.png"));

@@ -243,27 +243,38 @@ pub fn falsify(s: &Scenario, budget: Budget) -> Result<Falsification, FalsifyErr
             values: Some(values),
         };
         c.validate()?;
-        let (final_gradient, final_h1) = match simulate(&c, SimOptions::with(Integrator::Exact)) {
-            Ok(r) => {
-                let xf = &r.metrics.final_state;
-                let mut g = vec![0.0; n1 + n2];
-                plant.gradient(&xf[..n1], &mut g[..n1]);
-                controller.gradient(&xf[n1..], &mut g[n1..]);
-                (
-                    g.iter().map(|v| v * v).sum::<f64>().sqrt(),
-                    r.metrics.final_h1,
-                )
-            }
-            Err(SimError::NonFinite { .. }) => (f64::INFINITY, f64::INFINITY),
-            Err(e) => {
-                return Err(FalsifyError::Simulation {
+        // ‖∇H‖ and H1 at the end of `c` run to `horizon`.
+        let end = |horizon: f64| -> Result<(f64, f64), FalsifyError> {
+            let mut run = c.clone();
+            run.experiment.duration = horizon;
+            match simulate(&run, SimOptions::with(Integrator::Exact)) {
+                Ok(r) => {
+                    let xf = &r.metrics.final_state;
+                    let mut g = vec![0.0; n1 + n2];
+                    plant.gradient(&xf[..n1], &mut g[..n1]);
+                    controller.gradient(&xf[n1..], &mut g[n1..]);
+                    Ok((
+                        g.iter().map(|v| v * v).sum::<f64>().sqrt(),
+                        r.metrics.final_h1,
+                    ))
+                }
+                Err(SimError::NonFinite { .. }) => Ok((f64::INFINITY, f64::INFINITY)),
+                Err(e) => Err(FalsifyError::Simulation {
                     index,
                     error: e.to_string(),
-                })
+                }),
             }
         };
-        // NaN counts as not converged.
-        let counterexample = final_gradient.is_nan() || final_gradient > budget.tolerance;
+        let (final_gradient, final_h1) = end(budget.horizon)?;
+        let counterexample = if !final_gradient.is_finite() {
+            true
+        } else if final_gradient <= budget.tolerance {
+            false
+        } else {
+            // Still above the tolerance: a counterexample unless it is decaying.
+            let (half, _) = end(0.5 * budget.horizon)?;
+            final_gradient > 0.5 * half
+        };
         counterexamples += usize::from(counterexample);
         let cand = Candidate {
             index,
@@ -319,7 +330,12 @@ mod tests {
 
     #[test]
     fn a_configuration_far_beyond_the_stable_region_is_falsified_reproducibly() {
-        let s = paper(&["trigger.sigma=8.0", "network.delay.max=0.6"]);
+        // Periodic sampling (σ = 0) of a stiff controller (K = 10) under a 1.5 s delay.
+        let s = paper(&[
+            "trigger.sigma=0.0",
+            "network.delay.max=1.5",
+            "controller.k=10.0",
+        ]);
         let f = falsify(&s, small()).unwrap();
         assert!(f.counterexamples > 0, "worst: {:?}", f.worst);
         assert!(f.worst.counterexample);
