@@ -11,6 +11,7 @@ pub mod report_cmd;
 pub mod run_dir;
 mod sim_cmd;
 pub mod sweep_cmd;
+pub mod sweep_journal;
 mod table_view;
 pub mod tradeoff_cmd;
 

@@ -2,6 +2,7 @@
 //! parallel; a table of mean [min, max] over seeds, CSV and JSON files, and one overlay
 //! figure per signal — the paper's Figures 2–4 and 5–7 come out of two commands.
 
+use crate::sweep_journal::Journal;
 use crate::CliError;
 use hamnet::metrics::Metrics;
 use hamnet::sim::{simulate, Integrator, SimOptions, Trace, TraceLayout};
@@ -47,6 +48,10 @@ pub struct SweepArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Finish an interrupted sweep: run only the runs its journal (`--out DIR/runs.jsonl`)
+    /// does not hold. The command must be the one that wrote it.
+    #[arg(long)]
+    pub resume: bool,
 }
 
 /// One grid point over its seeds.
@@ -219,39 +224,85 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
             jobs.push((i, seed, s));
         }
     }
+    // The journal: every finished run is appended as it ends, so an interrupted sweep
+    // keeps them and `--resume` runs only the rest.
+    let fingerprint = hamnet::ScenarioHash::of(&format!(
+        "{}|{}",
+        args.integrator.name(),
+        jobs.iter()
+            .map(|(_, _, s)| s.hash().to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    ))
+    .to_string();
+    let mut results: Vec<Option<RunOutcome>> = vec![None; jobs.len()];
+    let journal = match (&args.out, args.resume) {
+        (None, true) => {
+            return Err(CliError::BadInput(
+                "--resume needs --out DIR (the directory of the interrupted sweep)".into(),
+            ))
+        }
+        (None, false) => None,
+        (Some(dir), false) => Some(Journal::create(dir, &fingerprint, jobs.len())?),
+        (Some(dir), true) => {
+            let (j, done) = Journal::resume(dir, &fingerprint, jobs.len())?;
+            for (job, m) in done {
+                results[job] = Some((m, None));
+            }
+            Some(j)
+        }
+    };
+    let wants_trace = |j: usize| jobs[j].1 == 1 && jobs[j].0 < MAX_OVERLAY_POINTS;
+    // Runs to do: those not in the journal, and the overlaid ones (their traces are not
+    // journaled; they are cheap and deterministic).
+    let pending: Vec<usize> = (0..jobs.len())
+        .filter(|&j| results[j].is_none() || wants_trace(j))
+        .collect();
+    let already: std::collections::HashSet<usize> =
+        (0..jobs.len()).filter(|&j| results[j].is_some()).collect();
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
     } else {
-        let b = indicatif::ProgressBar::new(jobs.len() as u64);
+        let b = indicatif::ProgressBar::new(pending.len() as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template("sweep {bar:40} {pos}/{len} runs ({eta} left)")
                 .expect("static template"),
         );
         b
     };
-    let results: Mutex<Vec<Option<RunOutcome>>> = Mutex::new(vec![None; jobs.len()]);
+    let results: Mutex<Vec<Option<RunOutcome>>> = Mutex::new(results);
     let next = AtomicUsize::new(0);
     let failure: Mutex<Option<String>> = Mutex::new(None);
     let workers = args
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
+    crate::sweep_journal::catch_interrupts();
     std::thread::scope(|scope| {
         for _ in 0..workers {
             scope.spawn(|| loop {
-                let j = next.fetch_add(1, Ordering::Relaxed);
-                if j >= jobs.len() || failure.lock().expect("lock").is_some() {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                if k >= pending.len()
+                    || failure.lock().expect("lock").is_some()
+                    || crate::sweep_journal::interrupted().is_some()
+                {
                     break;
                 }
+                let j = pending[k];
                 let (i, seed, s) = &jobs[j];
                 // Only the first points are overlaid, thinned: a sweep of any size keeps
                 // bounded memory (metrics per run, a few traces).
                 let opts = SimOptions {
-                    trace: *seed == 1 && *i < MAX_OVERLAY_POINTS,
+                    trace: wants_trace(j),
                     ..SimOptions::with(args.integrator)
                 };
                 match simulate(s, opts) {
                     Ok(r) => {
+                        if let Some(journal) = journal.as_ref().filter(|_| !already.contains(&j)) {
+                            if let Err(e) = journal.record(j, &r.metrics) {
+                                *failure.lock().expect("lock") = Some(e.to_string());
+                            }
+                        }
                         results.lock().expect("lock")[j] = Some((r.metrics, r.trace.map(thin)))
                     }
                     Err(e) => {
@@ -272,6 +323,27 @@ pub fn sweep(args: &SweepArgs) -> Result<SweepOutput, CliError> {
     bar.finish_and_clear();
     if let Some(f) = failure.into_inner().expect("lock") {
         return Err(CliError::Failed(format!("sweep run failed: {f}")));
+    }
+    if let Some(signal) = crate::sweep_journal::interrupted() {
+        let done = results
+            .lock()
+            .expect("lock")
+            .iter()
+            .filter(|r| r.is_some())
+            .count();
+        let why = match &journal {
+            Some(j) => format!(
+                "sweep interrupted after {done} of {} runs; the finished runs are kept in {}: \
+                 rerun the same command with --resume to finish",
+                jobs.len(),
+                j.path().display()
+            ),
+            None => format!(
+                "sweep interrupted after {done} of {} runs (without --out nothing is kept)",
+                jobs.len()
+            ),
+        };
+        return Err(CliError::Signalled { signal, why });
     }
     let results = results.into_inner().expect("lock");
     let mut out = Vec::new();

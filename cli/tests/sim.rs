@@ -228,3 +228,88 @@ fn a_trace_delay_file_is_read_relative_to_the_scenario() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("network.delay.file"));
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn an_interrupted_sweep_keeps_its_finished_runs_and_resume_finishes_it_identically() {
+    use std::process::Stdio;
+    use std::time::{Duration, Instant};
+    let root = std::env::temp_dir().join(format!("hamnet-sweep-resume-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let (a, b) = (root.join("interrupted"), root.join("fresh"));
+    let sweep = |dir: &std::path::Path, extra: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_hamnet"));
+        c.args([
+            "sweep",
+            "--scenario",
+            &paper(),
+            "--set",
+            "experiment.duration=200",
+            "--vary",
+            "trigger.sigma=0.1,0.2",
+            "--seeds",
+            "30",
+            "--integrator",
+            "grid",
+            "--jobs",
+            "1",
+            "--quiet",
+            "--out",
+        ])
+        .arg(dir)
+        .args(extra);
+        c
+    };
+    let mut child = sweep(&a, &[])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Interrupt once a few runs are in the journal.
+    let journal = a.join("runs.jsonl");
+    let started = Instant::now();
+    loop {
+        let lines = std::fs::read_to_string(&journal).map_or(0, |t| t.lines().count());
+        if lines >= 4 {
+            break;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "no runs journaled"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let status = testkit::wait_or_kill(&mut child, Duration::from_secs(60), "sweep");
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("--resume") && err.contains("runs.jsonl"),
+        "{err}"
+    );
+    let kept = std::fs::read_to_string(&journal).unwrap().lines().count() - 1;
+    assert!((3..60).contains(&kept), "{kept} runs kept");
+    assert!(
+        !a.join("sweep.csv").exists(),
+        "an interrupted sweep writes no summary"
+    );
+    // Resume runs the rest; the result is the fresh sweep's, byte for byte.
+    let o = testkit::output_with_watchdog(&mut sweep(&a, &["--resume"]), Duration::from_secs(120));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = testkit::output_with_watchdog(&mut sweep(&b, &[]), Duration::from_secs(120));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["sweep.csv", "runs.csv"] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // Another sweep does not resume this journal.
+    let o = testkit::output_with_watchdog(
+        &mut sweep(&a, &["--resume", "--set", "trigger.h=0.1"]),
+        Duration::from_secs(60),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(root).unwrap();
+}
