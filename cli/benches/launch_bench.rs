@@ -13,9 +13,15 @@
 //!    the defaults, with `--allow-cpu-idle` and with `--rt-priority 10`: delivery error
 //!    p50/p99/max (target p99 < 200 µs) and deadline misses (target < 0.1 % of cycles).
 //!
+//! 4. (only with `HAMNET_BENCH_ONLY=soak`) a realtime soak: a launch of
+//!    `HAMNET_SOAK_SECONDS` (default 600) at speed 1, dt = 1 ms, the resident memory of the
+//!    launcher and of each process sampled every minute, nothing lost (every sample offered,
+//!    every row recorded, the comparison within tolerance), and the deadline misses next to
+//!    the machine floor measured in the same bench run (target: ≤ 1.2× the floor's rate).
+//!
 //! Run: `cargo bench -p hamnet-cli --bench launch_bench` (after `cargo build --release`).
-//! `HAMNET_BENCH_QUICK=1` shortens parts 2 and 3; `HAMNET_BENCH_ONLY=lockstep|ipc|realtime`
-//! runs one part.
+//! `HAMNET_BENCH_QUICK=1` shortens parts 2 and 3;
+//! `HAMNET_BENCH_ONLY=lockstep|ipc|realtime|soak` runs one part.
 
 use std::net::UdpSocket;
 use std::path::PathBuf;
@@ -65,6 +71,10 @@ fn main() {
     }
     if part("realtime") {
         realtime_timing();
+    }
+    // The soak takes minutes: only when asked for by name.
+    if only.as_deref() == Some("soak") {
+        soak();
     }
     let _ = std::fs::remove_dir_all(run_dir());
 }
@@ -198,6 +208,145 @@ fn realtime_timing_with(extra: &[&str]) {
         ipc["p99_us"].as_f64().unwrap_or(f64::NAN),
         v["comparison"]["ise_relative_difference"].as_f64().unwrap_or(f64::NAN),
     );
+}
+
+/// Resident memory of `pid` (KiB), from /proc.
+fn rss_kb(pid: u64) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status
+        .lines()
+        .find(|l| l.starts_with("VmRSS:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
+}
+
+/// The realtime soak (part 4).
+fn soak() {
+    let seconds = env_number_or("HAMNET_SOAK_SECONDS", 600);
+    // The floor first, for a fifth of the soak (at least 60 s), in the same bench run.
+    let floor_s = (seconds / 5).max(60);
+    let me = std::env::current_exe().expect("bench exe");
+    let children: Vec<_> = (0..2)
+        .map(|_| {
+            Command::new(&me)
+                .env(ROLE_VAR, "bare-periodic")
+                .env("HAMNET_BENCH_SECONDS", floor_s.to_string())
+                .stdout(Stdio::piped())
+                .spawn()
+                .expect("bench child")
+        })
+        .collect();
+    let (mut f_cycles, mut f_misses) = (0u64, 0u64);
+    for c in children {
+        let out = c.wait_with_output().expect("bare periodic child");
+        let st: CycleStats = serde_json::from_slice(&out.stdout).expect("cycle stats");
+        f_cycles += st.cycles;
+        f_misses += st.deadline_misses;
+    }
+    let floor = f_misses as f64 / f_cycles.max(1) as f64;
+    println!(
+        "soak: machine floor {floor_s} s: {f_misses} of {f_cycles} cycles missed ({:.3} %)",
+        100.0 * floor
+    );
+    let dir = run_dir();
+    let _ = std::fs::remove_dir_all(&dir);
+    let started = Instant::now();
+    let mut child = Command::new(hamnet_bin())
+        .current_dir(root())
+        .args([
+            "launch",
+            "--scenario",
+            "scenarios/paper.toml",
+            "--mode",
+            "realtime",
+            "--speed",
+            "1",
+            "--quiet",
+            "--json",
+            "--set",
+            &format!("experiment.duration={seconds}"),
+            "--out",
+        ])
+        .arg(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("hamnet launch runs (cargo build --release first)");
+    let launcher = u64::from(child.id());
+    let mut samples: Vec<(u64, Vec<(String, u64)>)> = Vec::new();
+    let mut next_sample = Duration::from_secs(30);
+    loop {
+        if let Some(_status) = child.try_wait().expect("wait") {
+            break;
+        }
+        if started.elapsed() >= next_sample {
+            let mut row = vec![("launcher".to_string(), rss_kb(launcher).unwrap_or(0))];
+            if let Ok(t) = std::fs::read_to_string(dir.join("pids.json")) {
+                if let Ok(v) = serde_json::from_str::<serde_json::Value>(&t) {
+                    for role in ["plant", "network", "controller"] {
+                        if let Some(pid) = v[role].as_u64() {
+                            row.push((role.to_string(), rss_kb(pid).unwrap_or(0)));
+                        }
+                    }
+                }
+            }
+            let minute = next_sample.as_secs();
+            println!(
+                "soak t = {minute:>4} s: RSS {}",
+                row.iter()
+                    .map(|(r, kb)| format!("{r} {:.1} MB", *kb as f64 / 1024.0))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+            samples.push((minute, row));
+            next_sample += Duration::from_secs(60);
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let out = child.wait_with_output().expect("launch output");
+    assert!(
+        out.status.success(),
+        "soak launch failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let t = &v["timing"];
+    let cycles = t["plant"]["cycles"].as_u64().unwrap_or(0)
+        + t["controller"]["cycles"].as_u64().unwrap_or(0);
+    let misses = t["plant"]["deadline_misses"].as_u64().unwrap_or(0)
+        + t["controller"]["deadline_misses"].as_u64().unwrap_or(0);
+    let rate = misses as f64 / cycles.max(1) as f64;
+    // Memory growth per role between the first and the last sample.
+    let growth: Vec<String> = samples
+        .first()
+        .zip(samples.last())
+        .map(|((_, a), (_, b))| {
+            a.iter()
+                .zip(b)
+                .map(|((r, x), (_, y))| format!("{r} {:+.1} MB", (*y as f64 - *x as f64) / 1024.0))
+                .collect()
+        })
+        .unwrap_or_default();
+    let expected_rows = seconds * 1000 + 1;
+    println!(
+        "soak: {seconds} s realtime launch: deadline misses {misses} of {cycles} cycles ({:.3} %) = {:.2}× the floor; recording {} of {expected_rows} rows; samples offered {} of {}; within tolerance: {}; RSS growth first → last sample: {}",
+        100.0 * rate,
+        if floor > 0.0 { rate / floor } else { f64::INFINITY },
+        v["recording"]["rows"],
+        v["samples"],
+        seconds * 5 + 1,
+        v["comparison"]["within_tolerance"],
+        growth.join(", ")
+    );
+}
+
+fn env_number_or(key: &str, default: u64) -> u64 {
+    std::env::var(key)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 /// One configuration of the latency runs.
