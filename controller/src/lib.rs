@@ -30,8 +30,8 @@ struct ControllerPorts {
     steps_per_sample: u64,
     batch: OutputBatch,
     clock: RealClock,
-    ipc_latency: Vec<i64>,
-    excess: Vec<i64>,
+    ipc_latency: transport::stats::Histogram,
+    excess: transport::stats::Histogram,
     last_tick: u64,
     /// Record every N-th tick's row (and the last).
     trace_every: u64,
@@ -102,9 +102,8 @@ impl Ports for ControllerPorts {
             let delivery = match msg.kind {
                 net_kind::DELIVERY => {
                     let now = monotonic_ns();
-                    self.ipc_latency.push(now as i64 - msg.sent_ns as i64);
-                    self.excess
-                        .push(now as i64 - self.clock.deadline_ns(msg.t_arrival) as i64);
+                    self.ipc_latency.record(now as i64 - msg.sent_ns as i64);
+                    self.excess.record(now as i64 - self.clock.deadline_ns(msg.t_arrival) as i64);
                     Delivery::Packet(msg.packet())
                 }
                 net_kind::HORIZON => Delivery::Horizon(msg.horizon_tick),
@@ -181,8 +180,8 @@ fn run_in(
         steps_per_sample: s.steps_per_sample(),
         batch: OutputBatch::empty(0, m),
         clock: RealClock::punctual(0, session.spec.speed),
-        ipc_latency: Vec::new(),
-        excess: Vec::new(),
+        ipc_latency: Default::default(),
+        excess: Default::default(),
         last_tick: 0,
         trace_every: session_trace_every,
         wait_for_rows: session.spec.mode == transport::Mode::Lockstep,
@@ -203,8 +202,8 @@ fn run_in(
     ports.csv.close()?;
     summary.controller = Some(ControllerFigures {
         final_x2: role.x2().to_vec(),
-        ipc_delivery_latency: transport::stats::Percentiles::of_ns(&ports.ipc_latency),
-        sample_to_controller_excess: transport::stats::Percentiles::of_ns(&ports.excess),
+        ipc_delivery_latency: ports.ipc_latency.percentiles(),
+        sample_to_controller_excess: ports.excess.percentiles(),
     });
     Ok(())
 }

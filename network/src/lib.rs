@@ -19,7 +19,6 @@ use transport::error::ipc;
 use transport::payloads::{net_kind, NetMsg, OutputBatch, SampleMsg, BATCH, MAX_PORT};
 use transport::schedule::{run_events, Ports};
 use transport::session::{Publisher, Subscriber};
-use transport::stats::Percentiles;
 use transport::summary::{CsvWriter, NetworkFigures, ProcessSummary};
 use transport::{Mode, ProcessArgs, Role, RunError, Session};
 
@@ -53,9 +52,9 @@ struct NetworkPorts {
     /// Whether delivery times are measured against the wall clock (realtime runs).
     measure: bool,
     receptions: VecDeque<Reception>,
-    delivery_error: Vec<i64>,
+    delivery_error: transport::stats::Histogram,
     due_before_reception: u64,
-    sample_latency: Vec<i64>,
+    sample_latency: transport::stats::Histogram,
     last_sample_tick: u64,
 }
 
@@ -183,7 +182,7 @@ impl Ports for NetworkPorts {
                     let due = self.clock.deadline_ns(p.t_arrival);
                     if seen.is_some_and(|r| due >= r.received_ns) {
                         let e = actual as i64 - due as i64;
-                        self.delivery_error.push(e);
+                        self.delivery_error.record(e);
                         error = Some(e);
                     } else {
                         // τ shorter than the sample's own IPC latency: due before it was known.
@@ -214,8 +213,7 @@ impl Ports for NetworkPorts {
         while let Some(msg) = self.samples.receive().map_err(ipc("samples"))? {
             n += 1;
             let received_ns = monotonic_ns();
-            self.sample_latency
-                .push(received_ns as i64 - msg.sent_ns as i64);
+            self.sample_latency.record(received_ns as i64 - msg.sent_ns as i64);
             if self.receptions.len() == RECEPTIONS_KEPT {
                 self.receptions.pop_front();
             }
@@ -299,9 +297,9 @@ fn run_in(
         clock: RealClock::punctual(0, session.spec.speed),
         measure: session.spec.mode == Mode::Realtime,
         receptions: VecDeque::new(),
-        delivery_error: Vec::new(),
+        delivery_error: Default::default(),
         due_before_reception: 0,
-        sample_latency: Vec::new(),
+        sample_latency: Default::default(),
         last_sample_tick: 0,
     };
 
@@ -327,9 +325,9 @@ fn run_in(
     ports.csv.close()?;
     summary.network = Some(NetworkFigures {
         link: role.link().stats(),
-        delivery_error: Percentiles::of_ns(&ports.delivery_error),
+        delivery_error: ports.delivery_error.percentiles(),
         due_before_reception: ports.due_before_reception,
-        ipc_sample_latency: Percentiles::of_ns(&ports.sample_latency),
+        ipc_sample_latency: ports.sample_latency.percentiles(),
         actuation: role.actuation_link().map(|l| l.stats()),
     });
     Ok(())

@@ -5,7 +5,7 @@ use super::{send_all, Ports, StallWatch};
 use crate::clock::{minimise_timer_slack, monotonic_ns, RealClock};
 use crate::error::RunError;
 use crate::session::Session;
-use crate::stats::{CycleStats, Percentiles};
+use crate::stats::CycleStats;
 use hamnet::roles::{EventRole, TickRole};
 use std::time::Duration;
 
@@ -45,13 +45,14 @@ where
     let role_err = |e| RunError::from_role(e, peer);
     let mut watch = StallWatch::new(peer, session.spec.stall_timeout);
     let mut timing = CycleStats::default();
-    let mut jitter: Vec<i64> = Vec::new();
+    // Fixed size whatever the run's length.
+    let mut jitter = crate::stats::Histogram::default();
     let mut out = Vec::new();
     let last = role.last_tick();
     for k in 0..=last {
         let deadline = clock.deadline_ns(k as f64 * dt);
         let woke = clock.sleep_until(deadline);
-        jitter.push(timing.record(k, woke as i64 - deadline as i64, period));
+        jitter.record(timing.record(k, woke as i64 - deadline as i64, period));
         session.check()?;
         role.begin(k, &mut out).map_err(role_err)?;
         send_all(session, ports, &mut out)?;
@@ -68,7 +69,7 @@ where
         }
         ports.tick_done(k, &timing)?;
     }
-    timing.jitter = Percentiles::of_ns(&jitter);
+    timing.jitter = jitter.percentiles();
     Ok(timing)
 }
 

@@ -1,0 +1,91 @@
+//! `hamnet sim` (exact: piecewise Dormand–Prince 5(4), tolerance 1e-10) against scipy's
+//! DOP853 (rtol = atol = 1e-10) on the same piecewise problem, side by side in one run:
+//! the paper's pendulum scenario is simulated by hamnet, its applications (the instants
+//! the held ŷ1 changes, and the values) are handed to `scripts/scipy_reference.py`, which
+//! integrates the same pieces. Prints the time per run of each, the ratio (issue 10's
+//! target: ≥ 500×) and the ISE of each (they must agree).
+//!
+//! Run: `cargo bench -p hamnet-cli --bench sim_vs_scipy` (needs python3 with scipy; says so
+//! and stops otherwise). `HAMNET_BENCH_RUNS` sets hamnet's repetitions (default 2000).
+
+use hamnet::sim::{simulate, Integrator, SimOptions};
+use hamnet::Scenario;
+use std::io::Write;
+use std::process::{Command, Stdio};
+use std::time::Instant;
+
+fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        return;
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let s = Scenario::from_toml_str(hamnet::PAPER_SCENARIO, &[]).expect("paper scenario");
+    let runs: usize = std::env::var("HAMNET_BENCH_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2000);
+    // hamnet: the whole run (trigger, delays, pieces, quadratures), many times.
+    let opts = SimOptions::with(Integrator::Exact);
+    let r = simulate(&s, opts).expect("simulates");
+    let started = Instant::now();
+    for _ in 0..runs {
+        std::hint::black_box(simulate(&s, opts).expect("simulates"));
+    }
+    let ours = started.elapsed().as_secs_f64() / runs as f64;
+    // scipy: the same pieces (hamnet's applications, in order).
+    let mut apps: Vec<(f64, f64)> = r
+        .packets
+        .iter()
+        .filter_map(|p| p.t_applied.map(|t| (t, p.y[0])))
+        .collect();
+    apps.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (zeta, k, zeta_c) = match (&s.plant, &s.controller) {
+        (
+            hamnet::scenario::PlantConfig::Pendulum { zeta },
+            hamnet::scenario::ControllerConfig::SpringDamper { k, zeta_c },
+        ) => (*zeta, *k, *zeta_c),
+        _ => unreachable!("the paper scenario is the pendulum with a spring-damper"),
+    };
+    let input = serde_json::json!({
+        "zeta": zeta, "k": k, "zeta_c": zeta_c,
+        "x0": s.experiment.x0, "t_end": s.experiment.duration,
+        "applications": apps, "repeat": 5,
+    });
+    let child = Command::new("python3")
+        .arg(root.join("scripts/scipy_reference.py"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn();
+    let Ok(mut child) = child else {
+        println!("sim vs scipy: python3 not found: skipped (hamnet exact {:.1} µs per run)", ours * 1e6);
+        return;
+    };
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(input.to_string().as_bytes())
+        .expect("write pieces");
+    let out = child.wait_with_output().expect("python runs");
+    if !out.status.success() {
+        println!(
+            "sim vs scipy: scipy_reference.py failed (is scipy installed?): {} — skipped (hamnet exact {:.1} µs per run)",
+            String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or(""),
+            ours * 1e6
+        );
+        return;
+    }
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json from python");
+    let theirs = v["seconds_per_run"].as_f64().expect("seconds_per_run");
+    println!(
+        "sim vs scipy, paper pendulum (20 s, {} applications): hamnet exact {:.1} µs per run ({runs} runs), scipy DOP853 rtol 1e-10 {:.1} ms per run → {:.0}× (target ≥ 500×); ISE hamnet {:.9} scipy {:.9} (relative difference {:.1e})",
+        apps.len(),
+        ours * 1e6,
+        theirs * 1e3,
+        theirs / ours,
+        r.metrics.ise,
+        v["ise"].as_f64().unwrap_or(f64::NAN),
+        (r.metrics.ise - v["ise"].as_f64().unwrap_or(f64::NAN)).abs() / r.metrics.ise
+    );
+}
