@@ -58,7 +58,10 @@ fn main() {
         .stderr(Stdio::piped())
         .spawn();
     let Ok(mut child) = child else {
-        println!("sim vs scipy: python3 not found: skipped (hamnet exact {:.1} µs per run)", ours * 1e6);
+        println!(
+            "sim vs scipy: python3 not found: skipped (hamnet exact {:.1} µs per run)",
+            ours * 1e6
+        );
         return;
     };
     child

@@ -103,7 +103,8 @@ impl Ports for ControllerPorts {
                 net_kind::DELIVERY => {
                     let now = monotonic_ns();
                     self.ipc_latency.record(now as i64 - msg.sent_ns as i64);
-                    self.excess.record(now as i64 - self.clock.deadline_ns(msg.t_arrival) as i64);
+                    self.excess
+                        .record(now as i64 - self.clock.deadline_ns(msg.t_arrival) as i64);
                     Delivery::Packet(msg.packet())
                 }
                 net_kind::HORIZON => Delivery::Horizon(msg.horizon_tick),

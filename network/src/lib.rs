@@ -213,7 +213,8 @@ impl Ports for NetworkPorts {
         while let Some(msg) = self.samples.receive().map_err(ipc("samples"))? {
             n += 1;
             let received_ns = monotonic_ns();
-            self.sample_latency.record(received_ns as i64 - msg.sent_ns as i64);
+            self.sample_latency
+                .record(received_ns as i64 - msg.sent_ns as i64);
             if self.receptions.len() == RECEPTIONS_KEPT {
                 self.receptions.pop_front();
             }
