@@ -226,7 +226,6 @@ pub fn solve(
         rows.add(c, &lin, SupportedConeT::PSDTriangleConeT(k));
     }
     let a = rows.matrix();
-    let p = CscMatrix::zeros((nv, nv));
     let mut q = vec![0.0; nv];
     match minimise_at {
         // Maximise the margin t.
@@ -243,6 +242,36 @@ pub fn solve(
             q[t] = -1e-3;
         }
     }
+    let run = run_clarabel(&q, &a, &rows.b, &rows.cones)?;
+    Ok(SolveOutcome {
+        status: run.status,
+        decision: run.x.as_ref().map(|x| layout.decision(x)),
+        margin: run.x.as_ref().map_or(f64::NAN, |x| x[t]),
+        solve_time_s: run.solve_time_s,
+        iterations: run.iterations,
+    })
+}
+
+/// What one Clarabel run returned: its status, the point when it has one (`Solved` or
+/// `AlmostSolved`), its time and iterations.
+pub(crate) struct ClarabelRun {
+    pub(crate) status: SolverStatus,
+    pub(crate) x: Option<Vec<f64>>,
+    pub(crate) solve_time_s: f64,
+    pub(crate) iterations: u32,
+}
+
+/// Minimises qᵀx subject to b − Ax ∈ cones with the settings every certify solve uses.
+/// The problem is built by this crate from checked parameters: Clarabel refusing it is a
+/// bug here, not a verdict about the loop.
+pub(crate) fn run_clarabel(
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    b: &[f64],
+    cones: &[SupportedConeT<f64>],
+) -> Result<ClarabelRun, SolverSetupError> {
+    let n = q.len();
+    let p = CscMatrix::zeros((n, n));
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(200)
@@ -251,9 +280,7 @@ pub fn solve(
         .build()
         .expect("static settings are valid");
     let started = std::time::Instant::now();
-    // The problem is built here from checked parameters: Clarabel refusing it is a bug
-    // in this file, not a verdict about the loop.
-    let mut solver = DefaultSolver::new(&p, &q, &a, &rows.b, &rows.cones, settings)
+    let mut solver = DefaultSolver::new(&p, q, a, b, cones, settings)
         .map_err(|e| SolverSetupError(format!("{e:?}")))?;
     solver.solve();
     let sol = &solver.solution;
@@ -261,10 +288,9 @@ pub fn solve(
         sol.status,
         SolverStatus::Solved | SolverStatus::AlmostSolved
     );
-    Ok(SolveOutcome {
+    Ok(ClarabelRun {
         status: sol.status,
-        decision: has_point.then(|| layout.decision(&sol.x)),
-        margin: if has_point { sol.x[t] } else { f64::NAN },
+        x: has_point.then(|| sol.x.clone()),
         solve_time_s: started.elapsed().as_secs_f64(),
         iterations: sol.iterations,
     })

@@ -6,11 +6,9 @@
 
 use super::matrices::{reduced_xi, ChannelParams, TwoChannelDecision, TwoChannelMatrices};
 use crate::packing::{pack, packed_len};
-use crate::solve::{single_threaded_blas, SolverSetupError, MARGIN_EPS};
+use crate::solve::{run_clarabel, single_threaded_blas, SolverSetupError, MARGIN_EPS};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{SolverStatus, SupportedConeT};
 use nalgebra::DMatrix;
 
 /// What one two-channel solve returned.
@@ -183,31 +181,15 @@ pub fn solve_two_channel(
         });
     }
     let a = cons.matrix();
-    let p = CscMatrix::zeros((nvars, nvars));
     let mut q = vec![0.0; nvars];
     q[t] = -1.0; // minimise −t
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .max_iter(200)
-        .chordal_decomposition_enable(false)
-        .presolve_enable(false)
-        .build()
-        .expect("static settings are valid");
-    let started = std::time::Instant::now();
-    let mut solver = DefaultSolver::new(&p, &q, &a, &cons.b, &cons.cones, settings)
-        .map_err(|e| SolverSetupError(format!("{e:?}")))?;
-    solver.solve();
-    let sol = &solver.solution;
-    let has_point = matches!(
-        sol.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    );
+    let run = run_clarabel(&q, &a, &cons.b, &cons.cones)?;
     Ok(TwoChannelSolve {
-        status: sol.status,
-        decision: has_point.then(|| layout.decision(&sol.x)),
-        margin: if has_point { sol.x[t] } else { f64::NAN },
-        solve_time_s: started.elapsed().as_secs_f64(),
-        iterations: sol.iterations,
+        status: run.status,
+        decision: run.x.as_ref().map(|x| layout.decision(x)),
+        margin: run.x.as_ref().map_or(f64::NAN, |x| x[t]),
+        solve_time_s: run.solve_time_s,
+        iterations: run.iterations,
     })
 }
 
