@@ -73,6 +73,17 @@ fn grid_sim(sets: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
+/// The JSON of a launch that must have exited 0 (its stderr otherwise).
+fn succeeded(o: &Output) -> serde_json::Value {
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    json(o)
+}
+
 fn json(o: &Output) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
         panic!(
@@ -81,14 +92,6 @@ fn json(o: &Output) -> serde_json::Value {
             String::from_utf8_lossy(&o.stderr)
         )
     })
-}
-
-fn lost_lines(dir: &Path) -> usize {
-    std::fs::read_to_string(dir.join("network.csv"))
-        .unwrap()
-        .lines()
-        .filter(|l| l.split(',').nth(6) == Some("lost"))
-        .count()
 }
 
 #[test]
@@ -148,7 +151,11 @@ fn lossy_lockstep_launches_are_bit_identical_to_the_grid_for_every_loss_model() 
         }
         let lost = v["lost"].as_u64().unwrap();
         assert!(lost > 0, "{name}: nothing lost");
-        assert_eq!(lost_lines(&dir) as u64, lost, "{name}: network.csv");
+        assert_eq!(
+            count_fate(&dir.join("network.csv"), "lost") as u64,
+            lost,
+            "{name}: network.csv"
+        );
         assert_eq!(v["loss"]["lost"], lost, "{name}");
         assert_no_leftovers(&run);
         std::fs::remove_dir_all(dir).unwrap();
@@ -185,7 +192,10 @@ fn a_realtime_launch_with_loss_and_the_dynamic_trigger_stays_within_tolerance() 
         v["comparison"]
     );
     assert_eq!(v["certificate"]["verdict"], "not-covered");
-    assert_eq!(lost_lines(&dir) as u64, v["lost"].as_u64().unwrap());
+    assert_eq!(
+        count_fate(&dir.join("network.csv"), "lost") as u64,
+        v["lost"].as_u64().unwrap()
+    );
     assert_no_leftovers(&run);
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -226,13 +236,7 @@ fn a_run_whose_loss_bursts_exceed_the_certificates_assumption_says_so() {
         "certify.max_consecutive_losses=1",
     ];
     let o = launch(&run, &dir, &sets, &[]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let v = json(&o);
+    let v = succeeded(&o);
     assert_eq!(v["certificate"]["verdict"], "certified");
     assert_eq!(v["certificate"]["max_consecutive_losses"], 1);
     let burst = v["longest_loss_burst"].as_u64().unwrap();
@@ -265,13 +269,7 @@ fn a_dynamic_trigger_launch_is_bit_identical_and_sends_less_than_the_static_rule
     );
     assert!(err.contains("dynamic"), "{err}");
     let o = launch(&run, &dir, &sets, &["--uncertified"]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let v = json(&o);
+    let v = succeeded(&o);
     assert_eq!(v["comparison"]["bit_identical"], true, "{v}");
     let stat = grid_sim(&[]);
     assert!(
@@ -300,13 +298,7 @@ fn a_lockstep_launch_with_the_actuation_channel_is_bit_identical_to_the_grid() {
     let _guard = RunGuard::new(&run);
     let dir = scratch(&run);
     let o = launch(&run, &dir, &[ACTUATION], &["--uncertified"]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let v = json(&o);
+    let v = succeeded(&o);
     assert_eq!(v["comparison"]["bit_identical"], true, "{v}");
     let sim = grid_sim(&[ACTUATION]);
     assert_eq!(v["actuation"], sim["actuation"]);
@@ -358,13 +350,7 @@ fn a_realtime_launch_with_the_actuation_channel_stays_within_tolerance() {
         &[ACTUATION, "experiment.duration=4"],
         &["--uncertified", "--mode", "realtime", "--speed", "4"],
     );
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let v = json(&o);
+    let v = succeeded(&o);
     assert_eq!(
         v["comparison"]["within_tolerance"], true,
         "{}",
@@ -394,13 +380,7 @@ fn a_two_channel_loop_the_lmi_certifies_launches_without_uncertified() {
         "experiment.duration=5",
     ];
     let o = launch(&run, &dir, &sets, &[]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let v = json(&o);
+    let v = succeeded(&o);
     assert_eq!(
         v["certificate"]["verdict"], "certified",
         "{}",

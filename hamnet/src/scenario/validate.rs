@@ -18,6 +18,32 @@ fn probability(key: &str, v: f64) -> Result<(), ScenarioError> {
     }
 }
 
+/// The `values` of a `kind = "trace"` model at `at` (delay or loss): present (a `file` must
+/// have been loaded by the binaries) and not empty.
+fn trace_values<'a>(
+    at: &str,
+    values: Option<&'a [f64]>,
+    file_given: bool,
+    what: &str,
+    example: &str,
+) -> Result<&'a [f64], ScenarioError> {
+    let Some(values) = values else {
+        let problem = if file_given {
+            format!("the {what} file was not loaded (only the binaries read files)")
+        } else {
+            format!("kind = \"trace\" needs `values = [{example}]` or `file = \"...\"`")
+        };
+        return Err(ScenarioError::new(format!("{at}.values"), problem));
+    };
+    if values.is_empty() {
+        return Err(ScenarioError::new(
+            format!("{at}.values"),
+            "must not be empty",
+        ));
+    }
+    Ok(values)
+}
+
 fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() {
         Ok(())
@@ -133,20 +159,7 @@ fn validate_loss(at: &str, loss: &LossConfig) -> Result<(), ScenarioError> {
             probability(&format!("{at}.loss_bad"), *loss_bad)?;
         }
         LossConfig::Trace { values, file } => {
-            let Some(values) = values else {
-                let problem = if file.is_some() {
-                    "the loss file was not loaded (only the binaries read files)"
-                } else {
-                    "kind = \"trace\" needs `values = [0, 1, ...]` or `file = \"...\"`"
-                };
-                return Err(ScenarioError::new(format!("{at}.values"), problem));
-            };
-            if values.is_empty() {
-                return Err(ScenarioError::new(
-                    format!("{at}.values"),
-                    "must not be empty",
-                ));
-            }
+            let values = trace_values(at, values.as_deref(), file.is_some(), "loss", "0, 1, ...")?;
             if let Some((i, v)) = values
                 .iter()
                 .enumerate()
@@ -181,20 +194,7 @@ fn validate_delay(at: &str, delay: &super::DelayConfig) -> Result<(), ScenarioEr
         ));
     }
     if d.kind == DelayKind::Trace {
-        let Some(values) = &d.values else {
-            let problem = if d.file.is_some() {
-                "the trace file was not loaded (only the binaries read files)"
-            } else {
-                "kind = \"trace\" needs `values = [...]` or `file = \"...\"`"
-            };
-            return Err(ScenarioError::new(format!("{at}.values"), problem));
-        };
-        if values.is_empty() {
-            return Err(ScenarioError::new(
-                format!("{at}.values"),
-                "must not be empty",
-            ));
-        }
+        let values = trace_values(at, d.values.as_deref(), d.file.is_some(), "trace", "...")?;
         if let Some((i, v)) = values
             .iter()
             .enumerate()
