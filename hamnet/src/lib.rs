@@ -7,6 +7,7 @@
 //! so the simulator is the reference the distributed emulator is checked against.
 
 pub mod delay;
+pub mod expr;
 pub mod falsify;
 pub mod interconnection;
 pub mod link;

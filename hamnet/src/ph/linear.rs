@@ -2,7 +2,8 @@
 //! The paper's controller Σ2 is the scalar case J = 0, R = ζc, G = 1, M = K.
 
 use super::{
-    asymmetry, min_eigenvalue, ConstantStructure, HessianBounds, PortHamiltonian, StructureError,
+    asymmetry, check_structure, min_eigenvalue, tol, ConstantStructure, HessianBounds,
+    PortHamiltonian, StructureError,
 };
 use nalgebra::DMatrix;
 
@@ -30,11 +31,6 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// Symmetry tolerance relative to the matrix size.
-fn tol(a: &DMatrix<f64>) -> f64 {
-    1e-9 * (1.0 + a.amax())
-}
-
 impl LinearPh {
     /// Validates the pH structure: J skew, R = Rᵀ ⪰ 0, M = Mᵀ ≻ 0, shapes consistent.
     pub fn new(
@@ -44,47 +40,19 @@ impl LinearPh {
         m: DMatrix<f64>,
     ) -> Result<Self, StructureError> {
         let n = j.nrows();
-        let p = g.ncols();
-        for (name, a, rows, cols) in [
-            ("J", &j, n, n),
-            ("R", &r, n, n),
-            ("G", &g, n, p),
-            ("M", &m, n, n),
-        ] {
-            if a.nrows() != rows || a.ncols() != cols {
-                return Err(StructureError::Shape {
-                    name,
-                    rows,
-                    cols,
-                    got_rows: a.nrows(),
-                    got_cols: a.ncols(),
-                });
-            }
-            if a.iter().any(|v| !v.is_finite()) {
-                return Err(StructureError::NonFinite(name));
-            }
-        }
-        if n == 0 || p == 0 {
+        if m.nrows() != n || m.ncols() != n {
             return Err(StructureError::Shape {
-                name: "G",
-                rows: n.max(1),
-                cols: p.max(1),
-                got_rows: n,
-                got_cols: p,
+                name: "M",
+                rows: n,
+                cols: n,
+                got_rows: m.nrows(),
+                got_cols: m.ncols(),
             });
         }
-        let skew = asymmetry(&j, true);
-        if skew > tol(&j) {
-            return Err(StructureError::JNotSkew(skew));
+        if m.iter().any(|v| !v.is_finite()) {
+            return Err(StructureError::NonFinite("M"));
         }
-        let asym = asymmetry(&r, false);
-        if asym > tol(&r) {
-            return Err(StructureError::RNotSymmetric(asym));
-        }
-        let rmin = min_eigenvalue(&r);
-        if rmin < -tol(&r) {
-            return Err(StructureError::RNotPsd(rmin));
-        }
+        check_structure(&j, &r, &g)?;
         let asym = asymmetry(&m, false);
         if asym > tol(&m) {
             return Err(StructureError::MNotSymmetric(asym));
@@ -184,6 +152,10 @@ impl PortHamiltonian for LinearPh {
     /// H = ½xᵀMx with M ≻ 0 (validated): radially unbounded, unique minimum at 0.
     fn energy_shape(&self) -> super::EnergyShape {
         super::EnergyShape::Proper
+    }
+    /// ∇H = Mx vanishes only at 0 (M ≻ 0).
+    fn only_equilibrium_in(&self, _b: &super::StateBox) -> bool {
+        true
     }
     /// On {½xᵀMx ≤ c}, |x_i| ≤ sqrt(2c (M⁻¹)_ii): c_i = a_i² / (2 (M⁻¹)_ii) keeps state i
     /// within its half-width a_i.

@@ -4,10 +4,12 @@
 //! the matrix-valued accessors (J, R, G, ∇²H) return `DMatrix` because they are used
 //! for analysis (interconnection, certification, validation), not in the hot loop.
 
+mod expression;
 mod linear;
 mod model;
 mod pendulum;
 
+pub use expression::{ExpressionPh, ExpressionPhError, ExpressionSpec};
 pub use linear::LinearPh;
 pub use model::Model;
 pub use pendulum::Pendulum;
@@ -46,14 +48,14 @@ impl HessianBounds {
 }
 
 /// The name, figure title and unit of one state variable.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct StateLabel {
     /// Column name in traces ("q").
-    pub name: &'static str,
+    pub name: String,
     /// Title for figures ("Pendulum position q").
-    pub title: &'static str,
+    pub title: String,
     /// Unit ("rad"), empty when dimensionless or unknown.
-    pub unit: &'static str,
+    pub unit: String,
 }
 
 /// A box of the state space: for each state, an interval [lo, hi] containing 0, or
@@ -131,6 +133,12 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
     fn region_axis(&self) -> Option<(usize, f64)> {
         None
     }
+    /// Whether ∇H vanishes in the box `b` only at 0 (so a trajectory that stays in the
+    /// box and converges to {∇H = 0} converges to the origin). `false` when the model
+    /// cannot show it.
+    fn only_equilibrium_in(&self, _b: &StateBox) -> bool {
+        false
+    }
 
     /// Names and units of the state variables, when the model knows them (traces,
     /// figures and reports use them; otherwise they number the states).
@@ -138,11 +146,11 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
         None
     }
     /// Unit of the output y, empty when unknown.
-    fn output_unit(&self) -> &'static str {
+    fn output_unit(&self) -> &str {
         ""
     }
     /// Unit of the Hamiltonian H, empty when unknown.
-    fn energy_unit(&self) -> &'static str {
+    fn energy_unit(&self) -> &str {
         ""
     }
 
@@ -240,6 +248,58 @@ pub enum StructureError {
         /// The rejected value.
         value: f64,
     },
+}
+
+/// Symmetry tolerance relative to the matrix size.
+pub(crate) fn tol(a: &DMatrix<f64>) -> f64 {
+    1e-9 * (1.0 + a.amax())
+}
+
+/// Checks constant pH structure matrices: shapes (J, R n×n, G n×m, n, m ≥ 1), finite
+/// entries, J skew-symmetric, R symmetric positive semidefinite.
+pub fn check_structure(
+    j: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    g: &DMatrix<f64>,
+) -> Result<(), StructureError> {
+    let n = j.nrows();
+    let p = g.ncols();
+    for (name, a, rows, cols) in [("J", j, n, n), ("R", r, n, n), ("G", g, n, p)] {
+        if a.nrows() != rows || a.ncols() != cols {
+            return Err(StructureError::Shape {
+                name,
+                rows,
+                cols,
+                got_rows: a.nrows(),
+                got_cols: a.ncols(),
+            });
+        }
+        if a.iter().any(|v| !v.is_finite()) {
+            return Err(StructureError::NonFinite(name));
+        }
+    }
+    if n == 0 || p == 0 {
+        return Err(StructureError::Shape {
+            name: "G",
+            rows: n.max(1),
+            cols: p.max(1),
+            got_rows: n,
+            got_cols: p,
+        });
+    }
+    let skew = asymmetry(j, true);
+    if skew > tol(j) {
+        return Err(StructureError::JNotSkew(skew));
+    }
+    let asym = asymmetry(r, false);
+    if asym > tol(r) {
+        return Err(StructureError::RNotSymmetric(asym));
+    }
+    let rmin = min_eigenvalue(r);
+    if rmin < -tol(r) {
+        return Err(StructureError::RNotPsd(rmin));
+    }
+    Ok(())
 }
 
 /// Largest |A − Aᵀ| entry (or |A + Aᵀ| with `skew`).

@@ -1,7 +1,9 @@
 //! The pH systems a scenario can name, as one enum: the simulator's inner loop calls
 //! through a `match` that the compiler inlines, instead of a virtual call per stage.
 
-use super::{ConstantStructure, HessianBounds, LinearPh, Pendulum, PortHamiltonian, StateLabel};
+use super::{
+    ConstantStructure, ExpressionPh, HessianBounds, LinearPh, Pendulum, PortHamiltonian, StateLabel,
+};
 use nalgebra::DMatrix;
 
 // A model exists once per run, never in bulk: the size difference does not matter.
@@ -13,6 +15,8 @@ pub enum Model {
     Pendulum(Pendulum),
     /// A linear pH system H = ½xᵀMx with constant J, R, G.
     Linear(LinearPh),
+    /// A pH system with constant J, R, G and H given as an expression.
+    Expression(ExpressionPh),
 }
 
 macro_rules! each {
@@ -20,6 +24,7 @@ macro_rules! each {
         match $self {
             Model::Pendulum($s) => $e,
             Model::Linear($s) => $e,
+            Model::Expression($s) => $e,
         }
     };
 }
@@ -36,6 +41,9 @@ impl PortHamiltonian for Model {
     }
     fn region_axis(&self) -> Option<(usize, f64)> {
         each!(self, s => s.region_axis())
+    }
+    fn only_equilibrium_in(&self, b: &super::StateBox) -> bool {
+        each!(self, s => s.only_equilibrium_in(b))
     }
     fn energy_shape(&self) -> super::EnergyShape {
         each!(self, s => s.energy_shape())
@@ -75,10 +83,10 @@ impl PortHamiltonian for Model {
     fn state_labels(&self) -> Option<Vec<StateLabel>> {
         each!(self, s => s.state_labels())
     }
-    fn output_unit(&self) -> &'static str {
+    fn output_unit(&self) -> &str {
         each!(self, s => s.output_unit())
     }
-    fn energy_unit(&self) -> &'static str {
+    fn energy_unit(&self) -> &str {
         each!(self, s => s.energy_unit())
     }
     #[inline]

@@ -128,6 +128,14 @@ impl PortHamiltonian for Pendulum {
         }
         Some(c)
     }
+    /// sin q = 0 only at q = kπ: a box inside |q| < π holds no other equilibrium.
+    fn only_equilibrium_in(&self, b: &StateBox) -> bool {
+        use std::f64::consts::PI;
+        b.0.first()
+            .copied()
+            .flatten()
+            .is_some_and(|(lo, hi)| lo > -PI && hi < PI)
+    }
     fn region_axis(&self) -> Option<(usize, f64)> {
         Some((0, std::f64::consts::PI))
     }
@@ -141,21 +149,21 @@ impl PortHamiltonian for Pendulum {
     fn state_labels(&self) -> Option<Vec<StateLabel>> {
         Some(vec![
             StateLabel {
-                name: "q",
-                title: "Pendulum position q",
-                unit: "rad",
+                name: "q".into(),
+                title: "Pendulum position q".into(),
+                unit: "rad".into(),
             },
             StateLabel {
-                name: "p",
-                title: "Pendulum velocity p",
-                unit: "rad/s",
+                name: "p".into(),
+                title: "Pendulum velocity p".into(),
+                unit: "rad/s".into(),
             },
         ])
     }
-    fn output_unit(&self) -> &'static str {
+    fn output_unit(&self) -> &str {
         "rad/s"
     }
-    fn energy_unit(&self) -> &'static str {
+    fn energy_unit(&self) -> &str {
         "J, normalised"
     }
     /// q̇ = p, ṗ = −sin q − ζp + u (the hot path of every simulation).

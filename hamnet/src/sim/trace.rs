@@ -187,7 +187,7 @@ fn state_columns(model: &dyn PortHamiltonian, prefix: &str, index_single: bool) 
     if let Some(labels) = model.state_labels() {
         return labels
             .into_iter()
-            .map(|l| Column::new(l.name.to_string(), l.title.to_string(), l.unit))
+            .map(|l| Column::new(l.name, l.title, &l.unit))
             .collect();
     }
     let n = model.state_dim();
