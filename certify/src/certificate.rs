@@ -9,6 +9,7 @@ use crate::two_channel::{
 };
 use crate::verify::verify;
 use hamnet::interconnection::Interconnection;
+use hamnet::ph::PortHamiltonian;
 use hamnet::{Condition, Scenario};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -126,6 +127,52 @@ fn matrix(r: &[Vec<f64>]) -> Option<DMatrix<f64>> {
     Some(DMatrix::from_fn(n, m, |i, j| r[i][j]))
 }
 
+/// Assumption 4 needs a finite bound on every Hessian entry: refuses bounds that are not
+/// (a hardening spring over the whole line), naming the entries and what to do instead.
+/// `plant_box`: the box the plant's bounds are over (a regional certificate).
+pub fn require_bounded_hessians(
+    s: &Scenario,
+    plant: &hamnet::ph::HessianBounds,
+    controller: &hamnet::ph::HessianBounds,
+    plant_box: Option<&hamnet::ph::StateBox>,
+) -> Result<(), CertifyError> {
+    let p = s.build_plant()?;
+    let c = s.build_controller()?;
+    let layout = hamnet::sim::TraceLayout::new(&p, &c);
+    let names = layout.merged();
+    let (n1, n2) = (layout.n1(), layout.n2());
+    let plant_bad = plant.unbounded_entries(&names[1..=n1]);
+    let controller_bad = controller.unbounded_entries(&names[n1 + 1..=n1 + n2]);
+    if plant_bad.is_empty() && controller_bad.is_empty() {
+        return Ok(());
+    }
+    let over = if plant_box.is_some() {
+        "over the box of certify.region"
+    } else {
+        "over the whole state space"
+    };
+    let what = if !plant_bad.is_empty() {
+        format!(
+            "the plant's Hessian is not bounded {over} ({})",
+            plant_bad.join(", ")
+        )
+    } else {
+        format!(
+            "the controller's Hessian is not bounded over its state space ({})",
+            controller_bad.join(", ")
+        )
+    };
+    let fix = if !plant_bad.is_empty() {
+        "certify on a box that bounds those states: condition = \"region\" with \
+         certify.region = { state = [lo, hi], … }, or the local condition"
+    } else {
+        "use the local condition (regional boxes bound the plant's states only)"
+    };
+    Err(CertifyError::Unsupported(format!(
+        "Assumption 4 fails: {what}; {fix}"
+    )))
+}
+
 /// The problem and parameters a scenario poses.
 pub fn problem_of(s: &Scenario, condition: Condition) -> Result<(Problem, Params), CertifyError> {
     if condition == Condition::Region && s.actuation.is_some() {
@@ -136,6 +183,14 @@ pub fn problem_of(s: &Scenario, condition: Condition) -> Result<(Problem, Params
     }
     let plant = s.build_plant()?;
     let controller = s.build_controller()?;
+    if condition == Condition::Global {
+        require_bounded_hessians(
+            s,
+            &plant.hessian_bounds(),
+            &controller.hessian_bounds(),
+            None,
+        )?;
+    }
     let ic = Interconnection::new(&plant, &controller)?;
     let pb = Problem::new(ic, condition)?.with_trigger_weights(s.omega(), s.actuation_omega());
     let delta_max = match coverage(s) {

@@ -131,6 +131,9 @@ pub struct Problem {
     /// Regional certificates: ∇H(x0), whose ∇H(x0)ᵀP∇H(x0) the solver minimises (so that
     /// V(x0) is as small as the certificate allows) instead of maximising the margin.
     pub energy_gradient_at_x0: Option<nalgebra::DVector<f64>>,
+    /// Regional certificates: the plant model shows that ∇H vanishes in the box only at 0
+    /// (so convergence to {∇H = 0} in the box is convergence to the origin).
+    pub only_equilibrium_in_box: bool,
 }
 
 impl Problem {
@@ -158,15 +161,23 @@ impl Problem {
             omega: DMatrix::identity(m, m),
             actuation_omega: DMatrix::identity(m, m),
             energy_gradient_at_x0: None,
+            only_equilibrium_in_box: false,
         })
     }
 
     /// The regional problem: the LMI at the Hessian vertices of a box, minimising
-    /// ∇H(x0)ᵀP∇H(x0) for `w0` = ∇H(x0).
-    pub fn on_region(mut self, vertices: Vec<DMatrix<f64>>, w0: nalgebra::DVector<f64>) -> Self {
+    /// ∇H(x0)ᵀP∇H(x0) for `w0` = ∇H(x0); `only_equilibrium`: the model shows ∇H = 0 in
+    /// the box only at 0.
+    pub fn on_region(
+        mut self,
+        vertices: Vec<DMatrix<f64>>,
+        w0: nalgebra::DVector<f64>,
+        only_equilibrium: bool,
+    ) -> Self {
         self.condition = Condition::Region;
         self.vertices = vertices;
         self.energy_gradient_at_x0 = Some(w0);
+        self.only_equilibrium_in_box = only_equilibrium;
         self
     }
 
@@ -192,6 +203,13 @@ impl Problem {
     pub fn proves(&self) -> String {
         let everywhere = self.constant_hessian || self.condition == Condition::Global;
         if self.condition == Condition::Region && !self.constant_hessian {
+            if !self.only_equilibrium_in_box {
+                return "every trajectory from the certified region {V ≤ c} (inside the box; \
+                        constant initial history) stays in it and converges to the zeros of ∇H \
+                        there; the model does not show that 0 is the only one, so not \
+                        asymptotic stability of ξ = 0 from the region"
+                    .into();
+            }
             return "asymptotic stability of ξ = 0 from every state in the certified region of \
                     attraction {V ≤ c} (inside the box; constant initial history)"
                 .into();

@@ -62,6 +62,18 @@ pub fn v_at_x0(s: &Scenario, p: &nalgebra::DMatrix<f64>) -> Result<f64, CertifyE
     Ok(h + (w.transpose() * p * &w)[(0, 0)])
 }
 
+/// ∇H = (∇H1, ∇H2) vanishes with the plant in `b` only at 0: the plant shows it for the
+/// box, the controller for its whole state space.
+fn only_equilibrium(
+    plant: &dyn PortHamiltonian,
+    controller: &dyn PortHamiltonian,
+    b: &StateBox,
+) -> bool {
+    plant.only_equilibrium_in(b)
+        && (controller.energy_shape() == hamnet::ph::EnergyShape::Proper
+            || controller.only_equilibrium_in(&StateBox::unbounded(controller.state_dim())))
+}
+
 /// Checks the LMI on the box `b` of the plant's state.
 pub fn check_on_box(
     s: &Scenario,
@@ -73,8 +85,18 @@ pub fn check_on_box(
 ) -> Result<RegionOutcome, CertifyError> {
     let plant = s.build_plant()?;
     let controller = s.build_controller()?;
+    crate::certificate::require_bounded_hessians(
+        s,
+        &plant.hessian_bounds_in(b),
+        &controller.hessian_bounds(),
+        Some(b),
+    )?;
     let vertices = hamnet::interconnection::region_vertices(&plant, &controller, b);
-    let pb = base.clone().on_region(vertices, gradient_at(s)?);
+    let pb = base.clone().on_region(
+        vertices,
+        gradient_at(s)?,
+        only_equilibrium(&plant, &controller, b),
+    );
     let r = check(&pb, par, form)?;
     let level = plant.level_inside(b).unwrap_or(0.0);
     let v_x0 = match &r.decision {
@@ -111,7 +133,16 @@ pub fn check_region(
     let plant = s.build_plant()?;
     let n1 = plant.state_dim();
     let Some((axis, widest)) = plant.region_axis() else {
-        // The Hessian does not depend on a bounded state: the global vertices are the box's.
+        let global = plant.hessian_bounds();
+        if global.lower != global.upper {
+            return Err(CertifyError::Unsupported(
+                "condition = \"region\" without certify.region: boxes are searched only for \
+                 models that name their region axis (the built-in pendulum); give \
+                 certify.region = { state = [lo, hi], … } for this model"
+                    .into(),
+            ));
+        }
+        // The Hessian is constant: the global vertices are the box's.
         return check_on_box(s, base, par, form, &StateBox::unbounded(n1), true);
     };
     let from = s.experiment.x0[axis].abs();

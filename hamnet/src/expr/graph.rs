@@ -219,7 +219,12 @@ impl Graph {
                 let k = self.constant(1.0 / y);
                 self.mul(k, a)
             }
-            _ => self.intern(Node::Div(a, b)),
+            _ => match (self.nodes[a], self.nodes[b]) {
+                (Node::Call(Func::Sinh, x), Node::Call(Func::Cosh, y)) if x == y => {
+                    self.call(Func::Tanh, x)
+                }
+                _ => self.intern(Node::Div(a, b)),
+            },
         }
     }
 
@@ -322,6 +327,18 @@ impl Graph {
                 let t2 = self.div(ba, a);
                 let s = self.add(t1, t2);
                 self.mul(e, s)
+            }
+            // (ln a)' = a'/a and (√a)' = a'/(2√a) directly, so that quotients like
+            // sinh/cosh are recognised (and ln cosh x differentiates to tanh x).
+            Node::Call(Func::Log, a) => {
+                let da = self.derivative(a, var);
+                self.div(da, a)
+            }
+            Node::Call(Func::Sqrt, a) => {
+                let da = self.derivative(a, var);
+                let two = self.constant(2.0);
+                let d = self.mul(two, e);
+                self.div(da, d)
             }
             Node::Call(f, a) => {
                 let da = self.derivative(a, var);
@@ -459,6 +476,16 @@ mod tests {
         assert_eq!(g.constant_value(dpp), Some(1.0));
         let dqp = g.derivative(dq, 1);
         assert_eq!(g.constant_value(dqp), Some(0.0));
+    }
+
+    #[test]
+    fn ln_cosh_differentiates_to_tanh() {
+        let mut g = Graph::new();
+        let x = g.var(0);
+        let c = g.call(Func::Cosh, x);
+        let h = g.call(Func::Log, c);
+        let d = g.derivative(h, 0);
+        assert_eq!(g.node(d), Node::Call(Func::Tanh, x));
     }
 
     #[test]

@@ -365,7 +365,6 @@ impl ExpressionPh {
     /// sub-boxes of its bounded axes the Hessian depends on (at most 4096 sub-boxes; an
     /// entry whose enclosure is not defined is unbounded).
     fn enclose_hessian(&self, b: &StateBox) -> HessianBounds {
-        let n = self.states.len();
         let base: Vec<Interval> =
             b.0.iter()
                 .map(|r| r.map_or(Interval::entire(), |(lo, hi)| Interval::new(lo, hi)))
@@ -409,7 +408,12 @@ impl ExpressionPh {
                     .collect(),
             });
         }
-        let entries = hull.expect("at least one sub-box");
+        self.bounds_from(&hull.expect("at least one sub-box"))
+    }
+
+    /// The bounds matrices of enclosures of the entries i ≤ k (undefined: unbounded).
+    fn bounds_from(&self, entries: &[Interval]) -> HessianBounds {
+        let n = self.states.len();
         let mut lower = DMatrix::zeros(n, n);
         let mut upper = DMatrix::zeros(n, n);
         let mut e = entries.iter();
@@ -430,10 +434,14 @@ impl ExpressionPh {
         HessianBounds { lower, upper }
     }
 
-    /// Proper when the Hessian is uniformly positive definite over ℝⁿ (then H is strongly
-    /// convex: radially unbounded, and ∇H = 0 only at its minimum, the origin).
+    /// Proper when the Hessian is positive semidefinite over ℝⁿ: H is convex, ∇H = 0 only
+    /// at minimisers, and with ∇²H(0) ≻ 0 the minimiser 0 is strict, hence the only one; a
+    /// convex function with a single minimiser has bounded sublevel sets (radially
+    /// unbounded).
     fn global_shape(&self) -> EnergyShape {
-        if uniformly_positive_definite(&self.global_bounds) {
+        let n = self.states.len();
+        let at_zero = self.hessian(&vec![0.0; n]);
+        if definite_everywhere(&self.global_bounds, false) && min_eigenvalue(&at_zero) > 0.0 {
             return EnergyShape::Proper;
         }
         EnergyShape::CriticalSet(format!(
@@ -441,21 +449,6 @@ impl ExpressionPh {
              hamnet cannot show that 0 is the only one",
             self.states.join(", ")
         ))
-    }
-
-    /// The entries of the global Hessian bounds that are not finite, by name.
-    pub fn unbounded_entries(&self, b: &HessianBounds) -> Vec<String> {
-        let n = self.states.len();
-        let mut out = Vec::new();
-        for i in 0..n {
-            for k in i..n {
-                let (lo, hi) = (b.lower[(i, k)], b.upper[(i, k)]);
-                if !(lo.is_finite() && hi.is_finite()) {
-                    out.push(format!("{} ∈ [{lo}, {hi}]", self.entry_name(i, k)));
-                }
-            }
-        }
-        out
     }
 
     fn box_intervals(&self, b: &StateBox) -> Vec<Interval> {
@@ -513,8 +506,9 @@ impl ExpressionPh {
 
     /// Whether ∇H vanishes in the box only at 0: every sub-box either has a gradient
     /// component that excludes 0, or contains 0 with a positive definite Hessian (where
-    /// H is strictly convex, so 0 is its only critical point). Branch and bound on the
-    /// bounded axes; `false` when that does not settle it.
+    /// H is strictly convex, so 0 is its only critical point). Branch and bound (unbounded
+    /// axes are split too, into ever farther half-lines); `false` when 50 000 sub-boxes do
+    /// not settle it.
     pub fn only_critical_point_is_origin(&self, b: &StateBox) -> bool {
         let mut stack = vec![self.box_intervals(b)];
         let mut budget = 50_000;
@@ -530,23 +524,15 @@ impl ExpressionPh {
             {
                 continue;
             }
-            if bx.iter().all(Interval::contains_zero) {
-                let sb = StateBox(
-                    bx.iter()
-                        .map(|i| i.is_bounded().then_some((i.lo, i.hi)))
-                        .collect(),
-                );
-                if uniformly_positive_definite(&self.enclose_hessian(&sb)) {
-                    continue;
-                }
+            if bx.iter().all(Interval::contains_zero)
+                && definite_everywhere(&self.bounds_from(&self.hessian_intervals(&bx)), true)
+            {
+                continue;
             }
-            let Some(axis) = widest_bounded(&bx) else {
+            let Some(axis) = widest(&bx) else {
                 return false;
             };
-            if bx[axis].hi - bx[axis].lo < 1e-9 {
-                return false;
-            }
-            let (l, r) = bisect(&bx, axis);
+            let (l, r) = split(&bx, axis);
             stack.push(l);
             stack.push(r);
         }
@@ -581,6 +567,31 @@ fn widest_bounded(b: &[Interval]) -> Option<usize> {
         .map(|(k, _)| k)
 }
 
+/// The axis to split next: an unbounded one first, then the widest (`None` when every
+/// axis is narrower than 1e-9).
+fn widest(b: &[Interval]) -> Option<usize> {
+    if let Some(k) = b.iter().position(|i| !i.is_bounded()) {
+        return Some(k);
+    }
+    widest_bounded(b).filter(|&k| b[k].hi - b[k].lo >= 1e-9)
+}
+
+/// Splits an axis: bounded at the midpoint, ℝ at 0, a half-line [a, ∞) at 2|a| + 1.
+fn split(b: &[Interval], axis: usize) -> (Vec<Interval>, Vec<Interval>) {
+    let i = b[axis];
+    let at = match (i.lo.is_finite(), i.hi.is_finite()) {
+        (true, true) => 0.5 * (i.lo + i.hi),
+        (false, false) => 0.0,
+        (true, false) => 2.0 * i.lo.abs() + 1.0,
+        (false, true) => -(2.0 * i.hi.abs() + 1.0),
+    };
+    let mut l = b.to_vec();
+    let mut r = b.to_vec();
+    l[axis].hi = at;
+    r[axis].lo = at;
+    (l, r)
+}
+
 fn bisect(b: &[Interval], axis: usize) -> (Vec<Interval>, Vec<Interval>) {
     let mid = 0.5 * (b[axis].lo + b[axis].hi);
     let mut l = b.to_vec();
@@ -610,12 +621,13 @@ impl Ord for Candidate {
     }
 }
 
-/// Every symmetric matrix with entries in the bounds is positive definite, with a common
-/// positive lower bound on the eigenvalues: off-diagonal entries finite, and every vertex
-/// with the diagonal at its lower bound (raising a diagonal entry only adds a positive
-/// semidefinite term) positive definite. λ_min is concave, so the vertices' minimum bounds
-/// the whole box (the convex hull of its vertices).
-fn uniformly_positive_definite(b: &HessianBounds) -> bool {
+/// Every symmetric matrix with entries in the bounds is positive definite (`strict`, with
+/// a common positive lower bound on the eigenvalues) or semidefinite: off-diagonal entries
+/// finite, and every vertex with the diagonal at its lower bound (raising a diagonal entry
+/// only adds a positive semidefinite term) definite. λ_min is concave, so the vertices'
+/// minimum bounds the whole box (the convex hull of its vertices).
+fn definite_everywhere(b: &HessianBounds, strict: bool) -> bool {
+    let ok = |l: f64| if strict { l > 1e-12 } else { l >= 0.0 };
     let n = b.lower.nrows();
     let mut free = Vec::new();
     for i in 0..n {
@@ -639,7 +651,7 @@ fn uniformly_positive_definite(b: &HessianBounds) -> bool {
                 .filter(|&k| k != i)
                 .map(|k| b.lower[(i, k)].abs().max(b.upper[(i, k)].abs()))
                 .sum();
-            b.lower[(i, i)] - off > 0.0
+            ok(b.lower[(i, i)] - off)
         });
     }
     (0..1usize << free.len()).all(|mask| {
@@ -653,7 +665,7 @@ fn uniformly_positive_definite(b: &HessianBounds) -> bool {
             m[(i, k)] = v;
             m[(k, i)] = v;
         }
-        min_eigenvalue(&m) > 1e-12
+        ok(min_eigenvalue(&m))
     })
 }
 

@@ -47,6 +47,30 @@ impl HessianBounds {
     }
 }
 
+impl HessianBounds {
+    /// The entries without a finite bound, as "∂²H/∂a∂b ∈ [lo, hi]" in the given state
+    /// names (empty: Assumption 4 holds with these bounds).
+    pub fn unbounded_entries(&self, states: &[String]) -> Vec<String> {
+        let n = self.lower.nrows();
+        let mut out = Vec::new();
+        for i in 0..n {
+            for k in i..n {
+                let (lo, hi) = (self.lower[(i, k)], self.upper[(i, k)]);
+                if !(lo.is_finite() && hi.is_finite()) {
+                    let name = |j: usize| states.get(j).cloned().unwrap_or_else(|| format!("x{j}"));
+                    let entry = if i == k {
+                        format!("∂²H/∂{}²", name(i))
+                    } else {
+                        format!("∂²H/∂{}∂{}", name(i), name(k))
+                    };
+                    out.push(format!("{entry} ∈ [{lo}, {hi}]"));
+                }
+            }
+        }
+        out
+    }
+}
+
 /// The name, figure title and unit of one state variable.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct StateLabel {

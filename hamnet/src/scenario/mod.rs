@@ -13,7 +13,7 @@ pub use overrides::{apply_override, parse_override};
 use crate::delay::DelayModel;
 use crate::loss::LossModel;
 use crate::metrics::MetricSignal;
-use crate::ph::{LinearPh, Model, Pendulum};
+use crate::ph::{ExpressionPh, ExpressionSpec, LinearPh, Model, Pendulum};
 use crate::trigger::TriggerRule;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -150,6 +150,8 @@ pub enum PlantConfig {
     },
     /// A linear pH system with H = ½xᵀmx.
     Linear(LinearConfig),
+    /// A pH system with constant J, R, G and H as an expression over named states.
+    Ph(PhConfig),
 }
 
 /// Σ2.
@@ -165,6 +167,38 @@ pub enum ControllerConfig {
     },
     /// A linear pH controller with H = ½xᵀmx.
     Linear(LinearConfig),
+    /// A pH controller with constant J, R, G and H as an expression over named states.
+    Ph(PhConfig),
+}
+
+/// A pH system from the file: state names, H as an expression over them (and named
+/// parameters), constant J, R, G (the paper's Assumption 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhConfig {
+    /// State names, in the order of x (trace columns, `experiment.x0`, `certify.region`).
+    pub states: Vec<String>,
+    /// H(x), e.g. `"p^2/2 + 1 - cos(q)"`: + − * / ^ (or **), parentheses, sin cos exp
+    /// log sqrt tanh sinh cosh atan, the constant pi, the states and `params`.
+    pub hamiltonian: String,
+    /// Named constants the Hamiltonian may use (`params = { k = 3.0 }`).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub params: std::collections::BTreeMap<String, f64>,
+    /// Structure matrix J (n × n, skew-symmetric).
+    pub j: Vec<Vec<f64>>,
+    /// Dissipation matrix R (n × n, symmetric positive semidefinite).
+    pub r: Vec<Vec<f64>>,
+    /// Input matrix G (n × m).
+    pub g: Vec<Vec<f64>>,
+    /// Units of the states, for traces and figures (optional; one per state).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub units: Vec<String>,
+    /// Unit of the output y (optional).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub output_unit: String,
+    /// Unit of H (optional).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub energy_unit: String,
 }
 
 /// Matrices of a linear pH system, as lists of rows.
@@ -447,6 +481,22 @@ fn linear(key: &str, c: &LinearConfig) -> Result<LinearPh, ScenarioError> {
     .map_err(|e| ScenarioError::new(key, e.to_string()))
 }
 
+fn expression(key: &str, role: &'static str, c: &PhConfig) -> Result<ExpressionPh, ScenarioError> {
+    let spec = ExpressionSpec {
+        role,
+        states: &c.states,
+        hamiltonian: &c.hamiltonian,
+        params: &c.params,
+        j: matrix(&format!("{key}.j"), &c.j)?,
+        r: matrix(&format!("{key}.r"), &c.r)?,
+        g: matrix(&format!("{key}.g"), &c.g)?,
+        units: &c.units,
+        output_unit: &c.output_unit,
+        energy_unit: &c.energy_unit,
+    };
+    ExpressionPh::new(&spec).map_err(|e| ScenarioError::new(format!("{key}.{}", e.key), e.message))
+}
+
 /// A delay list file as the TOML array of a trace's `values`.
 fn delay_values(text: &str) -> Result<toml::Value, String> {
     let v = crate::delay::parse_delay_list(text).map_err(|e| e.to_string())?;
@@ -544,6 +594,7 @@ impl Scenario {
                     .map_err(|e| ScenarioError::new("plant.zeta", e.to_string()))?,
             ),
             PlantConfig::Linear(c) => Model::Linear(linear("plant", c)?),
+            PlantConfig::Ph(c) => Model::Expression(expression("plant", "Plant", c)?),
         })
     }
 
@@ -561,6 +612,9 @@ impl Scenario {
                 })?)
             }
             ControllerConfig::Linear(c) => Model::Linear(linear("controller", c)?),
+            ControllerConfig::Ph(c) => {
+                Model::Expression(expression("controller", "Controller", c)?)
+            }
         })
     }
 

@@ -224,6 +224,42 @@ fn validate_delay(at: &str, delay: &super::DelayConfig) -> Result<(), ScenarioEr
     Ok(())
 }
 
+/// Every trace column has its own name: a state called `t`, `H1` or like a state of
+/// the other side is refused, naming the side it belongs to.
+fn check_columns(
+    layout: &crate::sim::TraceLayout,
+    n1: usize,
+    n2: usize,
+) -> Result<(), ScenarioError> {
+    // merged(): t, plant states (1..=n1), controller states, u1…, u2…, H1.
+    let side = |i: usize| {
+        if (1..=n1).contains(&i) {
+            Some("plant.states")
+        } else if (n1 + 1..=n1 + n2).contains(&i) {
+            Some("controller.states")
+        } else {
+            None
+        }
+    };
+    let cols = layout.merged();
+    for (i, c) in cols.iter().enumerate() {
+        let earlier = cols[..i].iter().position(|e| e == c);
+        if c == "tick" || earlier.is_some() {
+            let key = side(i)
+                .or_else(|| earlier.and_then(side))
+                .unwrap_or("plant.states");
+            return Err(ScenarioError::new(
+                key,
+                format!(
+                    "`{c}` would name two trace columns: states must differ from each other \
+                     and from t, tick, u1, u2 and H1"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl Scenario {
     /// Checks everything a run relies on (models, port dimensions, h, σ, Ω, delays, x0,
     /// T, dt dividing h, the metric); the error names the offending dotted key.
@@ -241,6 +277,7 @@ impl Scenario {
             ));
         }
 
+        check_columns(&crate::sim::TraceLayout::new(&plant, &controller), n1, n2)?;
         validate_trigger("trigger", &self.trigger, m)?;
         validate_loss("network.loss", &self.network.loss)?;
         validate_delay("network.delay", &self.network.delay)?;

@@ -78,7 +78,7 @@ fn a_hardening_spring_has_no_global_hessian_bound_but_one_on_a_box() {
     assert_eq!(g.lower[(0, 0)], 1.0);
     assert_eq!(g.upper[(0, 0)], f64::INFINITY);
     assert_eq!(
-        d.unbounded_entries(&g),
+        g.unbounded_entries(d.states()),
         vec!["∂²H/∂x² ∈ [1, inf]".to_string()]
     );
     // k + 3 k3 x² over |x| ≤ 2: [1, 7].

@@ -1,0 +1,136 @@
+//! `kind = "ph"` models from scenario files: the pendulum written as an expression
+//! reproduces the built-in one, and every example scenario keeps the power balance.
+
+use hamnet::ph::PortHamiltonian;
+use hamnet::sim::{simulate, Integrator, SimOptions};
+use hamnet::{tables, Scenario, PAPER_SCENARIO};
+
+const PENDULUM_PH: &str = include_str!("../../scenarios/pendulum-ph.toml");
+
+const EXAMPLES: [(&str, &str); 5] = [
+    ("pendulum-ph", PENDULUM_PH),
+    ("duffing", include_str!("../../scenarios/duffing.toml")),
+    (
+        "coupled-pendulums",
+        include_str!("../../scenarios/coupled-pendulums.toml"),
+    ),
+    ("rlc", include_str!("../../scenarios/rlc.toml")),
+    (
+        "saturating-controller",
+        include_str!("../../scenarios/saturating-controller.toml"),
+    ),
+];
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * (1.0 + a.abs().max(b.abs()))
+}
+
+fn opts(integrator: Integrator) -> SimOptions {
+    SimOptions {
+        trace: true,
+        ..SimOptions::with(integrator)
+    }
+}
+
+#[test]
+fn the_pendulum_as_an_expression_reproduces_the_built_in_pendulum() {
+    let built_in = Scenario::from_toml_str(PAPER_SCENARIO, &[]).unwrap();
+    let expr = Scenario::from_toml_str(PENDULUM_PH, &[]).unwrap();
+    for integrator in [Integrator::Exact, Integrator::Rk4, Integrator::Grid] {
+        let a = simulate(&built_in, opts(integrator)).unwrap();
+        let b = simulate(&expr, opts(integrator)).unwrap();
+        let (ma, mb) = (&a.metrics, &b.metrics);
+        assert_eq!(ma.transmissions, mb.transmissions, "{integrator:?}");
+        assert_eq!((ma.delivered, ma.dropped), (mb.delivered, mb.dropped));
+        for (x, y) in [(ma.ise, mb.ise), (ma.iae, mb.iae), (ma.itae, mb.itae)] {
+            assert!(close(x, y), "{integrator:?}: {x} vs {y}");
+        }
+        assert_eq!(a.packets.len(), b.packets.len(), "{integrator:?}");
+        for (p, q) in a.packets.iter().zip(&b.packets) {
+            assert_eq!(
+                (p.seq, p.sample_index, p.t_applied),
+                (q.seq, q.sample_index, q.t_applied),
+                "{integrator:?}"
+            );
+        }
+        let (ta, tb) = (a.trace.unwrap(), b.trace.unwrap());
+        assert_eq!(
+            ta.columns, tb.columns,
+            "same trace columns (q, p named by the file)"
+        );
+        assert_eq!(ta.rows.len(), tb.rows.len());
+        for (ra, rb) in ta.rows.iter().zip(&tb.rows) {
+            for (x, y) in ra.iter().zip(rb) {
+                assert!(close(*x, *y), "{integrator:?}: trace {x} vs {y}");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_pendulum_as_an_expression_gives_the_papers_table_numbers() {
+    let o = SimOptions::with(Integrator::Rk4);
+    let a = tables::table2(PAPER_SCENARIO, o).unwrap();
+    let b = tables::table2(PENDULUM_PH, o).unwrap();
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.transmissions, y.transmissions);
+        assert!(close(x.ise, y.ise) && close(x.iae, y.iae) && close(x.itae, y.itae));
+    }
+    let a = tables::table3(PAPER_SCENARIO, o, 3).unwrap();
+    let b = tables::table3(PENDULUM_PH, o, 3).unwrap();
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.transmissions, y.transmissions);
+        assert!(close(x.ise.mean, y.ise.mean) && close(x.itae.max, y.itae.max));
+    }
+}
+
+/// H1(T) − H1(0) = ∫ (y1ᵀu1 − ∇H1ᵀR1∇H1) dt along the simulated trajectory (trapezoid on
+/// the trace grid of the exact integrator, where u1 = −y2 is continuous: the grid
+/// integrator holds u1 over each dt step instead).
+#[test]
+fn every_example_keeps_the_power_balance_along_its_trajectory() {
+    for (name, text) in EXAMPLES {
+        let s = Scenario::from_toml_str(text, &["experiment.duration=5.0".into()]).unwrap();
+        let plant = s.build_plant().unwrap();
+        let (n, m) = (plant.state_dim(), plant.port_dim());
+        let trace = simulate(&s, opts(Integrator::Exact))
+            .unwrap()
+            .trace
+            .unwrap();
+        let u_at = trace
+            .columns
+            .iter()
+            .position(|k| k.starts_with("u1"))
+            .unwrap();
+        let h_at = trace.columns.iter().position(|k| k == "H1").unwrap();
+        let r = plant.dissipation(&vec![0.0; n]);
+        let rate = |row: &[f64]| {
+            let x = &row[1..1 + n];
+            let u = &row[u_at..u_at + m];
+            let mut g = vec![0.0; n];
+            let mut y = vec![0.0; m];
+            plant.gradient(x, &mut g);
+            plant.output(x, &mut y);
+            let supplied: f64 = y.iter().zip(u).map(|(a, b)| a * b).sum();
+            let dissipated: f64 = (0..n)
+                .flat_map(|i| (0..n).map(move |k| (i, k)))
+                .map(|(i, k)| g[i] * r[(i, k)] * g[k])
+                .sum();
+            supplied - dissipated
+        };
+        let mut integral = 0.0;
+        for w in trace.rows.windows(2) {
+            integral += 0.5 * (w[1][0] - w[0][0]) * (rate(&w[0]) + rate(&w[1]));
+        }
+        let first = &trace.rows[0];
+        let last = trace.rows.last().unwrap();
+        let change = last[h_at] - first[h_at];
+        let scale = first[h_at].abs().max(1e-3);
+        assert!(
+            (change - integral).abs() <= 1e-6 * scale,
+            "{name}: ΔH1 = {change}, ∫(yᵀu − ∇HᵀR∇H) = {integral}"
+        );
+    }
+}
