@@ -921,3 +921,34 @@ fn a_regional_certificate_lets_the_papers_own_experiment_launch_and_refuses_a_st
     assert_no_leftovers(&run);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn lockstep_launches_of_expression_models_are_bit_identical_to_the_grid_simulation() {
+    // A 4-state `kind = "ph"` plant (regional certificate) and a `kind = "ph"` controller.
+    for name in ["coupled-pendulums", "saturating-controller"] {
+        let run = run_id(&format!("ph-{name}"));
+        let _guard = guard(&run);
+        let dir = scratch(&run);
+        let scenario = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join(format!("../scenarios/{name}.toml"))
+            .display()
+            .to_string();
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_hamnet"));
+        cmd.args(["launch", "--scenario", &scenario, "--run", &run, "--json"])
+            .args(["--set", "experiment.duration=10", "--allow-cpu-idle"])
+            .arg("--out")
+            .arg(&dir);
+        let o = output_with_watchdog(&mut cmd, Duration::from_secs(120));
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let v = json(&o);
+        assert_eq!(v["comparison"]["bit_identical"], true, "{name}: {v}");
+        assert_eq!(v["certificate"]["verdict"], "certified", "{name}");
+        assert_no_leftovers(&run);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}

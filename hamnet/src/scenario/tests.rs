@@ -403,3 +403,58 @@ fn a_loss_trace_entry_that_is_not_0_or_1_is_named_by_its_key() {
     assert_eq!(e.key, "actuation.delay.max");
     assert!(e.problem.contains("actuation.delay.min"), "{e}");
 }
+
+const PENDULUM_PH: &str = include_str!("../../../scenarios/pendulum-ph.toml");
+
+fn ph_error(overrides: &[&str]) -> ScenarioError {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Scenario::from_toml_str(PENDULUM_PH, &o).expect_err("should be rejected")
+}
+
+#[test]
+fn expression_models_name_the_key_and_the_column_of_what_is_wrong() {
+    let e = ph_error(&["plant.hamiltonian=\"p^2/2 + 1 - cos(qq)\""]);
+    assert_eq!(e.key, "plant.hamiltonian");
+    assert!(
+        e.problem.starts_with("column 17: unknown name `qq`"),
+        "{}",
+        e.problem
+    );
+    let e = ph_error(&["plant.hamiltonian=\"p^2/2 + 1 - cos q\""]);
+    assert!(e.problem.contains("is a function"), "{}", e.problem);
+    let e = ph_error(&["plant.hamiltonian=\"p^2/2 - log(1 - cos(q))\""]);
+    assert!(e.problem.contains("singularity"), "{}", e.problem);
+    assert_eq!(ph_error(&["plant.j=[[0.0,1.0],[1.0,0.0]]"]).key, "plant.j");
+    assert_eq!(ph_error(&["plant.r=[[0.0,0.0],[0.0,-0.1]]"]).key, "plant.r");
+    assert_eq!(ph_error(&["plant.g=[[1.0]]"]).key, "plant.g");
+    assert_eq!(ph_error(&["plant.j=[[0.0,1.0],[-1.0]]"]).key, "plant.j");
+    assert_eq!(ph_error(&["plant.states=[\"q\"]"]).key, "plant.j");
+    assert_eq!(ph_error(&["plant.units=[\"rad\"]"]).key, "plant.units");
+    assert_eq!(ph_error(&["plant.params={p=1.0}"]).key, "plant.params");
+    assert_eq!(ph_error(&["plant.spin=1"]).key, "plant");
+    // A state that would share a trace column with time or with the controller.
+    let e = ph_error(&[
+        "plant.states=[\"t\",\"p\"]",
+        "plant.hamiltonian=\"p^2/2 + 1 - cos(t)\"",
+    ]);
+    assert_eq!(e.key, "plant.states", "{}", e.problem);
+    let e = ph_error(&[
+        "plant.states=[\"x2\",\"p\"]",
+        "plant.hamiltonian=\"p^2/2 + 1 - cos(x2)\"",
+    ]);
+    // The spring-damper's state is x2: the plant, which names its states, must change.
+    assert_eq!(e.key, "plant.states", "{}", e.problem);
+}
+
+#[test]
+fn an_expression_controller_is_built_with_its_own_state_names() {
+    let s = with(&[
+        "controller={kind=\"ph\",states=[\"xc\"],hamiltonian=\"k*log(cosh(xc))\",params={k=3.0},j=[[0.0]],r=[[1.0]],g=[[1.0]]}",
+    ])
+    .unwrap();
+    let c = s.build_controller().unwrap();
+    assert_eq!(
+        crate::sim::TraceLayout::new(&s.build_plant().unwrap(), &c).merged()[3],
+        "xc"
+    );
+}

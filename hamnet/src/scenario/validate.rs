@@ -225,11 +225,13 @@ fn validate_delay(at: &str, delay: &super::DelayConfig) -> Result<(), ScenarioEr
 }
 
 /// Every trace column has its own name: a state called `t`, `H1` or like a state of
-/// the other side is refused, naming the side it belongs to.
+/// the other side is refused, naming the `states` key the file can change (`named`:
+/// whether plant and controller name their states, `kind = "ph"`).
 fn check_columns(
     layout: &crate::sim::TraceLayout,
     n1: usize,
     n2: usize,
+    named: (bool, bool),
 ) -> Result<(), ScenarioError> {
     // merged(): t, plant states (1..=n1), controller states, u1…, u2…, H1.
     let side = |i: usize| {
@@ -245,9 +247,17 @@ fn check_columns(
     for (i, c) in cols.iter().enumerate() {
         let earlier = cols[..i].iter().position(|e| e == c);
         if c == "tick" || earlier.is_some() {
-            let key = side(i)
-                .or_else(|| earlier.and_then(side))
-                .unwrap_or("plant.states");
+            let sides = [side(i), earlier.and_then(side)];
+            let key = match named {
+                (_, true) if sides.contains(&Some("controller.states")) => "controller.states",
+                (true, _) if sides.contains(&Some("plant.states")) => "plant.states",
+                _ => sides
+                    .iter()
+                    .flatten()
+                    .next()
+                    .copied()
+                    .unwrap_or("plant.states"),
+            };
             return Err(ScenarioError::new(
                 key,
                 format!(
@@ -277,7 +287,16 @@ impl Scenario {
             ));
         }
 
-        check_columns(&crate::sim::TraceLayout::new(&plant, &controller), n1, n2)?;
+        let named = (
+            matches!(self.plant, super::PlantConfig::Ph(_)),
+            matches!(self.controller, super::ControllerConfig::Ph(_)),
+        );
+        check_columns(
+            &crate::sim::TraceLayout::new(&plant, &controller),
+            n1,
+            n2,
+            named,
+        )?;
         validate_trigger("trigger", &self.trigger, m)?;
         validate_loss("network.loss", &self.network.loss)?;
         validate_delay("network.delay", &self.network.delay)?;
