@@ -62,6 +62,10 @@ pub struct Tradeoff {
     pub sigma_max_local: Vec<Option<f64>>,
     /// Certified σ_max, global condition (Theorem 2); None when not even σ = 0 is certified.
     pub sigma_max_global: Vec<Option<f64>>,
+    /// Why the global condition cannot be posed for this loop (a Hessian without a bound
+    /// over the state space); the global column is then empty.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub global_not_posed: Option<String>,
     /// Largest σ with every seed converging (h = δ_M/2, τ uniform on (0, δ_M/2]).
     pub sigma_stable_empirical: Vec<Option<f64>>,
     /// Smallest σ at which `falsify` (worst-case delays in [0, δ_M/2], energy levels; the
@@ -231,7 +235,10 @@ pub fn tradeoff(args: &TradeoffArgs) -> Result<Tradeoff, CliError> {
             .collect())
     };
     let local = col(Condition::Local)?;
-    let global = col(Condition::Global)?;
+    let (global, global_not_posed) = match problem_of(&base, Condition::Global) {
+        Err(certify::CertifyError::Unsupported(why)) => (vec![None; deltas.len()], Some(why)),
+        _ => (col(Condition::Global)?, None),
+    };
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -262,6 +269,7 @@ pub fn tradeoff(args: &TradeoffArgs) -> Result<Tradeoff, CliError> {
         paper,
         sigma_max_local: local,
         sigma_max_global: global,
+        global_not_posed,
         sigma_stable_empirical: emp,
         sigma_falsified: fals,
         seeds: args.seeds,
@@ -355,6 +363,9 @@ pub fn run_tradeoff(args: &TradeoffArgs, out: &mut dyn Write) -> Result<(), CliE
                 f(&t.sigma_falsified[i])
             )
             .map_err(io)?;
+        }
+        if let Some(why) = &t.global_not_posed {
+            writeln!(out, "cert global: not posed: {why}").map_err(io)?;
         }
         writeln!(
             out,

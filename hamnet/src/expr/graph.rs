@@ -165,8 +165,8 @@ impl Graph {
     pub fn add(&mut self, a: NodeId, b: NodeId) -> NodeId {
         match (self.constant_value(a), self.constant_value(b)) {
             (Some(x), Some(y)) => self.constant(x + y),
-            (Some(x), _) if x == 0.0 => b,
-            (_, Some(y)) if y == 0.0 => a,
+            (Some(0.0), _) => b,
+            (_, Some(0.0)) => a,
             _ => self.intern(Node::Add(a, b)),
         }
     }
@@ -175,8 +175,8 @@ impl Graph {
     pub fn sub(&mut self, a: NodeId, b: NodeId) -> NodeId {
         match (self.constant_value(a), self.constant_value(b)) {
             (Some(x), Some(y)) => self.constant(x - y),
-            (_, Some(y)) if y == 0.0 => a,
-            (Some(x), _) if x == 0.0 => self.neg(b),
+            (_, Some(0.0)) => a,
+            (Some(0.0), _) => self.neg(b),
             _ if a == b => self.constant(0.0),
             _ => self.intern(Node::Sub(a, b)),
         }
@@ -191,9 +191,9 @@ impl Graph {
         };
         match (self.constant_value(a), self.constant_value(b)) {
             (Some(x), Some(y)) => self.constant(x * y),
-            (Some(x), _) if x == 0.0 => self.constant(0.0),
-            (Some(x), _) if x == 1.0 => b,
-            (Some(x), _) if x == -1.0 => self.neg(b),
+            (Some(0.0), _) => self.constant(0.0),
+            (Some(1.0), _) => b,
+            (Some(-1.0), _) => self.neg(b),
             (Some(x), _) => match self.nodes[b] {
                 Node::Mul(c, rest) if self.constant_value(c).is_some() => {
                     let k = self.constant(x * self.constant_value(c).expect("checked"));
@@ -213,8 +213,8 @@ impl Graph {
     pub fn div(&mut self, a: NodeId, b: NodeId) -> NodeId {
         match (self.constant_value(a), self.constant_value(b)) {
             (Some(x), Some(y)) => self.constant(x / y),
-            (Some(x), _) if x == 0.0 => self.constant(0.0),
-            (_, Some(y)) if y == 1.0 => a,
+            (Some(0.0), _) => self.constant(0.0),
+            (_, Some(1.0)) => a,
             (_, Some(y)) if y != 0.0 && is_power_of_two(y) => {
                 let k = self.constant(1.0 / y);
                 self.mul(k, a)

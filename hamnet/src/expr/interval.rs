@@ -167,23 +167,19 @@ impl Interval {
         Self::new(f64::NAN, f64::NAN)
     }
 
-    /// a + b.
-    pub fn add(self, o: Self) -> Self {
+    fn plus(self, o: Self) -> Self {
         Self::new(sum(self.lo, o.lo).down(), sum(self.hi, o.hi).up())
     }
 
-    /// a − b.
-    pub fn sub(self, o: Self) -> Self {
-        self.add(o.neg())
+    fn minus(self, o: Self) -> Self {
+        self.plus(o.negated())
     }
 
-    /// −a (exact).
-    pub fn neg(self) -> Self {
+    fn negated(self) -> Self {
         Self::new(-self.hi, -self.lo)
     }
 
-    /// a · b.
-    pub fn mul(self, o: Self) -> Self {
+    fn times(self, o: Self) -> Self {
         let p = [
             product(self.lo, o.lo),
             product(self.lo, o.hi),
@@ -195,8 +191,8 @@ impl Interval {
         Self::new(lo, hi)
     }
 
-    /// a / b (the whole line when b contains 0, unless a is exactly 0).
-    pub fn div(self, o: Self) -> Self {
+    /// The whole line when b contains 0, unless a is exactly 0.
+    fn over(self, o: Self) -> Self {
         if self.lo == 0.0 && self.hi == 0.0 {
             return Self::point(0.0);
         }
@@ -204,7 +200,7 @@ impl Interval {
             return Self::entire();
         }
         let inv = Self::new(reciprocal(o.hi).down(), reciprocal(o.lo).up());
-        self.mul(inv)
+        self.times(inv)
     }
 
     /// aⁿ for an integer n.
@@ -213,7 +209,7 @@ impl Interval {
             return Self::point(1.0);
         }
         if n < 0 {
-            return Self::point(1.0).div(self.powi(-n));
+            return Self::point(1.0).over(self.powi(-n));
         }
         // Repeated outward-rounded products: exact where the powers are exact.
         let pw = |x: f64, dir_up: bool| {
@@ -247,7 +243,7 @@ impl Interval {
         if self.lo <= 0.0 {
             return Self::undefined();
         }
-        o.mul(self.call(Func::Log)).call(Func::Exp)
+        o.times(self.call(Func::Log)).call(Func::Exp)
     }
 
     /// f(a).
@@ -312,6 +308,46 @@ impl Interval {
     }
 }
 
+impl std::ops::Add for Interval {
+    type Output = Self;
+    /// a + b.
+    fn add(self, o: Self) -> Self {
+        self.plus(o)
+    }
+}
+
+impl std::ops::Sub for Interval {
+    type Output = Self;
+    /// a − b.
+    fn sub(self, o: Self) -> Self {
+        self.minus(o)
+    }
+}
+
+impl std::ops::Mul for Interval {
+    type Output = Self;
+    /// a · b.
+    fn mul(self, o: Self) -> Self {
+        self.times(o)
+    }
+}
+
+impl std::ops::Div for Interval {
+    type Output = Self;
+    /// a / b (the whole line when b contains 0, unless a is exactly 0).
+    fn div(self, o: Self) -> Self {
+        self.over(o)
+    }
+}
+
+impl std::ops::Neg for Interval {
+    type Output = Self;
+    /// −a (exact).
+    fn neg(self) -> Self {
+        self.negated()
+    }
+}
+
 /// The range of cos over [lo, hi], enclosed: extrema at interior multiples of π (counted
 /// generously near the endpoints), endpoints 4 ulps outward, clamped to [−1, 1].
 fn cos_range(lo: f64, hi: f64) -> Interval {
@@ -358,7 +394,7 @@ mod tests {
 
     #[test]
     fn division_by_an_interval_containing_zero_is_the_whole_line() {
-        let i = Interval::point(1.0).div(Interval::new(-1.0, 1.0));
+        let i = Interval::point(1.0) / Interval::new(-1.0, 1.0);
         assert!(!i.is_bounded());
     }
 
@@ -389,9 +425,9 @@ mod tests {
             }
             let j = Interval::new(-1.5, 2.5);
             for y in [-1.5, 0.0, 1.0, 2.5] {
-                prop_assert!(encloses(i.mul(j), x * y));
-                prop_assert!(encloses(i.add(j), x + y));
-                prop_assert!(encloses(i.sub(j), x - y));
+                prop_assert!(encloses(i * j, x * y));
+                prop_assert!(encloses(i + j, x + y));
+                prop_assert!(encloses(i - j, x - y));
             }
         }
     }

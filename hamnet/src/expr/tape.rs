@@ -67,11 +67,11 @@ impl Value for Interval {
     fn apply(r: &[Interval], op: &OpRef) -> Interval {
         let g = |i: u32| r[i as usize];
         match op.0 {
-            Op::Add(a, b) => g(a).add(g(b)),
-            Op::Sub(a, b) => g(a).sub(g(b)),
-            Op::Mul(a, b) => g(a).mul(g(b)),
-            Op::Div(a, b) => g(a).div(g(b)),
-            Op::Neg(a) => g(a).neg(),
+            Op::Add(a, b) => g(a) + g(b),
+            Op::Sub(a, b) => g(a) - g(b),
+            Op::Mul(a, b) => g(a) * g(b),
+            Op::Div(a, b) => g(a) / g(b),
+            Op::Neg(a) => -g(a),
             Op::Powi(a, n) => g(a).powi(n),
             Op::Pow(a, b) => g(a).pow(g(b)),
             Op::Call(f, a) => g(a).call(f),

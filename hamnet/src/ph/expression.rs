@@ -209,9 +209,9 @@ impl ExpressionPh {
             .map_err(|e| error("hamiltonian", e.to_string()))?;
         let grad: Vec<NodeId> = (0..n).map(|i| graph.derivative(h, i)).collect();
         let mut hess = Vec::with_capacity(n * (n + 1) / 2);
-        for i in 0..n {
+        for (i, &gi) in grad.iter().enumerate() {
             for k in i..n {
-                hess.push(graph.derivative(grad[i], k));
+                hess.push(graph.derivative(gi, k));
             }
         }
         let mut outputs = vec![h];
