@@ -492,9 +492,10 @@ pub fn confirm(cert: &Report, s: &Scenario) -> Result<f64, CertificateMismatch> 
         if !v.confirmed {
             return Err(CertificateMismatch::Rejected(v.margin));
         }
-        let level = hamnet::ph::PortHamiltonian::level_inside(&plant, &b).unwrap_or(0.0);
+        let level = crate::region::certified_level(&plant, &controller, &b);
         let v_x0 = crate::region::v_at_x0(s, &d.p)?;
-        if v_x0 >= level {
+        let x0 = &s.experiment.x0[..names.len()];
+        if v_x0 >= level || !b.contains(x0) {
             return Err(CertificateMismatch::X0Outside { v_x0, level });
         }
         return Ok(v.margin);

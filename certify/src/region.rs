@@ -30,12 +30,14 @@ pub struct RegionOutcome {
     pub v_x0: f64,
     /// Whether the box was searched for (no `certify.region` given).
     pub searched: bool,
+    /// Whether the plant's part of x0 lies in the box.
+    pub x0_in_box: bool,
 }
 
 impl RegionOutcome {
-    /// x0 is in the certified region of attraction: certified and V(x0) < c.
+    /// x0 is in the certified region of attraction: certified, x0 in the box, V(x0) < c.
     pub fn x0_inside(&self) -> bool {
-        self.check.verdict == Verdict::Certified && self.v_x0 < self.level
+        self.check.verdict == Verdict::Certified && self.x0_in_box && self.v_x0 < self.level
     }
 }
 
@@ -74,6 +76,18 @@ fn only_equilibrium(
             || controller.only_equilibrium_in(&StateBox::unbounded(controller.state_dim())))
 }
 
+/// The level c with {V ≤ c} inside the box: the plant's level of H1, lowered by how
+/// negative H2 can be (V ≥ H1 + H2 ≥ H1 + inf H2; a controller without a lower bound on
+/// its energy gives no level).
+pub fn certified_level(
+    plant: &dyn PortHamiltonian,
+    controller: &dyn PortHamiltonian,
+    b: &StateBox,
+) -> f64 {
+    let h2_floor = controller.energy_lower_bound().unwrap_or(f64::NEG_INFINITY);
+    plant.level_inside(b).unwrap_or(0.0) + h2_floor.min(0.0)
+}
+
 /// Checks the LMI on the box `b` of the plant's state.
 pub fn check_on_box(
     s: &Scenario,
@@ -98,7 +112,8 @@ pub fn check_on_box(
         only_equilibrium(&plant, &controller, b),
     );
     let r = check(&pb, par, form)?;
-    let level = plant.level_inside(b).unwrap_or(0.0);
+    let level = certified_level(&plant, &controller, b);
+    let x0_in_box = b.contains(&s.experiment.x0[..plant.state_dim()]);
     let v_x0 = match &r.decision {
         Some(d) => v_at_x0(s, &d.p)?,
         None => f64::NAN,
@@ -110,6 +125,7 @@ pub fn check_on_box(
         level,
         v_x0,
         searched,
+        x0_in_box,
     })
 }
 

@@ -178,7 +178,15 @@ impl Graph {
             (_, Some(0.0)) => a,
             (Some(0.0), _) => self.neg(b),
             _ if a == b => self.constant(0.0),
-            _ => self.intern(Node::Sub(a, b)),
+            // (x + c) − b = x + (c − b) for a constant c: the constant meets what it cancels
+            // (p²/2 + 1 − cos q evaluates as p²/2 + (1 − cos q), accurate near q = 0).
+            _ => match self.nodes[a] {
+                Node::Add(x, c) if self.constant_value(c).is_some() => {
+                    let cb = self.sub(c, b);
+                    self.add(x, cb)
+                }
+                _ => self.intern(Node::Sub(a, b)),
+            },
         }
     }
 
@@ -215,7 +223,7 @@ impl Graph {
             (Some(x), Some(y)) => self.constant(x / y),
             (Some(0.0), _) => self.constant(0.0),
             (_, Some(1.0)) => a,
-            (_, Some(y)) if y != 0.0 && is_power_of_two(y) => {
+            (_, Some(y)) if y != 0.0 && is_power_of_two(y) && (1.0 / y).is_finite() => {
                 let k = self.constant(1.0 / y);
                 self.mul(k, a)
             }
@@ -315,6 +323,16 @@ impl Graph {
                 let da = self.derivative(a, var);
                 let k = self.constant(n as f64);
                 let p = self.powi(a, n - 1);
+                let kp = self.mul(k, p);
+                self.mul(kp, da)
+            }
+            Node::Pow(a, b) if self.constant_value(b).is_some() => {
+                // (aᶜ)' = c·aᶜ⁻¹·a' (defined at a = 0 for c ≥ 1, unlike the general rule)
+                let c = self.constant_value(b).expect("checked");
+                let da = self.derivative(a, var);
+                let k = self.constant(c);
+                let cm1 = self.constant(c - 1.0);
+                let p = self.pow(a, cm1);
                 let kp = self.mul(k, p);
                 self.mul(kp, da)
             }
@@ -486,6 +504,28 @@ mod tests {
         let h = g.call(Func::Log, c);
         let d = g.derivative(h, 0);
         assert_eq!(g.node(d), Node::Call(Func::Tanh, x));
+    }
+
+    #[test]
+    fn division_by_the_smallest_subnormal_stays_a_division() {
+        let mut g = Graph::new();
+        let x = g.var(0);
+        let tiny = g.constant(5e-324);
+        let d = g.div(x, tiny);
+        assert_eq!(g.node(d), Node::Div(x, tiny));
+    }
+
+    #[test]
+    fn a_constant_power_differentiates_without_a_logarithm() {
+        // (q²)^1.25 = |q|^2.5: its derivative is defined at 0.
+        let mut g = Graph::new();
+        let q = g.var(0);
+        let q2 = g.powi(q, 2);
+        let e = g.constant(1.25);
+        let h = g.pow(q2, e);
+        let d = g.derivative(h, 0);
+        let v = super::super::Tape::compile(&g, 1, &[d]).eval_vec(&[0.0]);
+        assert_eq!(v[0], 0.0);
     }
 
     #[test]

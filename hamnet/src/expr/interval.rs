@@ -50,9 +50,17 @@ struct Rounded {
 }
 
 impl Rounded {
+    /// A result whose rounding direction is unknown (an underflow): widen both ways.
+    fn unsure(r: f64) -> Self {
+        Self { r, e: f64::NAN }
+    }
+
     fn down(self) -> f64 {
         if self.r.is_nan() {
             return f64::NAN;
+        }
+        if self.e.is_nan() && self.r.is_finite() {
+            return self.r.next_down();
         }
         if self.r == f64::INFINITY && self.e.is_nan() {
             return f64::MAX;
@@ -69,6 +77,9 @@ impl Rounded {
         }
         if self.r == f64::NEG_INFINITY && self.e.is_nan() {
             return f64::MIN;
+        }
+        if self.e.is_nan() && self.r.is_finite() {
+            return self.r.next_up();
         }
         if self.e > 0.0 {
             self.r.next_up()
@@ -104,6 +115,10 @@ fn product(a: f64, b: f64) -> Rounded {
     if !r.is_finite() {
         return Rounded { r, e: f64::NAN };
     }
+    if r.abs() < f64::MIN_POSITIVE {
+        // The FMA's error term underflows: the direction is not known.
+        return Rounded::unsure(r);
+    }
     Rounded {
         r,
         e: a.mul_add(b, -r),
@@ -116,9 +131,17 @@ fn reciprocal(b: f64) -> Rounded {
     if !b.is_finite() || !r.is_finite() {
         return Rounded { r, e: 0.0 };
     }
-    // 1 = r·b + rem exactly; the exact 1/b is r + rem/b.
+    if r.abs() < f64::MIN_POSITIVE {
+        return Rounded::unsure(r);
+    }
+    // 1 = r·b + rem exactly; the exact 1/b is r + rem/b: its sign says the direction.
     let rem = (-r).mul_add(b, 1.0);
-    Rounded { r, e: rem / b }
+    let e = if rem == 0.0 {
+        0.0
+    } else {
+        rem.signum() * b.signum()
+    };
+    Rounded { r, e }
 }
 
 const LIB_ULPS: u32 = 4;
@@ -356,9 +379,11 @@ fn cos_range(lo: f64, hi: f64) -> Interval {
     }
     let (a, b) = (lo.cos(), hi.cos());
     let (mut min, mut max) = (down(a.min(b), LIB_ULPS), up(a.max(b), LIB_ULPS));
-    let slack = 1e-12;
-    let k0 = (lo / PI - slack).ceil() as i64;
-    let k1 = (hi / PI + slack).floor() as i64;
+    // lo/π carries a relative error of a few ulps: count extrema near the ends generously.
+    let slack = |k: f64| 1e-12 + k.abs() * 1e-14;
+    let (klo, khi) = (lo / PI, hi / PI);
+    let k0 = (klo - slack(klo)).ceil() as i64;
+    let k1 = (khi + slack(khi)).floor() as i64;
     for k in k0..=k1 {
         if k.rem_euclid(2) == 0 {
             max = 1.0;
@@ -396,6 +421,12 @@ mod tests {
     fn division_by_an_interval_containing_zero_is_the_whole_line() {
         let i = Interval::point(1.0) / Interval::new(-1.0, 1.0);
         assert!(!i.is_bounded());
+    }
+
+    #[test]
+    fn an_underflowing_product_is_not_taken_for_an_exact_zero() {
+        let i = Interval::point(1e-200) * Interval::point(1e-200);
+        assert!(i.lo <= 0.0 && i.hi > 0.0, "{i:?}");
     }
 
     #[test]

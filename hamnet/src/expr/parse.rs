@@ -88,6 +88,12 @@ fn lex(text: &str) -> Result<Lexer, ExprError> {
                 column: col,
                 message: format!("`{s}` is not a number"),
             })?;
+            if !v.is_finite() {
+                return Err(ExprError {
+                    column: col,
+                    message: format!("`{s}` is not a finite number"),
+                });
+            }
             toks.push((Tok::Num(v), col));
             continue;
         }
@@ -145,6 +151,7 @@ pub fn parse(
         scope,
         graph,
         columns: HashMap::new(),
+        depth: 0,
     };
     let root = p.sum()?;
     let (tok, col) = p.peek();
@@ -178,7 +185,11 @@ struct Parser<'a> {
     scope: &'a dyn Scope,
     graph: &'a mut Graph,
     columns: HashMap<NodeId, usize>,
+    depth: usize,
 }
+
+/// Nesting deeper than this is refused (the parser recurses; a stack overflow would abort).
+const MAX_DEPTH: usize = 200;
 
 impl Parser<'_> {
     fn peek(&self) -> (&Tok, usize) {
@@ -243,6 +254,19 @@ impl Parser<'_> {
 
     fn unary(&mut self) -> Result<NodeId, ExprError> {
         let (_, col) = self.peek();
+        self.depth += 1;
+        if self.depth > MAX_DEPTH {
+            return Err(ExprError {
+                column: col,
+                message: format!("nested more than {MAX_DEPTH} levels deep"),
+            });
+        }
+        let r = self.unary_inner(col);
+        self.depth -= 1;
+        r
+    }
+
+    fn unary_inner(&mut self, col: usize) -> Result<NodeId, ExprError> {
         match self.peek().0 {
             Tok::Op("-") => {
                 self.next();
@@ -400,5 +424,9 @@ mod tests {
         assert_eq!(err("q ) ").message, "unmatched `)`");
         assert_eq!(err("q # 2").column, 3);
         assert_eq!(err("  ").message, "is empty");
+        assert!(err(&format!("{}q", "(".repeat(100_000)))
+            .message
+            .contains("nested"));
+        assert!(err("1e999").message.contains("not a finite number"));
     }
 }

@@ -64,9 +64,21 @@ impl Value for Interval {
     fn constant(v: f64) -> Self {
         Interval::point(v)
     }
+    /// An undefined operand (NaN ends: nothing known) makes the result undefined, and so
+    /// does a result with a NaN end.
     fn apply(r: &[Interval], op: &OpRef) -> Interval {
         let g = |i: u32| r[i as usize];
-        match op.0 {
+        let undefined = Interval::new(f64::NAN, f64::NAN);
+        let operands_defined = match op.0 {
+            Op::Add(a, b) | Op::Sub(a, b) | Op::Mul(a, b) | Op::Div(a, b) | Op::Pow(a, b) => {
+                g(a).is_defined() && g(b).is_defined()
+            }
+            Op::Neg(a) | Op::Powi(a, _) | Op::Call(_, a) => g(a).is_defined(),
+        };
+        if !operands_defined {
+            return undefined;
+        }
+        let v = match op.0 {
             Op::Add(a, b) => g(a) + g(b),
             Op::Sub(a, b) => g(a) - g(b),
             Op::Mul(a, b) => g(a) * g(b),
@@ -75,6 +87,11 @@ impl Value for Interval {
             Op::Powi(a, n) => g(a).powi(n),
             Op::Pow(a, b) => g(a).pow(g(b)),
             Op::Call(f, a) => g(a).call(f),
+        };
+        if v.is_defined() && v.lo <= v.hi {
+            v
+        } else {
+            undefined
         }
     }
 }

@@ -307,8 +307,8 @@ impl ExpressionPh {
             ));
         }
         let g0: Vec<f64> = grad.iter().map(|&d| values[d]).collect();
-        let scale = 1e-12 * (1.0 + values[h].abs());
-        if g0.iter().any(|v| v.abs() > scale) {
+        // Exactly 0: the claims about "the equilibrium 0" are about this point.
+        if g0.iter().any(|v| *v != 0.0) {
             let listed: Vec<String> = self
                 .states
                 .iter()
@@ -369,12 +369,15 @@ impl ExpressionPh {
             b.0.iter()
                 .map(|r| r.map_or(Interval::entire(), |(lo, hi)| Interval::new(lo, hi)))
                 .collect();
-        let split: Vec<usize> = self
+        // At most 12 axes (2¹² = 4096 sub-boxes): the widest bounded ones.
+        let mut split: Vec<usize> = self
             .hessian_vars
             .iter()
             .copied()
             .filter(|&i| base[i].is_bounded() && base[i].lo < base[i].hi)
             .collect();
+        split.sort_by(|&a, &b| (base[b].hi - base[b].lo).total_cmp(&(base[a].hi - base[a].lo)));
+        split.truncate(12);
         let pieces = if split.is_empty() {
             1
         } else {
@@ -626,9 +629,26 @@ impl Ord for Candidate {
 /// finite, and every vertex with the diagonal at its lower bound (raising a diagonal entry
 /// only adds a positive semidefinite term) definite. λ_min is concave, so the vertices'
 /// minimum bounds the whole box (the convex hull of its vertices).
+/// A computed eigenvalue is within n·ε·‖M‖_F (times a safety factor) of the true one, so
+/// the test asks for that much above 0.
 fn definite_everywhere(b: &HessianBounds, strict: bool) -> bool {
-    let ok = |l: f64| if strict { l > 1e-12 } else { l >= 0.0 };
     let n = b.lower.nrows();
+    let norm = b
+        .lower
+        .iter()
+        .chain(b.upper.iter())
+        .filter(|v| v.is_finite())
+        .map(|v| v * v)
+        .sum::<f64>()
+        .sqrt();
+    let margin = 16.0 * n as f64 * f64::EPSILON * norm;
+    let ok = |l: f64| {
+        if strict {
+            l > margin.max(1e-12)
+        } else {
+            l >= margin
+        }
+    };
     let mut free = Vec::new();
     for i in 0..n {
         if !b.lower[(i, i)].is_finite() {
@@ -745,6 +765,11 @@ impl PortHamiltonian for ExpressionPh {
     fn only_equilibrium_in(&self, b: &StateBox) -> bool {
         self.only_critical_point_is_origin(b)
     }
+    /// The interval enclosure of H over ℝⁿ (`None` when it has no lower end).
+    fn energy_lower_bound(&self) -> Option<f64> {
+        let (h, _) = self.energy_interval(&vec![Interval::entire(); self.states.len()]);
+        (h.is_defined() && h.lo.is_finite()).then_some(h.lo)
+    }
     fn state_labels(&self) -> Option<Vec<StateLabel>> {
         Some(self.labels.clone())
     }
@@ -763,7 +788,8 @@ impl PortHamiltonian for ExpressionPh {
     fn dynamics_and_energy(&self, x: &[f64], u: &[f64], dx: &mut [f64]) -> f64 {
         self.with_energy(x, |o| {
             let grad = &o[1..];
-            dx.fill(0.0);
+            // −0 is the additive identity (−0 + x = x for every x, signed zeros included).
+            dx.fill(-0.0);
             for &(i, k, a) in &self.drift {
                 dx[i] += a * grad[k];
             }
@@ -777,7 +803,7 @@ impl PortHamiltonian for ExpressionPh {
     fn output(&self, x: &[f64], y: &mut [f64]) {
         self.with_energy(x, |o| {
             let grad = &o[1..];
-            y.fill(0.0);
+            y.fill(-0.0);
             for &(i, k, g) in &self.input {
                 y[k] += g * grad[i];
             }

@@ -153,6 +153,10 @@ impl PortHamiltonian for LinearPh {
     fn energy_shape(&self) -> super::EnergyShape {
         super::EnergyShape::Proper
     }
+    /// ½xᵀMx ≥ 0 (M ≻ 0).
+    fn energy_lower_bound(&self) -> Option<f64> {
+        Some(0.0)
+    }
     /// ∇H = Mx vanishes only at 0 (M ≻ 0).
     fn only_equilibrium_in(&self, _b: &super::StateBox) -> bool {
         true

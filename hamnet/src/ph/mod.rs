@@ -163,6 +163,11 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
     fn only_equilibrium_in(&self, _b: &StateBox) -> bool {
         false
     }
+    /// A lower bound of H over the whole state space, `None` when the model cannot give
+    /// one (a regional certificate needs the controller's: V ≥ H1 + inf H2).
+    fn energy_lower_bound(&self) -> Option<f64> {
+        None
+    }
 
     /// Names and units of the state variables, when the model knows them (traces,
     /// figures and reports use them; otherwise they number the states).

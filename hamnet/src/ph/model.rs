@@ -45,6 +45,9 @@ impl PortHamiltonian for Model {
     fn only_equilibrium_in(&self, b: &super::StateBox) -> bool {
         each!(self, s => s.only_equilibrium_in(b))
     }
+    fn energy_lower_bound(&self) -> Option<f64> {
+        each!(self, s => s.energy_lower_bound())
+    }
     fn energy_shape(&self) -> super::EnergyShape {
         each!(self, s => s.energy_shape())
     }

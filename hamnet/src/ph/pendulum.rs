@@ -128,6 +128,10 @@ impl PortHamiltonian for Pendulum {
         }
         Some(c)
     }
+    /// H1 = p²/2 + 1 − cos q ≥ 0.
+    fn energy_lower_bound(&self) -> Option<f64> {
+        Some(0.0)
+    }
     /// sin q = 0 only at q = kπ: a box inside |q| < π holds no other equilibrium.
     fn only_equilibrium_in(&self, b: &StateBox) -> bool {
         use std::f64::consts::PI;

@@ -181,6 +181,25 @@ fn bad_models_are_refused_with_the_key_and_the_column() {
     assert_eq!(e.key, "params");
 }
 
+#[test]
+fn signed_zeros_and_tiny_energies_match_the_built_in_pendulum() {
+    let e = pendulum(0.1);
+    let b = Pendulum::new(0.1).unwrap();
+    for x in [[1e-5, 1e-9], [0.0, -0.0], [-0.0, 0.0], [0.3, 0.1]] {
+        for u in [0.0, -0.0, 1.0] {
+            let (mut de, mut db) = ([0.0; 2], [0.0; 2]);
+            let he = e.dynamics_and_energy(&x, &[u], &mut de);
+            let hb = b.dynamics_and_energy(&x, &[u], &mut db);
+            assert_eq!(he.to_bits(), hb.to_bits(), "H at {x:?}");
+            assert_eq!(
+                de.map(f64::to_bits),
+                db.map(f64::to_bits),
+                "ẋ at {x:?}, u = {u}"
+            );
+        }
+    }
+}
+
 proptest! {
     #[test]
     fn the_pendulum_as_an_expression_moves_exactly_like_the_built_in_one(q in -10.0..10.0f64, p in -10.0..10.0f64, u in -10.0..10.0f64) {
@@ -189,12 +208,13 @@ proptest! {
         let (mut de, mut db) = ([0.0; 2], [0.0; 2]);
         let he = e.dynamics_and_energy(&[q, p], &[u], &mut de);
         let hb = b.dynamics_and_energy(&[q, p], &[u], &mut db);
-        prop_assert_eq!(de, db);
-        prop_assert!((he - hb).abs() <= 1e-15 * (1.0 + hb.abs()));
+        prop_assert_eq!(de.map(f64::to_bits), db.map(f64::to_bits));
+        // p²/2 + 1 − cos q is evaluated as p²/2 + (1 − cos q), the built-in order.
+        prop_assert_eq!(he.to_bits(), hb.to_bits());
         let (mut ye, mut yb) = ([0.0], [0.0]);
         e.output(&[q, p], &mut ye);
         b.output(&[q, p], &mut yb);
-        prop_assert_eq!(ye, yb);
+        prop_assert_eq!(ye.map(f64::to_bits), yb.map(f64::to_bits));
         prop_assert_eq!(e.hessian(&[q, p]), b.hessian(&[q, p]));
     }
 
