@@ -365,10 +365,7 @@ impl ExpressionPh {
     /// sub-boxes of its bounded axes the Hessian depends on (at most 4096 sub-boxes; an
     /// entry whose enclosure is not defined is unbounded).
     fn enclose_hessian(&self, b: &StateBox) -> HessianBounds {
-        let base: Vec<Interval> =
-            b.0.iter()
-                .map(|r| r.map_or(Interval::entire(), |(lo, hi)| Interval::new(lo, hi)))
-                .collect();
+        let base = self.box_intervals(b);
         // At most 12 axes (2¹² = 4096 sub-boxes): the widest bounded ones.
         let mut split: Vec<usize> = self
             .hessian_vars
@@ -498,7 +495,7 @@ impl ExpressionPh {
             let Some(axis) = widest_bounded(&b) else {
                 return lb;
             };
-            let (l, r) = bisect(&b, axis);
+            let (l, r) = split(&b, axis);
             for c in [l, r] {
                 best = best.min(upper(&c));
                 heap.push(Candidate(lower(&c), c));
@@ -592,15 +589,6 @@ fn split(b: &[Interval], axis: usize) -> (Vec<Interval>, Vec<Interval>) {
     let mut r = b.to_vec();
     l[axis].hi = at;
     r[axis].lo = at;
-    (l, r)
-}
-
-fn bisect(b: &[Interval], axis: usize) -> (Vec<Interval>, Vec<Interval>) {
-    let mid = 0.5 * (b[axis].lo + b[axis].hi);
-    let mut l = b.to_vec();
-    let mut r = b.to_vec();
-    l[axis].hi = mid;
-    r[axis].lo = mid;
     (l, r)
 }
 
