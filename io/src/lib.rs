@@ -3,6 +3,7 @@
 //! into, and the run recording (MCAP).
 
 pub mod recording;
+pub mod row_blocks;
 pub mod rows;
 pub mod scenario_file;
 

@@ -4,24 +4,40 @@
 //! it as it is, it is written and read as a stream (bounded memory for runs of any
 //! length), and its chunks are zstd-compressed.
 //!
-//! Channels (messages in ROS 2 `ros2msg` schemas, CDR-encoded, log time = simulated time):
-//! - `/loop`: one message per recorded tick with every trace column (t, x1…, x2…, u1…,
-//!   u2…, H1 — field names are the column names in lower case; the exact column names are
-//!   in the channel's `columns` metadata);
-//! - `/packets`: one message per transmitted packet: seq, sampling instant, requested
-//!   delay, arrival, apply tick / time, fate, delivery error, the sample y.
+//! Channels (log time = simulated time):
+//! - `/rows`: every recorded row (t, x1…, x2…, u1…, u2…, H1; the column names in the
+//!   channel's `columns` metadata), lossless, in blocks of up to
+//!   [`row_blocks::BLOCK_ROWS`] rows (message encoding `hamnet-rows-v1`, see
+//!   [`row_blocks`]): about 6 bytes per row of 7 values instead of 38 as one message per
+//!   row. This is what `export`, `report` and `collect` read.
+//! - `/loop`: the same rows for viewers, at most one per [`VIEW_PERIOD`] of simulated
+//!   time (the first row of each 20 ms, and the last row) — ROS 2 `ros2msg`, CDR-encoded, field
+//!   names are the column names in lower case — so that Foxglove and PlotJuggler plot it
+//!   as it is. (Recordings written before `/rows` existed hold every row here; they are
+//!   read the same way.)
+//! - `/packets`: one message per transmitted packet (`ros2msg`/CDR): seq, sampling instant,
+//!   requested delay, arrival, apply tick / time, fate, delivery error, the sample y.
 //!
 //! A `hamnet` metadata record carries the run's kind (`sim` or `launch`), its scenario
 //! (canonical TOML) and the recording's decimation. The file is written under a temporary
 //! name and renamed when complete, so a file named `recording.mcap` is never cut short.
 
+use crate::row_blocks;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Read};
 use std::path::{Path, PathBuf};
 
-/// The topic of per-tick rows.
+/// The topic of the viewers' rows (at most one per [`VIEW_PERIOD`]).
 pub const LOOP_TOPIC: &str = "/loop";
+/// The topic of every row, lossless, in blocks.
+pub const ROWS_TOPIC: &str = "/rows";
+/// The message encoding of [`ROWS_TOPIC`] (the layout of [`row_blocks`]).
+pub const ROWS_ENCODING: &str = "hamnet-rows-v1";
+/// Simulated time between two `/loop` rows: 50 Hz resolves a loop sampled every h ≥ 20 ms
+/// in a plot (single samples and deliveries are in `/packets`), and keeps the viewers'
+/// copy — one MCAP message and one index entry per row — a small part of the file.
+pub const VIEW_PERIOD: f64 = 0.02;
 /// The topic of packets.
 pub const PACKET_TOPIC: &str = "/packets";
 /// Topic of the actuation channel's packets (same schema; present when it is networked).
@@ -175,12 +191,20 @@ fn field_name(column: &str) -> String {
 /// Writes a recording.
 pub struct RecordingWriter {
     mcap: mcap::Writer<BufWriter<File>>,
+    rows_channel: u16,
     loop_channel: u16,
     packet_channel: u16,
     actuation_channel: u16,
     width: usize,
     sequence: u32,
     buf: Vec<u8>,
+    /// The block being filled, column by column, and the time of its first row.
+    block: Vec<Vec<f64>>,
+    block_t0: f64,
+    work: Vec<i64>,
+    /// The VIEW_PERIOD bucket of the last `/loop` row, and the last row if it was not one.
+    view_bucket: Option<i64>,
+    unviewed: Option<Vec<f64>>,
     tmp: PathBuf,
     path: PathBuf,
 }
@@ -247,6 +271,10 @@ impl RecordingWriter {
             .map_err(fmt)?;
         let mut meta = BTreeMap::new();
         meta.insert("columns".to_string(), columns.join(","));
+        let rows_channel = mcap
+            .add_channel(0, ROWS_TOPIC, ROWS_ENCODING, &meta)
+            .map_err(fmt)?;
+        meta.insert("period".to_string(), VIEW_PERIOD.to_string());
         let loop_channel = mcap
             .add_channel(loop_schema_id, LOOP_TOPIC, "cdr", &meta)
             .map_err(fmt)?;
@@ -269,12 +297,20 @@ impl RecordingWriter {
             .map_err(fmt)?;
         Ok(Self {
             mcap,
+            rows_channel,
             loop_channel,
             packet_channel,
             actuation_channel,
             width: columns.len(),
             sequence: 0,
             buf: Vec::with_capacity(4 + 8 * columns.len()),
+            block: (0..columns.len())
+                .map(|_| Vec::with_capacity(row_blocks::BLOCK_ROWS))
+                .collect(),
+            block_t0: 0.0,
+            work: Vec::with_capacity(row_blocks::BLOCK_ROWS),
+            view_bucket: None,
+            unviewed: None,
             tmp,
             path: path.to_path_buf(),
         })
@@ -314,12 +350,50 @@ impl RecordingWriter {
                 problem: format!("a row of {} values for {} columns", row.len(), self.width),
             });
         }
+        if self.block[0].is_empty() {
+            self.block_t0 = row[0];
+        }
+        for (col, &v) in self.block.iter_mut().zip(row) {
+            col.push(v);
+        }
+        if self.block[0].len() == row_blocks::BLOCK_ROWS {
+            self.write_block()?;
+        }
+        // The viewers' copy: the first row of each VIEW_PERIOD (non-finite t: every row).
+        let bucket = (row[0] / VIEW_PERIOD + 1e-6).floor();
+        let bucket = bucket.is_finite().then_some(bucket as i64);
+        if bucket.is_none() || bucket != self.view_bucket {
+            self.view_bucket = bucket;
+            self.unviewed = None;
+            self.view_row(row)
+        } else {
+            match &mut self.unviewed {
+                Some(last) => last.copy_from_slice(row),
+                None => self.unviewed = Some(row.to_vec()),
+            }
+            Ok(())
+        }
+    }
+
+    fn view_row(&mut self, row: &[f64]) -> Result<(), RecordingError> {
         self.buf.clear();
         self.buf.extend_from_slice(&CDR_LE);
         for v in row {
             self.buf.extend_from_slice(&v.to_le_bytes());
         }
         self.write(self.loop_channel, row[0])
+    }
+
+    /// Writes the block so far as one `/rows` message.
+    fn write_block(&mut self) -> Result<(), RecordingError> {
+        if self.block[0].is_empty() {
+            return Ok(());
+        }
+        row_blocks::encode(&self.block, &mut self.work, &mut self.buf);
+        for col in &mut self.block {
+            col.clear();
+        }
+        self.write(self.rows_channel, self.block_t0)
     }
 
     /// Records one packet (logged at its sampling instant).
@@ -355,8 +429,13 @@ impl RecordingWriter {
         self.packet_to(self.actuation_channel, p)
     }
 
-    /// Completes the file (summary, footer) and gives it its final name.
+    /// Completes the file (the last block and view row, summary, footer) and gives it its
+    /// final name.
     pub fn finish(mut self) -> Result<(), RecordingError> {
+        self.write_block()?;
+        if let Some(last) = self.unviewed.take() {
+            self.view_row(&last)?;
+        }
         let r = self.mcap.finish();
         r.map_err(|e| self.fmt_err(e))?;
         std::fs::rename(&self.tmp, &self.path).map_err(|source| RecordingError::Io {
@@ -378,6 +457,7 @@ pub struct RecordingReader {
     file: File,
     reader: mcap::sans_io::linear_reader::LinearReader,
     path: PathBuf,
+    rows_channel: Option<u16>,
     loop_channel: Option<u16>,
     packet_channel: Option<u16>,
     actuation_channel: Option<u16>,
@@ -385,6 +465,9 @@ pub struct RecordingReader {
     metadata: BTreeMap<String, String>,
     /// Entries read ahead while looking for the channels and the metadata.
     ahead: std::collections::VecDeque<Entry>,
+    /// The `/rows` block being handed out, and the next row of it.
+    block: Vec<Vec<f64>>,
+    block_next: usize,
 }
 
 impl std::fmt::Debug for RecordingReader {
@@ -414,12 +497,15 @@ impl RecordingReader {
             file,
             reader: mcap::sans_io::linear_reader::LinearReader::new(),
             path: path.to_path_buf(),
+            rows_channel: None,
             loop_channel: None,
             packet_channel: None,
             actuation_channel: None,
             columns: Vec::new(),
             metadata: BTreeMap::new(),
             ahead: Default::default(),
+            block: Vec::new(),
+            block_next: 0,
         };
         while r.loop_channel.is_none() || r.packet_channel.is_none() || r.metadata.is_empty() {
             match r.read_entry()? {
@@ -461,6 +547,13 @@ impl RecordingReader {
     fn read_entry(&mut self) -> Result<Option<Entry>, RecordingError> {
         use mcap::sans_io::linear_reader::LinearReadEvent;
         loop {
+            if let Some(first) = self.block.first() {
+                if self.block_next < first.len() {
+                    let i = self.block_next;
+                    self.block_next += 1;
+                    return Ok(Some(Entry::Row(self.block.iter().map(|c| c[i]).collect())));
+                }
+            }
             let Some(event) = self.reader.next_event() else {
                 return Ok(None);
             };
@@ -485,13 +578,26 @@ impl RecordingReader {
                         })?;
                     match rec {
                         mcap::records::Record::Channel(c) => {
-                            if c.topic == LOOP_TOPIC {
-                                self.loop_channel = Some(c.id);
-                                self.columns = c
-                                    .metadata
+                            let columns = || -> Vec<String> {
+                                c.metadata
                                     .get("columns")
                                     .map(|s| s.split(',').map(str::to_string).collect())
-                                    .unwrap_or_default();
+                                    .unwrap_or_default()
+                            };
+                            if c.topic == ROWS_TOPIC {
+                                if c.message_encoding != ROWS_ENCODING {
+                                    return Err(self.bad(&format!(
+                                        "its /rows channel is encoded as `{}`, this hamnet reads `{ROWS_ENCODING}`",
+                                        c.message_encoding
+                                    )));
+                                }
+                                self.rows_channel = Some(c.id);
+                                self.columns = columns();
+                            } else if c.topic == LOOP_TOPIC {
+                                self.loop_channel = Some(c.id);
+                                if self.rows_channel.is_none() {
+                                    self.columns = columns();
+                                }
                             } else if c.topic == PACKET_TOPIC {
                                 self.packet_channel = Some(c.id);
                             } else if c.topic == ACTUATION_TOPIC {
@@ -503,6 +609,27 @@ impl RecordingReader {
                         }
                         mcap::records::Record::Message { header, data } => {
                             let d = &data[..];
+                            if Some(header.channel_id) == self.rows_channel {
+                                let bad = |problem: String| RecordingError::Format {
+                                    path: self.path.clone(),
+                                    problem,
+                                };
+                                row_blocks::decode(d, &mut self.block)
+                                    .map_err(|e| bad(e.to_string()))?;
+                                if self.block.len() != self.columns.len() {
+                                    return Err(bad(
+                                        "a /rows block with the wrong number of columns".into(),
+                                    ));
+                                }
+                                self.block_next = 0;
+                                continue;
+                            }
+                            // The viewers' copy, when every row is in /rows.
+                            if Some(header.channel_id) == self.loop_channel
+                                && self.rows_channel.is_some()
+                            {
+                                continue;
+                            }
                             if Some(header.channel_id) == self.loop_channel {
                                 let n = self.columns.len();
                                 if d.len() != 4 + 8 * n {
@@ -569,6 +696,96 @@ fn decode_packet(d: &[u8]) -> Result<PacketEntry, &'static str> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn messages_per_topic(path: &Path) -> BTreeMap<String, usize> {
+        let bytes = std::fs::read(path).unwrap();
+        let mut n = BTreeMap::new();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            *n.entry(m.unwrap().channel.topic.clone()).or_insert(0) += 1;
+        }
+        n
+    }
+
+    #[test]
+    fn viewers_get_one_row_per_view_period_and_the_last_while_rows_holds_every_row() {
+        let path = std::env::temp_dir().join(format!("hamnet-view-{}.mcap", std::process::id()));
+        let cols: Vec<String> = ["t", "q"].iter().map(|s| s.to_string()).collect();
+        let mut meta = BTreeMap::new();
+        meta.insert("kind".to_string(), "sim".to_string());
+        let mut w = RecordingWriter::create(&path, &cols, meta).unwrap();
+        // 1 ms rows over 10.0005 s: 10 s / VIEW_PERIOD + 1 buckets, and a last row inside one.
+        for k in 0..=10_000u32 {
+            w.row(&[f64::from(k) * 1e-3, 0.5]).unwrap();
+        }
+        w.row(&[10.0005, 0.25]).unwrap();
+        w.finish().unwrap();
+        let n = messages_per_topic(&path);
+        let buckets = (10.0 / VIEW_PERIOD).round() as usize + 1;
+        assert_eq!(n[LOOP_TOPIC], buckets + 1);
+        assert_eq!(n[ROWS_TOPIC], 10_002usize.div_ceil(row_blocks::BLOCK_ROWS));
+        let mut r = RecordingReader::open(&path).unwrap();
+        let mut rows = 0;
+        let mut last = Vec::new();
+        while let Some(Entry::Row(row)) = r.next_entry().unwrap() {
+            rows += 1;
+            last = row;
+        }
+        assert_eq!(
+            rows, 10_002,
+            "readers see every row once, not the viewers' copy too"
+        );
+        assert_eq!(last, vec![10.0005, 0.25]);
+        std::fs::remove_file(path).unwrap();
+    }
+
+    #[test]
+    fn a_recording_from_before_rows_existed_reads_its_rows_from_loop() {
+        let path = std::env::temp_dir().join(format!("hamnet-old-{}.mcap", std::process::id()));
+        let mut w = mcap::WriteOptions::new()
+            .create(BufWriter::new(File::create(&path).unwrap()))
+            .unwrap();
+        let mut meta = BTreeMap::new();
+        meta.insert("kind".to_string(), "sim".to_string());
+        w.write_metadata(&mcap::records::Metadata {
+            name: "hamnet".into(),
+            metadata: meta,
+        })
+        .unwrap();
+        let schema = w
+            .add_schema(
+                "hamnet_msgs/msg/LoopState",
+                "ros2msg",
+                b"float64 t\nfloat64 q\n",
+            )
+            .unwrap();
+        let mut cm = BTreeMap::new();
+        cm.insert("columns".to_string(), "t,q".to_string());
+        let ch = w.add_channel(schema, LOOP_TOPIC, "cdr", &cm).unwrap();
+        w.add_channel(schema, PACKET_TOPIC, "cdr", &BTreeMap::new())
+            .unwrap();
+        for k in 0..3u32 {
+            let mut d = CDR_LE.to_vec();
+            d.extend_from_slice(&(f64::from(k) * 1e-3).to_le_bytes());
+            d.extend_from_slice(&f64::from(k).to_le_bytes());
+            let header = mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: k,
+                log_time: u64::from(k) * 1_000_000,
+                publish_time: u64::from(k) * 1_000_000,
+            };
+            w.write_to_known_channel(&header, &d).unwrap();
+        }
+        w.finish().unwrap();
+        drop(w);
+        let mut r = RecordingReader::open(&path).unwrap();
+        assert_eq!(r.columns(), ["t".to_string(), "q".to_string()]);
+        let mut got = Vec::new();
+        while let Some(Entry::Row(row)) = r.next_entry().unwrap() {
+            got.push(row);
+        }
+        assert_eq!(got, vec![vec![0.0, 0.0], vec![1e-3, 1.0], vec![2e-3, 2.0]]);
+        std::fs::remove_file(path).unwrap();
+    }
 
     #[test]
     fn a_recording_reads_back_its_rows_and_packets_bit_for_bit() {

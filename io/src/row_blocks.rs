@@ -1,0 +1,233 @@
+//! The lossless block codec of the recording's full-rate rows (`/rows`).
+//!
+//! Why a codec of our own: per-tick rows are smooth f64 signals whose low mantissa bits
+//! are rounding noise, and a generic compressor sees noise (zstd alone: ~38 bytes per
+//! row of 7 values). Within a binade an f64's bit pattern, read as an integer, is linear
+//! in its value, so integer differences of bit patterns act like differences of the
+//! signal in ulps; the 6th difference of a smooth signal sampled at 1 ms is a few ulps
+//! of rounding noise, which the byte planes then carry in their low bytes and zstd (the
+//! MCAP chunk compression) squeezes the zero high planes to nothing (~6 bytes per row,
+//! measured on the paper's pendulum). Wrapping integer arithmetic makes every step
+//! exactly invertible: NaN payloads, ±0, infinities and subnormals come back bit for bit.
+//!
+//! Block layout (little-endian): `u8` version (1), `u32` rows n, `u16` columns c, then per
+//! column a `u8` difference order k (0…[`MAX_ORDER`]) and the n values
+//! zigzag(Δᵏ bits) as 8 byte planes of n bytes each (plane 0 = the low bytes).
+
+/// Highest difference order tried per column and block.
+pub const MAX_ORDER: u8 = 6;
+/// Rows per block: a block is one `/rows` message (about 4 s at dt = 1 ms).
+pub const BLOCK_ROWS: usize = 4096;
+const VERSION: u8 = 1;
+const HEADER: usize = 1 + 4 + 2;
+
+/// Why a block cannot be decoded.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum BlockError {
+    /// Not the layout above (truncated, another version, an order out of range).
+    #[error("a /rows block is malformed: {0}")]
+    Malformed(&'static str),
+}
+
+fn zigzag(v: i64) -> u64 {
+    ((v << 1) ^ (v >> 63)) as u64
+}
+
+fn unzigzag(u: u64) -> i64 {
+    ((u >> 1) as i64) ^ -((u & 1) as i64)
+}
+
+/// Replaces `v` by its first difference (v[0] kept), in wrapping integer arithmetic.
+fn difference(v: &mut [i64]) {
+    for i in (1..v.len()).rev() {
+        v[i] = v[i].wrapping_sub(v[i - 1]);
+    }
+}
+
+/// Undoes [`difference`]: prefix sums.
+fn integrate(v: &mut [i64]) {
+    for i in 1..v.len() {
+        v[i] = v[i].wrapping_add(v[i - 1]);
+    }
+}
+
+/// Bits the zigzagged values take, summed: the cost estimate the order is chosen by.
+fn cost(v: &[i64]) -> u64 {
+    v.iter()
+        .map(|&x| 64 - u64::from(zigzag(x).leading_zeros()))
+        .sum()
+}
+
+/// Encodes the columns (each of the same length n ≤ u32::MAX) into `out` (cleared first).
+/// `work` is scratch space, kept by the caller so that a run does not allocate per block.
+pub fn encode(columns: &[Vec<f64>], work: &mut Vec<i64>, out: &mut Vec<u8>) {
+    let n = columns.first().map_or(0, Vec::len);
+    debug_assert!(columns.iter().all(|c| c.len() == n));
+    out.clear();
+    out.push(VERSION);
+    out.extend_from_slice(&(n as u32).to_le_bytes());
+    out.extend_from_slice(&(columns.len() as u16).to_le_bytes());
+    let mut best = Vec::with_capacity(n);
+    for col in columns {
+        work.clear();
+        work.extend(col.iter().map(|v| v.to_bits() as i64));
+        best.clear();
+        best.extend_from_slice(work);
+        let (mut best_order, mut best_cost) = (0u8, cost(work));
+        for order in 1..=MAX_ORDER {
+            difference(work);
+            let c = cost(work);
+            if c < best_cost {
+                (best_order, best_cost) = (order, c);
+                best.clear();
+                best.extend_from_slice(work);
+            }
+        }
+        out.push(best_order);
+        for plane in 0..8 {
+            out.extend(best.iter().map(|&v| (zigzag(v) >> (8 * plane)) as u8));
+        }
+    }
+}
+
+/// Decodes a block into its columns (`columns` is resized to the block's).
+pub fn decode(block: &[u8], columns: &mut Vec<Vec<f64>>) -> Result<(), BlockError> {
+    if block.len() < HEADER || block[0] != VERSION {
+        return Err(BlockError::Malformed("no version-1 header"));
+    }
+    let n = u32::from_le_bytes(block[1..5].try_into().expect("4 bytes")) as usize;
+    let c = u16::from_le_bytes(block[5..7].try_into().expect("2 bytes")) as usize;
+    let per_column = n
+        .checked_mul(8)
+        .and_then(|b| b.checked_add(1))
+        .ok_or(BlockError::Malformed("a row count that overflows"))?;
+    if per_column
+        .checked_mul(c)
+        .and_then(|b| b.checked_add(HEADER))
+        != Some(block.len())
+    {
+        return Err(BlockError::Malformed(
+            "a size that is not its rows × columns",
+        ));
+    }
+    columns.resize_with(c, Vec::new);
+    let mut work = vec![0i64; n];
+    for (j, col) in columns.iter_mut().enumerate() {
+        let at = HEADER + j * per_column;
+        let order = block[at];
+        if order > MAX_ORDER {
+            return Err(BlockError::Malformed("a difference order above 6"));
+        }
+        let planes = &block[at + 1..at + per_column];
+        for (i, w) in work.iter_mut().enumerate() {
+            let mut u = 0u64;
+            for plane in 0..8 {
+                u |= u64::from(planes[plane * n + i]) << (8 * plane);
+            }
+            *w = unzigzag(u);
+        }
+        for _ in 0..order {
+            integrate(&mut work);
+        }
+        col.clear();
+        col.extend(work.iter().map(|&v| f64::from_bits(v as u64)));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn round_trip(columns: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let (mut work, mut out, mut back) = (Vec::new(), Vec::new(), Vec::new());
+        encode(columns, &mut work, &mut out);
+        decode(&out, &mut back).expect("decodes");
+        back
+    }
+
+    fn same_bits(a: &[Vec<f64>], b: &[Vec<f64>]) -> bool {
+        a.len() == b.len()
+            && a.iter().zip(b).all(|(x, y)| {
+                x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(10), ..ProptestConfig::default() })]
+
+        #[test]
+        fn any_bit_patterns_come_back_bit_for_bit(
+            bits in proptest::collection::vec(proptest::collection::vec(any::<u64>(), 0..40), 1..5)
+        ) {
+            let n = bits.iter().map(Vec::len).min().unwrap_or(0);
+            let columns: Vec<Vec<f64>> =
+                bits.iter().map(|c| c[..n].iter().map(|&b| f64::from_bits(b)).collect()).collect();
+            prop_assert!(same_bits(&round_trip(&columns), &columns));
+        }
+
+        #[test]
+        fn smooth_signals_with_jumps_come_back_bit_for_bit(
+            freq in 0.01f64..50.0, scale in -300i32..300, jump in 0usize..500
+        ) {
+            let s = 10f64.powi(scale);
+            let sig: Vec<f64> = (0..500).map(|k| (k as f64 * 1e-3 * freq).sin() * s).collect();
+            let held: Vec<f64> = (0..500).map(|k| if k < jump { 1.0 } else { -s }).collect();
+            let columns = vec![sig, held];
+            prop_assert!(same_bits(&round_trip(&columns), &columns));
+        }
+    }
+
+    #[test]
+    fn special_values_come_back_bit_for_bit() {
+        let col = vec![
+            0.0,
+            -0.0,
+            f64::NAN,
+            f64::from_bits(0x7ff8_dead_beef_0001),
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE / 3.0,
+            f64::MAX,
+            -f64::MAX,
+        ];
+        let columns = vec![col.clone(), col.iter().rev().copied().collect()];
+        assert!(same_bits(&round_trip(&columns), &columns));
+        assert!(same_bits(&round_trip(&[Vec::new()]), &[Vec::new()]));
+    }
+
+    #[test]
+    fn a_smooth_signal_is_stored_as_high_order_differences_whose_high_bytes_are_zero() {
+        // Within one binade ([1, 2)): bit patterns are then linear in the value.
+        let sig: Vec<f64> = (0..BLOCK_ROWS)
+            .map(|k| 1.5 + 0.4 * (k as f64 * 1e-3).sin())
+            .collect();
+        let (mut work, mut out) = (Vec::new(), Vec::new());
+        encode(&[sig], &mut work, &mut out);
+        assert!(out[HEADER] >= 4, "order {} for a sine", out[HEADER]);
+        let planes = &out[HEADER + 1..];
+        let zero_planes = (0..8)
+            .filter(|p| {
+                planes[p * BLOCK_ROWS + 8..(p + 1) * BLOCK_ROWS]
+                    .iter()
+                    .all(|&b| b == 0)
+            })
+            .count();
+        assert!(zero_planes >= 5, "{zero_planes} of 8 byte planes are zero");
+    }
+
+    #[test]
+    fn a_damaged_block_is_refused_not_misread() {
+        let (mut work, mut out, mut back) = (Vec::new(), Vec::new(), Vec::new());
+        encode(&[vec![1.0, 2.0, 3.0]], &mut work, &mut out);
+        assert!(decode(&out[..out.len() - 1], &mut back).is_err());
+        let mut wrong_order = out.clone();
+        wrong_order[HEADER] = 9;
+        assert!(decode(&wrong_order, &mut back).is_err());
+        let mut wrong_version = out;
+        wrong_version[0] = 2;
+        assert!(decode(&wrong_version, &mut back).is_err());
+        assert!(decode(&[], &mut back).is_err());
+    }
+}
