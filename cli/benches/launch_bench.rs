@@ -1,8 +1,10 @@
 //! Benchmarks of the distributed emulator that print numbers (no timing assertions):
 //!
 //! 1. lock-step speed: a whole `hamnet launch` (certify, start-up, run, collection) of the
-//!    paper pendulum for 100 simulated seconds at dt = 1 ms: simulated seconds per wall
-//!    second (target ≥ 200×), with and without the CPU wake-up latency request;
+//!    paper pendulum for 100 simulated seconds at dt = 1 ms, with and without the CPU
+//!    wake-up latency request, and for 3600 s: simulated seconds per wall second (target
+//!    ≥ 1000×), the processes' part, the launcher's peak RSS (≤ 64 MB) and the recording's
+//!    size per simulated hour (≤ 20 MB);
 //! 2. one-way IPC latency sample → network → controller without injected delay, over
 //!    iceoryx2 (the emulator's own session, payloads and wake-up events) and, as the
 //!    baseline in the same run, over UDP loopback with the same payload bytes (p50/p99;
@@ -109,23 +111,35 @@ fn launch(extra: &[&str]) -> (serde_json::Value, f64) {
 }
 
 fn lockstep_speed() {
-    for allow_idle in [false, true] {
+    // 100 s three times (with and without the wake-up latency request), 3600 s once:
+    // issue 10's targets are ≥ 1000× for the whole command, launcher ≤ 64 MB resident,
+    // ≤ 20 MB of run directory per simulated hour.
+    for (seconds, repeats, allow_idle) in [(100, 3, false), (100, 3, true), (3600, 1, false)] {
         let mut best = 0.0f64;
         let mut walls = Vec::new();
-        let mut args = vec!["--mode", "lockstep", "--set", "experiment.duration=100"];
+        let duration = format!("experiment.duration={seconds}");
+        let mut args = vec!["--mode", "lockstep", "--set", duration.as_str()];
         if allow_idle {
             args.push("--allow-cpu-idle");
         }
-        for _ in 0..3 {
+        let mut last = serde_json::Value::Null;
+        for _ in 0..repeats {
             let (v, wall) = launch(&args);
             assert_eq!(v["comparison"]["bit_identical"], true);
-            walls.push(wall);
-            best = best.max(100.0 / wall);
+            walls.push(format!("{wall:.3}"));
+            best = best.max(f64::from(seconds) / wall);
+            last = v;
         }
+        let processes = last["processes_wall_time_s"].as_f64().unwrap_or(f64::NAN);
+        let bytes = last["recording"]["bytes"].as_f64().unwrap_or(f64::NAN);
+        let rss_mb = last["peak_rss_kb"].as_f64().unwrap_or(f64::NAN) / 1024.0;
         println!(
-            "lock-step launch{}, paper pendulum, 100 simulated s at dt = 1 ms: wall {:.3} / {:.3} / {:.3} s (whole command) → best {:.0}× real time",
+            "lock-step launch{}, paper pendulum, {seconds} simulated s at dt = 1 ms: wall {} s (whole command) → best {best:.0}× real time (target ≥ 1000×); last run: processes {processes:.3} s ({:.0}×), launcher peak RSS {rss_mb:.1} MB (≤ 64), recording {:.2} MB = {:.1} MB per simulated hour (≤ 20)",
             if allow_idle { " --allow-cpu-idle" } else { "" },
-            walls[0], walls[1], walls[2], best
+            walls.join(" / "),
+            f64::from(seconds) / processes,
+            bytes / 1e6,
+            bytes / 1e6 * 3600.0 / f64::from(seconds),
         );
     }
 }

@@ -385,6 +385,7 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
                     _ => rk4_piece(&mut f, t, t_next, &mut y, max_step, &mut work, &mut observe),
                 }
             }
+            closed_loop::flush_subnormals(&mut y[..nx]);
             if let Some(tr) = trace.as_mut() {
                 // Rows on the dt grid inside [t, t_next), by cubic Hermite interpolation
                 // between accepted steps (4th-order accurate, for plots; the metrics

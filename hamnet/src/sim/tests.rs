@@ -295,3 +295,24 @@ fn actuation_keys_are_validated_with_their_names() {
         "actuation.delay.min"
     );
 }
+
+#[test]
+fn a_state_that_decays_below_the_smallest_normal_float_becomes_zero_not_subnormal() {
+    // The paper's pendulum passes 1e-308 at about t = 1100 s.
+    let s = paper(&["experiment.duration=1500"]);
+    for integ in [Integrator::Exact, Integrator::Grid] {
+        let r = simulate(&s, SimOptions::with(integ)).unwrap();
+        for v in &r.metrics.final_state {
+            assert!(
+                *v == 0.0 || v.is_normal(),
+                "{integ:?}: final state {:?} holds a subnormal",
+                r.metrics.final_state
+            );
+        }
+        assert!(r.metrics.final_state.iter().any(|v| *v == 0.0));
+    }
+    let mut x = [1e-300, -1e-310, 5e-324, -0.0, f64::MIN_POSITIVE, f64::NAN];
+    closed_loop::flush_subnormals(&mut x);
+    assert_eq!(x[..5], [1e-300, -0.0, 0.0, -0.0, f64::MIN_POSITIVE]);
+    assert!(x[1].is_sign_negative() && x[5].is_nan());
+}
