@@ -28,12 +28,16 @@ use std::fs::File;
 use std::io::{BufWriter, Read};
 use std::path::{Path, PathBuf};
 
-/// The topic of the viewers' rows (at most one per [`VIEW_PERIOD`]).
+/// The topic of every row in recordings written before `/rows` existed (read, never written).
 pub const LOOP_TOPIC: &str = "/loop";
+/// The topic of the viewers' rows (at most one per [`VIEW_PERIOD`]); readers skip it.
+pub const VIEW_TOPIC: &str = "/view";
 /// The topic of every row, lossless, in blocks.
 pub const ROWS_TOPIC: &str = "/rows";
-/// The message encoding of [`ROWS_TOPIC`] (the layout of [`row_blocks`]).
-pub const ROWS_ENCODING: &str = "hamnet-rows-v1";
+/// The schema of [`ROWS_TOPIC`]: a ROS 2 message holding one block of [`row_blocks`] as
+/// bytes, so that ROS 2 tools (whose profile wants every channel in ros2msg/CDR) accept
+/// the file; only hamnet reads the bytes.
+pub const ROWS_SCHEMA: &str = "hamnet_msgs/msg/RowBlock";
 /// Simulated time between two `/loop` rows: 50 Hz resolves a loop sampled every h ≥ 20 ms
 /// in a plot (single samples and deliveries are in `/packets`), and keeps the viewers'
 /// copy — one MCAP message and one index entry per row — a small part of the file.
@@ -192,12 +196,13 @@ fn field_name(column: &str) -> String {
 pub struct RecordingWriter {
     mcap: mcap::Writer<BufWriter<File>>,
     rows_channel: u16,
-    loop_channel: u16,
+    view_channel: u16,
     packet_channel: u16,
     actuation_channel: u16,
     width: usize,
     sequence: u32,
     buf: Vec<u8>,
+    encoded: Vec<u8>,
     /// The block being filled, column by column, and the time of its first row.
     block: Vec<Vec<f64>>,
     block_t0: f64,
@@ -233,6 +238,12 @@ impl RecordingWriter {
         columns: &[String],
         metadata: BTreeMap<String, String>,
     ) -> Result<Self, RecordingError> {
+        if columns.is_empty() || columns.len() > usize::from(u16::MAX) {
+            return Err(RecordingError::Format {
+                path: path.to_path_buf(),
+                problem: format!("{} columns (1 to 65535 can be recorded)", columns.len()),
+            });
+        }
         let tmp = path.with_extension("mcap.partial");
         let fmt = |e: mcap::McapError| RecordingError::Format {
             path: path.to_path_buf(),
@@ -271,12 +282,21 @@ impl RecordingWriter {
             .map_err(fmt)?;
         let mut meta = BTreeMap::new();
         meta.insert("columns".to_string(), columns.join(","));
-        let rows_channel = mcap
-            .add_channel(0, ROWS_TOPIC, ROWS_ENCODING, &meta)
+        meta.insert("codec".to_string(), row_blocks::CODEC.to_string());
+        let rows_schema_id = mcap
+            .add_schema(
+                ROWS_SCHEMA,
+                "ros2msg",
+                b"# One block of rows in hamnet's lossless codec (io/src/row_blocks.rs); `hamnet export` decodes it\nuint8[] block\n",
+            )
             .map_err(fmt)?;
+        let rows_channel = mcap
+            .add_channel(rows_schema_id, ROWS_TOPIC, "cdr", &meta)
+            .map_err(fmt)?;
+        meta.remove("codec");
         meta.insert("period".to_string(), VIEW_PERIOD.to_string());
-        let loop_channel = mcap
-            .add_channel(loop_schema_id, LOOP_TOPIC, "cdr", &meta)
+        let view_channel = mcap
+            .add_channel(loop_schema_id, VIEW_TOPIC, "cdr", &meta)
             .map_err(fmt)?;
         let packet_schema = "uint64 seq\nuint64 sample_index\nfloat64 t_sample\nfloat64 delay\n\
             float64 t_arrival\nuint64 apply_tick\nfloat64 t_applied\nuint64 fate\n\
@@ -298,12 +318,13 @@ impl RecordingWriter {
         Ok(Self {
             mcap,
             rows_channel,
-            loop_channel,
+            view_channel,
             packet_channel,
             actuation_channel,
             width: columns.len(),
             sequence: 0,
             buf: Vec::with_capacity(4 + 8 * columns.len()),
+            encoded: Vec::new(),
             block: (0..columns.len())
                 .map(|_| Vec::with_capacity(row_blocks::BLOCK_ROWS))
                 .collect(),
@@ -381,7 +402,7 @@ impl RecordingWriter {
         for v in row {
             self.buf.extend_from_slice(&v.to_le_bytes());
         }
-        self.write(self.loop_channel, row[0])
+        self.write(self.view_channel, row[0])
     }
 
     /// Writes the block so far as one `/rows` message.
@@ -389,10 +410,16 @@ impl RecordingWriter {
         if self.block[0].is_empty() {
             return Ok(());
         }
-        row_blocks::encode(&self.block, &mut self.work, &mut self.buf);
+        row_blocks::encode(&self.block, &mut self.work, &mut self.encoded);
         for col in &mut self.block {
             col.clear();
         }
+        // CDR of `uint8[] block`: the encapsulation header, a u32 length, the bytes.
+        self.buf.clear();
+        self.buf.extend_from_slice(&CDR_LE);
+        self.buf
+            .extend_from_slice(&(self.encoded.len() as u32).to_le_bytes());
+        self.buf.extend_from_slice(&self.encoded);
         self.write(self.rows_channel, self.block_t0)
     }
 
@@ -507,14 +534,19 @@ impl RecordingReader {
             block: Vec::new(),
             block_next: 0,
         };
-        while r.loop_channel.is_none() || r.packet_channel.is_none() || r.metadata.is_empty() {
+        while r.rows_channel.or(r.loop_channel).is_none()
+            || r.packet_channel.is_none()
+            || r.metadata.is_empty()
+        {
             match r.read_entry()? {
                 Some(e) => r.ahead.push_back(e),
                 None => break,
             }
         }
-        if r.loop_channel.is_none() || r.metadata.is_empty() {
-            return Err(r.bad("not a hamnet recording (no /loop channel or no hamnet metadata)"));
+        if r.rows_channel.or(r.loop_channel).is_none() || r.metadata.is_empty() {
+            return Err(
+                r.bad("not a hamnet recording (no /rows or /loop channel, or no hamnet metadata)")
+            );
         }
         Ok(r)
     }
@@ -584,20 +616,30 @@ impl RecordingReader {
                                     .map(|s| s.split(',').map(str::to_string).collect())
                                     .unwrap_or_default()
                             };
-                            if c.topic == ROWS_TOPIC {
-                                if c.message_encoding != ROWS_ENCODING {
-                                    return Err(self.bad(&format!(
-                                        "its /rows channel is encoded as `{}`, this hamnet reads `{ROWS_ENCODING}`",
-                                        c.message_encoding
-                                    )));
+                            if c.topic == ROWS_TOPIC || c.topic == LOOP_TOPIC {
+                                // The summary section repeats the channels: same id.
+                                if self
+                                    .rows_channel
+                                    .or(self.loop_channel)
+                                    .is_some_and(|id| id != c.id)
+                                {
+                                    return Err(self.bad(
+                                        "two channels of rows (/rows and /loop, or one twice)",
+                                    ));
                                 }
-                                self.rows_channel = Some(c.id);
+                                if c.topic == ROWS_TOPIC {
+                                    let codec = c.metadata.get("codec").map(String::as_str);
+                                    if codec != Some(row_blocks::CODEC) {
+                                        return Err(self.bad(&format!(
+                                            "its /rows channel is in the codec {codec:?}, this hamnet reads `{}`",
+                                            row_blocks::CODEC
+                                        )));
+                                    }
+                                    self.rows_channel = Some(c.id);
+                                } else {
+                                    self.loop_channel = Some(c.id);
+                                }
                                 self.columns = columns();
-                            } else if c.topic == LOOP_TOPIC {
-                                self.loop_channel = Some(c.id);
-                                if self.rows_channel.is_none() {
-                                    self.columns = columns();
-                                }
                             } else if c.topic == PACKET_TOPIC {
                                 self.packet_channel = Some(c.id);
                             } else if c.topic == ACTUATION_TOPIC {
@@ -614,20 +656,30 @@ impl RecordingReader {
                                     path: self.path.clone(),
                                     problem,
                                 };
-                                row_blocks::decode(d, &mut self.block)
+                                // A failed block hands out nothing more.
+                                self.block.clear();
+                                let body = d
+                                    .get(8..)
+                                    .filter(|b| {
+                                        d[..4] == CDR_LE
+                                            && u32::from_le_bytes(
+                                                d[4..8].try_into().expect("4 bytes"),
+                                            )
+                                                as usize
+                                                == b.len()
+                                    })
+                                    .ok_or_else(|| {
+                                        bad("a /rows message that is not one CDR byte array".into())
+                                    })?;
+                                row_blocks::decode(body, &mut self.block)
                                     .map_err(|e| bad(e.to_string()))?;
                                 if self.block.len() != self.columns.len() {
+                                    self.block.clear();
                                     return Err(bad(
                                         "a /rows block with the wrong number of columns".into(),
                                     ));
                                 }
                                 self.block_next = 0;
-                                continue;
-                            }
-                            // The viewers' copy, when every row is in /rows.
-                            if Some(header.channel_id) == self.loop_channel
-                                && self.rows_channel.is_some()
-                            {
                                 continue;
                             }
                             if Some(header.channel_id) == self.loop_channel {
@@ -721,7 +773,11 @@ mod tests {
         w.finish().unwrap();
         let n = messages_per_topic(&path);
         let buckets = (10.0 / VIEW_PERIOD).round() as usize + 1;
-        assert_eq!(n[LOOP_TOPIC], buckets + 1);
+        assert_eq!(n[VIEW_TOPIC], buckets + 1);
+        assert!(
+            !n.contains_key(LOOP_TOPIC),
+            "/loop is the old recordings' topic"
+        );
         assert_eq!(n[ROWS_TOPIC], 10_002usize.div_ceil(row_blocks::BLOCK_ROWS));
         let mut r = RecordingReader::open(&path).unwrap();
         let mut rows = 0;

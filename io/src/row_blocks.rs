@@ -14,6 +14,8 @@
 //! column a `u8` difference order k (0…[`MAX_ORDER`]) and the n values
 //! zigzag(Δᵏ bits) as 8 byte planes of n bytes each (plane 0 = the low bytes).
 
+/// The codec's name, in the `/rows` channel's `codec` metadata.
+pub const CODEC: &str = "hamnet-rows-v1";
 /// Highest difference order tried per column and block.
 pub const MAX_ORDER: u8 = 6;
 /// Rows per block: a block is one `/rows` message (about 4 s at dt = 1 ms).
@@ -109,6 +111,9 @@ pub fn decode(block: &[u8], columns: &mut Vec<Vec<f64>>) -> Result<(), BlockErro
         return Err(BlockError::Malformed(
             "a size that is not its rows × columns",
         ));
+    }
+    if c == 0 && n > 0 {
+        return Err(BlockError::Malformed("rows without columns"));
     }
     columns.resize_with(c, Vec::new);
     let mut work = vec![0i64; n];
@@ -229,5 +234,7 @@ mod tests {
         wrong_version[0] = 2;
         assert!(decode(&wrong_version, &mut back).is_err());
         assert!(decode(&[], &mut back).is_err());
+        // n = u32::MAX rows of no columns: refused, not allocated.
+        assert!(decode(&[1, 255, 255, 255, 255, 0, 0], &mut back).is_err());
     }
 }

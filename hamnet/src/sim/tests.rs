@@ -309,7 +309,7 @@ fn a_state_that_decays_below_the_smallest_normal_float_becomes_zero_not_subnorma
                 r.metrics.final_state
             );
         }
-        assert!(r.metrics.final_state.iter().any(|v| *v == 0.0));
+        assert!(r.metrics.final_state.contains(&0.0));
     }
     let mut x = [1e-300, -1e-310, 5e-324, -0.0, f64::MIN_POSITIVE, f64::NAN];
     closed_loop::flush_subnormals(&mut x);
