@@ -746,15 +746,17 @@ fn lockstep_runs_with_overtaking_packets_are_bit_identical_to_the_grid_simulatio
 }
 
 #[test]
-fn a_long_lockstep_run_keeps_every_process_in_bounded_memory() {
-    // 600 simulated seconds (600 001 ticks): memory must not grow with the duration.
+fn a_long_lockstep_run_keeps_every_process_in_bounded_memory_and_stays_bit_identical() {
+    // 1500 simulated seconds (1 500 001 ticks): memory must not grow with the duration,
+    // and past t ≈ 1100 s, where the pendulum's state decays below the smallest normal
+    // float and every process flushes it to zero, the run stays bit-identical.
     let run = run_id("long");
     let _guard = guard(&run);
     let dir = scratch(&run);
     let o = launch(
         &run,
         &dir,
-        &["--allow-cpu-idle", "--set", "experiment.duration=600"],
+        &["--allow-cpu-idle", "--set", "experiment.duration=1500"],
     );
     assert_eq!(
         o.status.code(),
@@ -764,7 +766,15 @@ fn a_long_lockstep_run_keeps_every_process_in_bounded_memory() {
     );
     let v = json(&o);
     assert_eq!(v["comparison"]["bit_identical"], true);
-    assert_eq!(v["recording"]["rows"], 600_001);
+    assert_eq!(v["recording"]["rows"], 1_500_001);
+    let x = v["final_state"].as_array().unwrap();
+    assert!(
+        x.iter().all(|v| v.as_f64() == Some(0.0)),
+        "the state decayed to exact zeros: {x:?}"
+    );
+    // One ROS message per row took 38 bytes a row (57 MB here); the /rows blocks ~6.
+    let bytes = v["recording"]["bytes"].as_u64().unwrap();
+    assert!(bytes < 20_000_000, "recording of {bytes} bytes");
     // 64 MiB: a run that kept its rows in memory would need several hundred.
     let bound_kb = 64 * 1024;
     let launcher = v["peak_rss_kb"].as_u64().expect("the launcher's peak RSS");
