@@ -37,6 +37,8 @@ enum WriterMsg {
     FlushAck(std::sync::mpsc::SyncSender<()>),
     /// Replace a small side file (e.g. the plant's live status).
     SideFile(std::path::PathBuf, String),
+    /// From now on run under SCHED_IDLE (a realtime loop's writer).
+    Background,
 }
 
 /// A CSV file written row by row. Formatting and file IO happen on a writer thread, so a
@@ -57,8 +59,11 @@ pub struct CsvWriter {
     backlog: std::collections::VecDeque<WriterMsg>,
 }
 
-/// The writer thread must never take a core from a realtime loop: it runs under
+/// A realtime loop's writer thread must never take a core from the loop: it runs under
 /// SCHED_IDLE (also when the process itself runs under SCHED_FIFO, which threads inherit).
+/// A lock-step loop's writer keeps the normal policy: the loop waits for its rows every
+/// sampling period, and under SCHED_IDLE that wait lasted as long as any other thread of
+/// the machine (the launcher's reference, the peer processes) kept both cores busy.
 fn background_priority() {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: changes the scheduling policy of the calling thread only (pid 0).
@@ -110,7 +115,6 @@ impl CsvWriter {
         let thread = std::thread::Builder::new()
             .name("trace-writer".into())
             .spawn(move || {
-                background_priority();
                 let err = |e: std::io::Error| RunError::Io(format!("{}: {e}", p.display()));
                 let rows_err = |e: hamnet_io::rows::RowFileError| RunError::Io(e.to_string());
                 for msg in rx {
@@ -140,6 +144,7 @@ impl CsvWriter {
                         (WriterMsg::SideFile(path, text), _) => {
                             let _ = std::fs::write(path, text);
                         }
+                        (WriterMsg::Background, _) => background_priority(),
                     }
                 }
                 match &mut sink {
@@ -173,6 +178,10 @@ impl CsvWriter {
     /// on file IO): messages it cannot take yet are kept and handed over later.
     pub fn never_block(mut self) -> Self {
         self.never_block = true;
+        // The first message of an empty channel: it cannot be full.
+        if let Some(tx) = &self.tx {
+            let _ = tx.try_send(WriterMsg::Background);
+        }
         self
     }
 
