@@ -7,14 +7,16 @@
 //! Channels (log time = simulated time):
 //! - `/rows`: every recorded row (t, x1…, x2…, u1…, u2…, H1; the column names in the
 //!   channel's `columns` metadata), lossless, in blocks of up to
-//!   [`row_blocks::BLOCK_ROWS`] rows (message encoding `hamnet-rows-v1`, see
-//!   [`row_blocks`]): about 6 bytes per row of 7 values instead of 38 as one message per
-//!   row. This is what `export`, `report` and `collect` read.
-//! - `/loop`: the same rows for viewers, at most one per [`VIEW_PERIOD`] of simulated
-//!   time (the first row of each 20 ms, and the last row) — ROS 2 `ros2msg`, CDR-encoded, field
-//!   names are the column names in lower case — so that Foxglove and PlotJuggler plot it
-//!   as it is. (Recordings written before `/rows` existed hold every row here; they are
-//!   read the same way.)
+//!   [`row_blocks::BLOCK_ROWS`] rows, each block the bytes of a ROS 2 `uint8[] block`
+//!   message in the codec of [`row_blocks`] (named in the channel's `codec` metadata):
+//!   about 6 bytes per row of 7 values instead of 38 as one message per row. This is what
+//!   `export`, `report` and `collect` read.
+//! - `/view`: the same rows for viewers, at most one per [`VIEW_PERIOD`] of simulated
+//!   time (the first row of each 20 ms, and the last row) — ROS 2 `ros2msg`, CDR-encoded,
+//!   field names are the column names in lower case — so that Foxglove and PlotJuggler
+//!   plot it as it is. Readers skip it.
+//! - `/loop` (only in recordings written before `/rows` existed): every row, one message
+//!   each, in the `/view` schema; read as the rows of such a recording.
 //! - `/packets`: one message per transmitted packet (`ros2msg`/CDR): seq, sampling instant,
 //!   requested delay, arrival, apply tick / time, fate, delivery error, the sample y.
 //!
@@ -38,7 +40,7 @@ pub const ROWS_TOPIC: &str = "/rows";
 /// bytes, so that ROS 2 tools (whose profile wants every channel in ros2msg/CDR) accept
 /// the file; only hamnet reads the bytes.
 pub const ROWS_SCHEMA: &str = "hamnet_msgs/msg/RowBlock";
-/// Simulated time between two `/loop` rows: 50 Hz resolves a loop sampled every h ≥ 20 ms
+/// Simulated time between two `/view` rows: 50 Hz resolves a loop sampled every h ≥ 20 ms
 /// in a plot (single samples and deliveries are in `/packets`), and keeps the viewers'
 /// copy — one MCAP message and one index entry per row — a small part of the file.
 pub const VIEW_PERIOD: f64 = 0.02;
@@ -207,7 +209,7 @@ pub struct RecordingWriter {
     block: Vec<Vec<f64>>,
     block_t0: f64,
     work: Vec<i64>,
-    /// The VIEW_PERIOD bucket of the last `/loop` row, and the last row if it was not one.
+    /// The VIEW_PERIOD bucket of the last `/view` row, and the last row if it was not one.
     view_bucket: Option<i64>,
     unviewed: Option<Vec<f64>>,
     tmp: PathBuf,

@@ -39,55 +39,68 @@ fn unzigzag(u: u64) -> i64 {
     ((u >> 1) as i64) ^ -((u & 1) as i64)
 }
 
-/// Replaces `v` by its first difference (v[0] kept), in wrapping integer arithmetic.
-fn difference(v: &mut [i64]) {
-    for i in (1..v.len()).rev() {
-        v[i] = v[i].wrapping_sub(v[i - 1]);
-    }
-}
-
-/// Undoes [`difference`]: prefix sums.
+/// Undoes one pass of differencing (v[i] − v[i−1], with v[−1] = 0): prefix sums.
 fn integrate(v: &mut [i64]) {
     for i in 1..v.len() {
         v[i] = v[i].wrapping_add(v[i - 1]);
     }
 }
 
-/// Bits the zigzagged values take, summed: the cost estimate the order is chosen by.
-fn cost(v: &[i64]) -> u64 {
-    v.iter()
-        .map(|&x| 64 - u64::from(zigzag(x).leading_zeros()))
-        .sum()
+fn bits(v: i64) -> u64 {
+    64 - u64::from(zigzag(v).leading_zeros())
 }
 
-/// Encodes the columns (each of the same length n ≤ u32::MAX) into `out` (cleared first).
-/// `work` is scratch space, kept by the caller so that a run does not allocate per block.
+const ORDERS: usize = MAX_ORDER as usize + 1;
+
+/// The k-th differences (k = 0…6) of the next value, given the previous value's in `prev`
+/// (zeros before the first): d_k = d_{k−1} − prev_{k−1}, in wrapping arithmetic. `prev`
+/// becomes this value's.
+#[inline]
+fn differences(x: i64, prev: &mut [i64; ORDERS]) -> [i64; ORDERS] {
+    let mut d = [0i64; ORDERS];
+    d[0] = x;
+    for k in 1..ORDERS {
+        d[k] = d[k - 1].wrapping_sub(prev[k - 1]);
+    }
+    *prev = d;
+    d
+}
+
+/// The difference order whose zigzagged values take the fewest bits (the lowest on a tie).
+fn best_order(col: &[f64]) -> usize {
+    let mut prev = [0i64; ORDERS];
+    let mut cost = [0u64; ORDERS];
+    for v in col {
+        let d = differences(v.to_bits() as i64, &mut prev);
+        for k in 0..ORDERS {
+            cost[k] += bits(d[k]);
+        }
+    }
+    (0..ORDERS).fold(0, |best, k| if cost[k] < cost[best] { k } else { best })
+}
+
+/// Encodes the columns (each of the same length n ≤ u32::MAX, at most u16::MAX columns)
+/// into `out` (cleared first). `work` is scratch space, kept by the caller so that a run
+/// does not allocate per block.
 pub fn encode(columns: &[Vec<f64>], work: &mut Vec<i64>, out: &mut Vec<u8>) {
     let n = columns.first().map_or(0, Vec::len);
     debug_assert!(columns.iter().all(|c| c.len() == n));
+    debug_assert!(columns.len() <= usize::from(u16::MAX));
     out.clear();
     out.push(VERSION);
     out.extend_from_slice(&(n as u32).to_le_bytes());
     out.extend_from_slice(&(columns.len() as u16).to_le_bytes());
-    let mut best = Vec::with_capacity(n);
     for col in columns {
+        let order = best_order(col);
         work.clear();
-        work.extend(col.iter().map(|v| v.to_bits() as i64));
-        best.clear();
-        best.extend_from_slice(work);
-        let (mut best_order, mut best_cost) = (0u8, cost(work));
-        for order in 1..=MAX_ORDER {
-            difference(work);
-            let c = cost(work);
-            if c < best_cost {
-                (best_order, best_cost) = (order, c);
-                best.clear();
-                best.extend_from_slice(work);
-            }
-        }
-        out.push(best_order);
+        let mut prev = [0i64; ORDERS];
+        work.extend(
+            col.iter()
+                .map(|v| differences(v.to_bits() as i64, &mut prev)[order]),
+        );
+        out.push(order as u8);
         for plane in 0..8 {
-            out.extend(best.iter().map(|&v| (zigzag(v) >> (8 * plane)) as u8));
+            out.extend(work.iter().map(|&v| (zigzag(v) >> (8 * plane)) as u8));
         }
     }
 }
