@@ -481,13 +481,29 @@ impl RecordingWriter {
     }
 }
 
+/// How a recording holds its rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum RowChannel {
+    /// `/rows`: blocks of [`row_blocks`].
+    Blocks(u16),
+    /// `/loop` (recordings from before `/rows`): one CDR message per row.
+    PerRow(u16),
+}
+
+impl RowChannel {
+    fn id(self) -> u16 {
+        match self {
+            RowChannel::Blocks(id) | RowChannel::PerRow(id) => id,
+        }
+    }
+}
+
 /// Reads a recording from the start, entry by entry, in bounded memory.
 pub struct RecordingReader {
     file: File,
     reader: mcap::sans_io::linear_reader::LinearReader,
     path: PathBuf,
-    rows_channel: Option<u16>,
-    loop_channel: Option<u16>,
+    rows_channel: Option<RowChannel>,
     packet_channel: Option<u16>,
     actuation_channel: Option<u16>,
     columns: Vec<String>,
@@ -527,7 +543,6 @@ impl RecordingReader {
             reader: mcap::sans_io::linear_reader::LinearReader::new(),
             path: path.to_path_buf(),
             rows_channel: None,
-            loop_channel: None,
             packet_channel: None,
             actuation_channel: None,
             columns: Vec::new(),
@@ -536,16 +551,13 @@ impl RecordingReader {
             block: Vec::new(),
             block_next: 0,
         };
-        while r.rows_channel.or(r.loop_channel).is_none()
-            || r.packet_channel.is_none()
-            || r.metadata.is_empty()
-        {
+        while r.rows_channel.is_none() || r.packet_channel.is_none() || r.metadata.is_empty() {
             match r.read_entry()? {
                 Some(e) => r.ahead.push_back(e),
                 None => break,
             }
         }
-        if r.rows_channel.or(r.loop_channel).is_none() || r.metadata.is_empty() {
+        if r.rows_channel.is_none() || r.metadata.is_empty() {
             return Err(
                 r.bad("not a hamnet recording (no /rows or /loop channel, or no hamnet metadata)")
             );
@@ -620,11 +632,7 @@ impl RecordingReader {
                             };
                             if c.topic == ROWS_TOPIC || c.topic == LOOP_TOPIC {
                                 // The summary section repeats the channels: same id.
-                                if self
-                                    .rows_channel
-                                    .or(self.loop_channel)
-                                    .is_some_and(|id| id != c.id)
-                                {
+                                if self.rows_channel.is_some_and(|r| r.id() != c.id) {
                                     return Err(self.bad(
                                         "two channels of rows (/rows and /loop, or one twice)",
                                     ));
@@ -637,9 +645,9 @@ impl RecordingReader {
                                             row_blocks::CODEC
                                         )));
                                     }
-                                    self.rows_channel = Some(c.id);
+                                    self.rows_channel = Some(RowChannel::Blocks(c.id));
                                 } else {
-                                    self.loop_channel = Some(c.id);
+                                    self.rows_channel = Some(RowChannel::PerRow(c.id));
                                 }
                                 self.columns = columns();
                             } else if c.topic == PACKET_TOPIC {
@@ -653,7 +661,7 @@ impl RecordingReader {
                         }
                         mcap::records::Record::Message { header, data } => {
                             let d = &data[..];
-                            if Some(header.channel_id) == self.rows_channel {
+                            if self.rows_channel == Some(RowChannel::Blocks(header.channel_id)) {
                                 let bad = |problem: String| RecordingError::Format {
                                     path: self.path.clone(),
                                     problem,
@@ -684,7 +692,7 @@ impl RecordingReader {
                                 self.block_next = 0;
                                 continue;
                             }
-                            if Some(header.channel_id) == self.loop_channel {
+                            if self.rows_channel == Some(RowChannel::PerRow(header.channel_id)) {
                                 let n = self.columns.len();
                                 if d.len() != 4 + 8 * n {
                                     return Err(RecordingError::Format {
