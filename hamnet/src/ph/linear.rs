@@ -26,9 +26,16 @@ fn row_major(a: &DMatrix<f64>) -> Vec<f64> {
     a.transpose().as_slice().to_vec()
 }
 
-#[inline]
+/// Σ aᵢbᵢ over equal lengths, as a plain loop: `zip().map().sum()` sets up an unrolled
+/// reduction that costs more than the one or two products of a small system.
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let b = &b[..a.len()];
+    let mut acc = 0.0;
+    for i in 0..a.len() {
+        acc += a[i] * b[i];
+    }
+    acc
 }
 
 impl LinearPh {
@@ -176,21 +183,56 @@ impl PortHamiltonian for LinearPh {
     }
     #[inline]
     fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        let n = x.len();
-        let m = u.len();
-        for ((d, a), g) in dx
-            .iter_mut()
-            .zip(self.drift.chunks_exact(n))
-            .zip(self.g_rows.chunks_exact(m))
-        {
-            *d = dot(a, x) + dot(g, u);
+        let (d, g) = (&self.drift[..], &self.g_rows[..]);
+        match (x.len(), u.len()) {
+            (1, 1) => affine::<1, 1>(d, g, x, u, dx),
+            (2, 1) => affine::<2, 1>(d, g, x, u, dx),
+            (2, 2) => affine::<2, 2>(d, g, x, u, dx),
+            (3, 1) => affine::<3, 1>(d, g, x, u, dx),
+            (4, 1) => affine::<4, 1>(d, g, x, u, dx),
+            (4, 2) => affine::<4, 2>(d, g, x, u, dx),
+            (n, m) => {
+                for (i, di) in dx.iter_mut().enumerate() {
+                    *di = dot(&d[i * n..][..n], x) + dot(&g[i * m..][..m], u);
+                }
+            }
         }
     }
     #[inline]
     fn output(&self, x: &[f64], y: &mut [f64]) {
-        for (yk, row) in y.iter_mut().zip(self.out.chunks_exact(x.len())) {
-            *yk = dot(row, x);
+        let n = x.len();
+        if let ([x0], [y0]) = (x, &mut *y) {
+            *y0 = self.out[0] * x0;
+            return;
         }
+        for (k, yk) in y.iter_mut().enumerate() {
+            *yk = dot(&self.out[k * n..][..n], x);
+        }
+    }
+}
+
+/// dx = D x + G u for an N-state, M-port system (D, G row-major). Why: the systems
+/// simulated by the million are small, and with constant shapes this is a handful of
+/// multiply-adds; a loop over run-time lengths costs several times that in set-up.
+#[inline(always)]
+fn affine<const N: usize, const M: usize>(
+    d: &[f64],
+    g: &[f64],
+    x: &[f64],
+    u: &[f64],
+    dx: &mut [f64],
+) {
+    let (d, g) = (&d[..N * N], &g[..N * M]);
+    let (x, u, dx) = (&x[..N], &u[..M], &mut dx[..N]);
+    for i in 0..N {
+        let mut acc = 0.0;
+        for j in 0..N {
+            acc += d[i * N + j] * x[j];
+        }
+        for j in 0..M {
+            acc += g[i * M + j] * u[j];
+        }
+        dx[i] = acc;
     }
 }
 

@@ -181,24 +181,106 @@ impl ClosedLoop {
         y2_hat: Option<&[f64]>,
         dy: &mut [f64],
     ) {
+        self.visit(Evaluate {
+            t,
+            y,
+            y_hat,
+            y2_hat,
+            dy,
+        })
+    }
+
+    /// Calls `visitor` with the right-hand side typed by the concrete plant and
+    /// controller. Why: the integrator's inner loop then calls the models' dynamics
+    /// directly (inlined), not through the [`Model`] enum's `match` and an opaque call at
+    /// every stage — on the paper's pendulum that dispatch cost as much as the dynamics.
+    pub fn visit<V: LoopVisitor>(&mut self, visitor: V) -> V::Output {
+        let (n1, n2, metric) = (self.n1, self.n2, self.metric);
+        let (y2, u1) = (&mut self.y2[..], &mut self.u1[..]);
+        macro_rules! typed {
+            ($($p:ident, $c:ident);*) => {
+                match (&self.plant, &self.controller) {
+                    $((Model::$p(plant), Model::$c(controller)) => visitor.visit(LoopRhs {
+                        plant, controller, metric, n1, n2, y2, u1,
+                    }),)*
+                }
+            };
+        }
+        typed!(
+            Pendulum, Linear; Pendulum, Pendulum; Pendulum, Expression;
+            Linear, Linear; Linear, Pendulum; Linear, Expression;
+            Expression, Linear; Expression, Pendulum; Expression, Expression
+        )
+    }
+}
+
+/// What [`ClosedLoop::visit`] calls with the typed right-hand side.
+pub trait LoopVisitor {
+    /// What the visit returns.
+    type Output;
+    /// Uses the right-hand side of the loop of `P` and `C`.
+    fn visit<P: PortHamiltonian, C: PortHamiltonian>(self, rhs: LoopRhs<'_, P, C>) -> Self::Output;
+}
+
+/// The closed loop's right-hand side for a concrete plant `P` and controller `C`.
+pub struct LoopRhs<'a, P, C> {
+    plant: &'a P,
+    controller: &'a C,
+    metric: Metric,
+    n1: usize,
+    n2: usize,
+    y2: &'a mut [f64],
+    u1: &'a mut [f64],
+}
+
+impl<P: PortHamiltonian, C: PortHamiltonian> LoopRhs<'_, P, C> {
+    /// ξ̇ and the quadrature rates at (t, y) with u2 = ŷ1 held, and u1 = −y2 (direct)
+    /// or u1 = −ŷ2 held (`y2_hat`, networked actuation).
+    #[inline(always)]
+    pub fn eval(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        y_hat: &[f64],
+        y2_hat: Option<&[f64]>,
+        dy: &mut [f64],
+    ) {
         let (n1, n2) = (self.n1, self.n2);
         let x1 = &y[..n1];
         let x2 = &y[n1..n1 + n2];
         match y2_hat {
             Some(held) => self.y2.copy_from_slice(held),
-            None => self.controller.output(x2, &mut self.y2),
+            None => self.controller.output(x2, self.y2),
         }
-        for (u, v) in self.u1.iter_mut().zip(&self.y2) {
+        for (u, v) in self.u1.iter_mut().zip(self.y2.iter()) {
             *u = -v;
         }
-        let h1 = self.plant.dynamics_and_energy(x1, &self.u1, &mut dy[..n1]);
-        self.controller.dynamics(x2, y_hat, &mut dy[n1..n1 + n2]);
+        let (dx, dq) = dy.split_at_mut(n1 + n2);
+        let (dx1, dx2) = dx.split_at_mut(n1);
+        let h1 = self.plant.dynamics_and_energy(x1, self.u1, dx1);
+        self.controller.dynamics(x2, y_hat, dx2);
         let h2 = if self.metric.needs_h2() {
             self.controller.hamiltonian(x2)
         } else {
             0.0
         };
         let s = self.metric.value(x1, h1, h2);
-        quadrature_rates(t, s, &mut dy[n1 + n2..]);
+        quadrature_rates(t, s, dq);
+    }
+}
+
+/// One evaluation, as a visit (what [`ClosedLoop::rhs`] does).
+struct Evaluate<'a> {
+    t: f64,
+    y: &'a [f64],
+    y_hat: &'a [f64],
+    y2_hat: Option<&'a [f64]>,
+    dy: &'a mut [f64],
+}
+
+impl LoopVisitor for Evaluate<'_> {
+    type Output = ();
+    fn visit<P: PortHamiltonian, C: PortHamiltonian>(self, mut rhs: LoopRhs<'_, P, C>) {
+        rhs.eval(self.t, self.y, self.y_hat, self.y2_hat, self.dy);
     }
 }

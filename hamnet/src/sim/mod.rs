@@ -3,8 +3,8 @@
 //! Two semantics of the same loop:
 //! - `exact` / `rk4`: the paper's continuous time. The coupled ODE is integrated
 //!   piecewise between breakpoints (every sampling instant ℓh and every arrival t_k + τ_k)
-//!   so the held input is constant on each piece; `exact` uses the embedded
-//!   Dormand–Prince 5(4) pair at tolerance 1e-10 (fast: a few steps per piece), `rk4`
+//!   so the held input is constant on each piece; `exact` uses the Dormand–Prince
+//!   8(5,3) pair of DOP853 at tolerance 1e-10 (fast: one or two steps per piece), `rk4`
 //!   uses classical RK4 with step ≤ h/100 (what ERRATA shows reproduces the
 //!   tolerance-1e-10 event sequences): two independent methods that must agree.
 //! - `grid`: the co-simulation semantics of the distributed emulator. Plant and controller
@@ -12,8 +12,10 @@
 //!   samples at multiples of h; an arrival takes effect at the first grid time ≥ it.
 
 mod closed_loop;
+pub mod dop853;
 mod multi;
 pub mod ode;
+mod piece;
 mod trace;
 
 pub use crate::link::arrival_tick;
@@ -29,14 +31,17 @@ use crate::ph::PortHamiltonian;
 use crate::roles::RoleError;
 use crate::scenario::{Scenario, ScenarioError};
 use crate::trigger::Trigger;
-use ode::{dopri_piece, rk4_piece, OdeWork};
+use dop853::Dop853Work;
+use ode::OdeWork;
+use piece::{Piece, PieceMethod};
 use serde::{Deserialize, Serialize};
 
 /// The semantics of a run and how its ODE is integrated (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {
-    /// Piecewise Dormand–Prince 5(4), tolerance 1e-10, breakpoints at samples and arrivals.
+    /// Piecewise Dormand–Prince 8(5,3) (DOP853), tolerance 1e-10, breakpoints at samples
+    /// and arrivals.
     #[default]
     Exact,
     /// Piecewise RK4 with step ≤ h/100 on the same breakpoints.
@@ -136,7 +141,7 @@ pub enum SimError {
     Cancelled,
     /// The adaptive integrator of `exact` failed.
     #[error(transparent)]
-    Ode(#[from] ode::OdeError),
+    Ode(#[from] dop853::OdeError),
 }
 
 /// Runs the scenario with the chosen semantics.
@@ -270,8 +275,24 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
     let layout = TraceLayout::new(&cl.plant, &cl.controller);
     let (last_sample, sample_time) = sample_schedule(s);
     let t_end = s.experiment.duration;
-    let max_step = s.trigger.h / f64::from(opts.rk4_steps_per_period.max(1));
+    let method = match opts.integrator {
+        Integrator::Exact => PieceMethod::Dop853 {
+            tolerance: opts.tolerance,
+        },
+        _ => PieceMethod::Rk4 {
+            max_step: s.trigger.h / f64::from(opts.rk4_steps_per_period.max(1)),
+        },
+    };
     let mut work = OdeWork::new(cl.dim());
+    // A traced run also builds the interpolant of every step, for the rows between them.
+    let mut dop = if opts.trace {
+        Dop853Work::with_dense_output(cl.dim())
+    } else {
+        Dop853Work::new(cl.dim())
+    };
+    let mut dense: Vec<(f64, f64, Vec<f64>)> = Vec::new();
+    // Whether an input the ODE depends on (ŷ1, ŷ2) was applied at the current breakpoint.
+    let mut rhs_changed = true;
     let mut packets: Vec<PacketRecord> = Vec::new();
     let mut trace = opts.trace.then(|| Trace {
         columns: layout.merged(),
@@ -306,6 +327,7 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
             a.release_through_time(t, |p, fate| {
                 if fate == Fate::Applied {
                     held.copy_from_slice(&p.y);
+                    rhs_changed = true;
                     act_packets[p.seq as usize].t_applied = Some(t);
                 }
                 Ok::<_, SimError>(())
@@ -314,6 +336,7 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
         link.release_through_time(t, |p, fate| {
             if fate == Fate::Applied {
                 y_hat.copy_from_slice(&p.y);
+                rhs_changed = true;
                 packets[p.seq as usize].t_applied = Some(t);
             }
             Ok::<_, SimError>(())
@@ -364,34 +387,30 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
             if record_steps {
                 steps.push((t, y.clone()));
             }
-            {
-                let held2 = y2_hat.as_deref();
-                let mut f = |tt: f64, yy: &[f64], dy: &mut [f64]| cl.rhs(tt, yy, &y_hat, held2, dy);
-                let mut observe = |tt: f64, yy: &[f64]| {
-                    if record_steps {
-                        steps.push((tt, yy.to_vec()));
-                    }
-                };
-                match opts.integrator {
-                    Integrator::Exact => dopri_piece(
-                        &mut f,
-                        t,
-                        t_next,
-                        &mut y,
-                        opts.tolerance,
-                        &mut work,
-                        &mut observe,
-                    )?,
-                    _ => rk4_piece(&mut f, t, t_next, &mut y, max_step, &mut work, &mut observe),
-                }
-            }
+            dense.clear();
+            cl.visit(Piece {
+                t0: t,
+                t1: t_next,
+                y: &mut y,
+                y_hat: &y_hat,
+                y2_hat: y2_hat.as_deref(),
+                method,
+                same_rhs: !rhs_changed,
+                dop: &mut dop,
+                rk4: &mut work,
+                steps: record_steps.then_some(&mut steps),
+                dense: record_steps.then_some(&mut dense),
+            })?;
+            rhs_changed = false;
             closed_loop::flush_subnormals(&mut y[..nx]);
             if let Some(tr) = trace.as_mut() {
-                // Rows on the dt grid inside [t, t_next), by cubic Hermite interpolation
-                // between accepted steps (4th-order accurate, for plots; the metrics
-                // come from the quadrature states, not from these rows).
+                // Rows on the dt grid inside [t, t_next): from DOP853's 7th-order
+                // interpolant of each step, or by cubic Hermite interpolation between
+                // RK4's short steps (4th-order accurate; the metrics come from the
+                // quadrature states, not from these rows).
                 let mut fa = vec![0.0; y.len()];
                 let mut fb = vec![0.0; y.len()];
+                let mut y_at = vec![0.0; y.len()];
                 let mut xi = vec![0.0; nx];
                 let mut seg = 0;
                 // The segment whose end-point derivatives are in fa, fb.
@@ -404,23 +423,28 @@ fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> 
                     while seg + 2 < steps.len() && steps[seg + 1].0 <= to {
                         seg += 1;
                     }
-                    let (ta, ya) = (&steps[seg].0, &steps[seg].1);
-                    let (tb, yb) = (&steps[seg + 1].0, &steps[seg + 1].1);
-                    if evaluated != Some(seg) {
-                        cl.rhs(*ta, ya, &y_hat, y2_hat.as_deref(), &mut fa);
-                        cl.rhs(*tb, yb, &y_hat, y2_hat.as_deref(), &mut fb);
-                        evaluated = Some(seg);
-                    }
-                    let hh = tb - ta;
-                    let u = (to - ta) / hh;
-                    let (h00, h10, h01, h11) = (
-                        2.0 * u * u * u - 3.0 * u * u + 1.0,
-                        u * u * u - 2.0 * u * u + u,
-                        -2.0 * u * u * u + 3.0 * u * u,
-                        u * u * u - u * u,
-                    );
-                    for i in 0..nx {
-                        xi[i] = h00 * ya[i] + h10 * hh * fa[i] + h01 * yb[i] + h11 * hh * fb[i];
+                    if let Some((t0, h, c)) = dense.get(seg) {
+                        dop853::DenseStep::from_coefficients(*t0, *h, c).eval(to, &mut y_at);
+                        xi.copy_from_slice(&y_at[..nx]);
+                    } else {
+                        let (ta, ya) = (&steps[seg].0, &steps[seg].1);
+                        let (tb, yb) = (&steps[seg + 1].0, &steps[seg + 1].1);
+                        if evaluated != Some(seg) {
+                            cl.rhs(*ta, ya, &y_hat, y2_hat.as_deref(), &mut fa);
+                            cl.rhs(*tb, yb, &y_hat, y2_hat.as_deref(), &mut fb);
+                            evaluated = Some(seg);
+                        }
+                        let hh = tb - ta;
+                        let u = (to - ta) / hh;
+                        let (h00, h10, h01, h11) = (
+                            2.0 * u * u * u - 3.0 * u * u + 1.0,
+                            u * u * u - 2.0 * u * u + u,
+                            -2.0 * u * u * u + 3.0 * u * u,
+                            u * u * u - u * u,
+                        );
+                        for i in 0..nx {
+                            xi[i] = h00 * ya[i] + h10 * hh * fa[i] + h01 * yb[i] + h11 * hh * fb[i];
+                        }
                     }
                     match &y2_hat {
                         Some(held) => y2.copy_from_slice(held),
