@@ -7,7 +7,7 @@ sim_vs_scipy`, which writes the pieces (JSON on stdin) and reads one line of JSO
 
 stdin: {"zeta": ζ, "k": K, "zeta_c": ζc, "x0": [q, p, x2], "t_end": T,
         "applications": [[t, y1], ...] (the held value from t on), "repeat": n}
-stdout: {"ise": …, "iae": …, "itae": …, "seconds_per_run": …}
+stdout: {"ise": …, "iae": …, "itae": …, "seconds_per_run": mean, "best_seconds_per_run": min}
 """
 import json
 import sys
@@ -46,11 +46,13 @@ def run(c):
 def main():
     c = json.load(sys.stdin)
     n = max(1, int(c.get("repeat", 1)))
-    started = time.perf_counter()
+    times = []
     for _ in range(n):
+        started = time.perf_counter()
         s = run(c)
-    per_run = (time.perf_counter() - started) / n
-    print(json.dumps({"ise": s[3], "iae": s[4], "itae": s[5], "seconds_per_run": per_run}))
+        times.append(time.perf_counter() - started)
+    print(json.dumps({"ise": s[3], "iae": s[4], "itae": s[5],
+                      "seconds_per_run": sum(times) / n, "best_seconds_per_run": min(times)}))
 
 
 if __name__ == "__main__":

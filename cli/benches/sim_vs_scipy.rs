@@ -1,4 +1,4 @@
-//! `hamnet sim` (exact: piecewise Dormand–Prince 5(4), tolerance 1e-10) against scipy's
+//! `hamnet sim` (exact: piecewise DOP853, tolerance 1e-10) against scipy's
 //! DOP853 (rtol = atol = 1e-10) on the same piecewise problem, side by side in one run:
 //! the paper's pendulum scenario is simulated by hamnet, its applications (the instants
 //! the held ŷ1 changes, and the values) are handed to `scripts/scipy_reference.py`, which
@@ -25,13 +25,24 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(2000);
     // hamnet: the whole run (trigger, delays, pieces, quadratures), many times.
+    // In batches: the best batch is the figure (a shared 2-core machine slows down by
+    // up to 1.5× for seconds at a time; the best batch is the code's speed, the mean
+    // that of the machine's neighbours too). Both are printed.
     let opts = SimOptions::with(Integrator::Exact);
     let r = simulate(&s, opts).expect("simulates");
-    let started = Instant::now();
-    for _ in 0..runs {
-        std::hint::black_box(simulate(&s, opts).expect("simulates"));
+    let batches = 20;
+    let per_batch = (runs / batches).max(1);
+    let (mut best, mut total) = (f64::INFINITY, 0.0);
+    for _ in 0..batches {
+        let started = Instant::now();
+        for _ in 0..per_batch {
+            std::hint::black_box(simulate(&s, opts).expect("simulates"));
+        }
+        let per_run = started.elapsed().as_secs_f64() / per_batch as f64;
+        best = best.min(per_run);
+        total += per_run;
     }
-    let ours = started.elapsed().as_secs_f64() / runs as f64;
+    let (ours, ours_mean) = (best, total / batches as f64);
     // scipy: the same pieces (hamnet's applications, in order).
     let mut apps: Vec<(f64, f64)> = r
         .packets
@@ -49,7 +60,7 @@ fn main() {
     let input = serde_json::json!({
         "zeta": zeta, "k": k, "zeta_c": zeta_c,
         "x0": s.experiment.x0, "t_end": s.experiment.duration,
-        "applications": apps, "repeat": 5,
+        "applications": apps, "repeat": 10,
     });
     let child = Command::new("python3")
         .arg(root.join("scripts/scipy_reference.py"))
@@ -80,13 +91,19 @@ fn main() {
         return;
     }
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json from python");
-    let theirs = v["seconds_per_run"].as_f64().expect("seconds_per_run");
+    let theirs = v["best_seconds_per_run"]
+        .as_f64()
+        .expect("best_seconds_per_run");
+    let theirs_mean = v["seconds_per_run"].as_f64().expect("seconds_per_run");
     println!(
-        "sim vs scipy, paper pendulum (20 s, {} applications): hamnet exact {:.1} µs per run ({runs} runs), scipy DOP853 rtol 1e-10 {:.1} ms per run → {:.0}× (target ≥ 500×); ISE hamnet {:.9} scipy {:.9} (relative difference {:.1e})",
+        "sim vs scipy, paper pendulum (20 s, {} applications): hamnet exact {:.1} µs per run (best of {batches} batches of {per_batch}; mean {:.1} µs), scipy DOP853 rtol 1e-10 {:.1} ms per run (best of 10; mean {:.1} ms) → {:.0}× (target ≥ 500×; means {:.0}×); ISE hamnet {:.9} scipy {:.9} (relative difference {:.1e})",
         apps.len(),
         ours * 1e6,
+        ours_mean * 1e6,
         theirs * 1e3,
+        theirs_mean * 1e3,
         theirs / ours,
+        theirs_mean / ours_mean,
         r.metrics.ise,
         v["ise"].as_f64().unwrap_or(f64::NAN),
         (r.metrics.ise - v["ise"].as_f64().unwrap_or(f64::NAN)).abs() / r.metrics.ise

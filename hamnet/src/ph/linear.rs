@@ -181,7 +181,7 @@ impl PortHamiltonian for LinearPh {
         }
         Some(c)
     }
-    #[inline]
+    #[inline(always)]
     fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         let (d, g) = (&self.drift[..], &self.g_rows[..]);
         match (x.len(), u.len()) {
@@ -198,7 +198,7 @@ impl PortHamiltonian for LinearPh {
             }
         }
     }
-    #[inline]
+    #[inline(always)]
     fn output(&self, x: &[f64], y: &mut [f64]) {
         let n = x.len();
         if let ([x0], [y0]) = (x, &mut *y) {

@@ -175,6 +175,7 @@ impl PortHamiltonian for Pendulum {
         dx[0] = x[1];
         dx[1] = -x[0].sin() - self.zeta * x[1] + u[0];
     }
+    #[inline(always)]
     fn dynamics_and_energy(&self, x: &[f64], u: &[f64], dx: &mut [f64]) -> f64 {
         let (sin, cos) = x[0].sin_cos();
         dx[0] = x[1];
