@@ -17,7 +17,7 @@ pub struct SimArgs {
     /// Override a scenario key: --set trigger.sigma=0.5 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// exact (piecewise Dormand–Prince, tol 1e-10), rk4 (piecewise RK4, step ≤ h/100) or
+    /// exact (piecewise DOP853, tol 1e-10), rk4 (piecewise RK4, step ≤ h/100) or
     /// grid (fixed dt, the distributed emulator's semantics). Default exact; a
     /// multi-loop scenario runs on the grid (its shared medium lives there).
     #[arg(long)]

@@ -33,7 +33,7 @@ fn grid_runs_are_bit_identical_for_the_same_seed() {
 
 #[test]
 fn exact_agrees_with_an_independent_tolerance_1e_10_integration() {
-    // Dormand–Prince at tolerance 1e-10 vs RK4 at h/100 (different method, same
+    // DOP853 at tolerance 1e-10 vs RK4 at h/100 (different method, same
     // breakpoints): the indices agree to about 1e-6 when the event sequences agree.
     for o in [
         &["trigger.sigma=0.1"][..],
