@@ -311,15 +311,29 @@ mod tests {
         #[test]
         fn power_balance_holds_for_random_linear_systems(
             seed in proptest::collection::vec(-2.0..2.0f64, 40),
-            x in proptest::collection::vec(-5.0..5.0f64, 3),
-            u in proptest::collection::vec(-5.0..5.0f64, 2),
+            x in proptest::collection::vec(-5.0..5.0f64, 5),
+            u in proptest::collection::vec(-5.0..5.0f64, 3),
+            n in 1usize..=5,
+            p in 1usize..=3,
         ) {
-            let sys = random_linear(3, 2, &seed);
-            let (res, scale) = power_balance::residual(&sys, &x, &u);
+            // Shapes of the fast paths (1×1 … 4×2) and of the general one.
+            let sys = random_linear(n, p, &seed);
+            let (x, u) = (&x[..n], &u[..p]);
+            let (res, scale) = power_balance::residual(&sys, x, u);
             prop_assert!(res.abs() <= 1e-10 * scale, "residual {res}");
-            let fast = { let mut d = vec![0.0; 3]; sys.dynamics(&x, &u, &mut d); d };
-            let slow = matrix_form_dynamics(&sys, &x, &u);
+            let fast = { let mut d = vec![0.0; n]; sys.dynamics(x, u, &mut d); d };
+            let slow = matrix_form_dynamics(&sys, x, u);
             for (a, b) in fast.iter().zip(&slow) { prop_assert!((a - b).abs() <= 1e-10 * (1.0 + b.abs())); }
+            // y = GᵀMx, against Gᵀ∇H from the matrices.
+            let mut y = vec![0.0; p];
+            sys.output(x, &mut y);
+            let mut grad = vec![0.0; n];
+            sys.gradient(x, &mut grad);
+            let g = sys.input_matrix(x);
+            for (k, yk) in y.iter().enumerate() {
+                let want: f64 = (0..n).map(|i| g[(i, k)] * grad[i]).sum();
+                prop_assert!((yk - want).abs() <= 1e-10 * (1.0 + want.abs()), "y{k} = {yk} vs {want}");
+            }
         }
     }
 }

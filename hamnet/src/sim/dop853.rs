@@ -892,6 +892,74 @@ mod tests {
     }
 
     #[test]
+    fn a_dimension_known_at_compile_time_gives_the_same_bits_as_one_known_at_run_time() {
+        // Two coupled oscillators with a quadrature: six components, as the paper's loop.
+        let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
+            dy[0] = y[1];
+            dy[1] = -y[0].sin() - 0.1 * y[1] + 0.3 * (y[2] - y[0]);
+            dy[2] = y[3];
+            dy[3] = -y[2] - 0.3 * (y[2] - y[0]);
+            dy[4] = y[0] * y[0];
+            dy[5] = t * y[1].abs();
+        };
+        let run = |fixed: bool, f: &mut dyn FnMut(f64, &[f64], &mut [f64])| {
+            let mut y = [1.0, 0.5, -0.3, 0.0, 0.0, 0.0];
+            let mut w = Dop853Work::new(6);
+            let mut g = |t: f64, y: &[f64], dy: &mut [f64]| f(t, y, dy);
+            for (a, b) in [(0.0, 0.7), (0.7, 2.0), (2.0, 9.5)] {
+                if fixed {
+                    dop853_piece_in(
+                        Fixed::<6>,
+                        &mut g,
+                        a,
+                        b,
+                        &mut y,
+                        1e-10,
+                        true,
+                        &mut w,
+                        |_, _, _| {},
+                    )
+                } else {
+                    dop853_piece_in(
+                        Dynamic(6),
+                        &mut g,
+                        a,
+                        b,
+                        &mut y,
+                        1e-10,
+                        true,
+                        &mut w,
+                        |_, _, _| {},
+                    )
+                }
+                .unwrap();
+            }
+            (y, w.steps, w.evaluations)
+        };
+        let fixed = run(true, &mut f);
+        let dynamic = run(false, &mut f);
+        assert_eq!(fixed.0.map(f64::to_bits), dynamic.0.map(f64::to_bits));
+        assert_eq!((fixed.1, fixed.2), (dynamic.1, dynamic.2));
+    }
+
+    #[test]
+    #[should_panic(expected = "dimension")]
+    fn a_state_of_another_dimension_than_the_work_buffers_is_refused() {
+        let mut y = [1.0, 0.0, 0.0];
+        let mut w = Dop853Work::new(2);
+        let _ = dop853_piece(
+            &mut oscillator,
+            0.0,
+            1.0,
+            &mut y,
+            1e-10,
+            false,
+            &mut w,
+            |_, _, _| {},
+        );
+    }
+
+    #[test]
     fn it_reports_a_blow_up_instead_of_hanging() {
         // ẏ = y², y(0) = 1 blows up at t = 1.
         let mut f = |_t: f64, y: &[f64], dy: &mut [f64]| dy[0] = y[0] * y[0];
