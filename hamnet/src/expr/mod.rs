@@ -68,6 +68,23 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_sine_and_a_cosine_of_one_argument_evaluate_as_the_two_calls_would() {
+        // sin x and cos x are fused into one sin_cos; sin y and cos y too, whichever comes
+        // first; a lone cos(x + y) is a plain call.
+        let d = compile("sin(x) * cos(x) + cos(y)^2 - sin(y) + cos(x + y)");
+        for (x, y) in [(0.3f64, -1.2f64), (2.0, 0.0), (-7.5, 3.1), (1e-9, -1e5)] {
+            let want = x.sin() * x.cos() + y.cos().powi(2) - y.sin() + (x + y).cos();
+            let got = d.value.eval_vec(&[x, y])[0];
+            assert!(
+                (got - want).abs() <= 4.0 * f64::EPSILON * (1.0 + want.abs()),
+                "{got} vs {want}"
+            );
+            let enc = d.value.eval_vec(&[Interval::point(x), Interval::point(y)])[0];
+            assert!(enc.lo <= want && want <= enc.hi, "{want} outside {enc:?}");
+        }
+    }
+
     proptest! {
         #[test]
         fn gradients_and_hessians_agree_with_finite_differences(x in -1.5..1.5f64, y in -1.5..1.5f64) {

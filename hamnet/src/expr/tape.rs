@@ -17,6 +17,19 @@ enum Op {
     Powi(u32, i32),
     Pow(u32, u32),
     Call(Func, u32),
+    /// sin a here, and cos a into the register of operation `cos_at` (which is then
+    /// [`Op::Computed`]).
+    SinCos {
+        arg: u32,
+        cos_at: u32,
+    },
+    /// cos a here, and sin a into the register of operation `sin_at`.
+    CosSin {
+        arg: u32,
+        sin_at: u32,
+    },
+    /// The value was written by an earlier [`Op::SinCos`] or [`Op::CosSin`].
+    Computed,
 }
 
 /// Registers: the n variables, then the constants, then one per operation.
@@ -34,6 +47,8 @@ pub trait Value: Copy {
     fn constant(v: f64) -> Self;
     /// Evaluates one operation.
     fn apply(regs: &[Self], op: &OpRef) -> Self;
+    /// (sin x, cos x), as the calls would give them one by one.
+    fn sin_cos(x: Self) -> (Self, Self);
 }
 
 /// An operation as [`Value::apply`] sees it.
@@ -56,13 +71,31 @@ impl Value for f64 {
             Op::Powi(a, n) => g(a).powi(n),
             Op::Pow(a, b) => g(a).powf(g(b)),
             Op::Call(f, a) => f.apply(g(a)),
+            Op::SinCos { .. } | Op::CosSin { .. } | Op::Computed => {
+                unreachable!("fused operations are evaluated by Tape::eval")
+            }
         }
+    }
+    #[inline]
+    fn sin_cos(x: f64) -> (f64, f64) {
+        x.sin_cos()
     }
 }
 
 impl Value for Interval {
     fn constant(v: f64) -> Self {
         Interval::point(v)
+    }
+    fn sin_cos(x: Interval) -> (Interval, Interval) {
+        let one = |f: Func| {
+            let v = x.call(f);
+            if x.is_defined() && v.is_defined() && v.lo <= v.hi {
+                v
+            } else {
+                Interval::new(f64::NAN, f64::NAN)
+            }
+        };
+        (one(Func::Sin), one(Func::Cos))
     }
     /// An undefined operand (NaN ends: nothing known) makes the result undefined, and so
     /// does a result with a NaN end.
@@ -74,6 +107,9 @@ impl Value for Interval {
                 g(a).is_defined() && g(b).is_defined()
             }
             Op::Neg(a) | Op::Powi(a, _) | Op::Call(_, a) => g(a).is_defined(),
+            Op::SinCos { .. } | Op::CosSin { .. } | Op::Computed => {
+                unreachable!("fused operations are evaluated by Tape::eval")
+            }
         };
         if !operands_defined {
             return undefined;
@@ -87,12 +123,44 @@ impl Value for Interval {
             Op::Powi(a, n) => g(a).powi(n),
             Op::Pow(a, b) => g(a).pow(g(b)),
             Op::Call(f, a) => g(a).call(f),
+            Op::SinCos { .. } | Op::CosSin { .. } | Op::Computed => unreachable!(),
         };
         if v.is_defined() && v.lo <= v.hi {
             v
         } else {
             undefined
         }
+    }
+}
+
+/// Pairs every sin(a) with a cos(a) of the same register into one evaluation of both.
+/// Why: a pH energy with a cosine has a sine in its gradient (the pendulum's 1 − cos q
+/// gives sin q), and one `sin_cos` costs about what one of the two calls does.
+fn fuse_sin_cos(ops: &mut [Op]) {
+    for k in 0..ops.len() {
+        let (func, arg) = match ops[k] {
+            Op::Call(f @ (Func::Sin | Func::Cos), a) => (f, a),
+            _ => continue,
+        };
+        let partner = if func == Func::Sin {
+            Func::Cos
+        } else {
+            Func::Sin
+        };
+        let Some(other) = (k + 1..ops.len()).find(|&j| ops[j] == Op::Call(partner, arg)) else {
+            continue;
+        };
+        ops[k] = match func {
+            Func::Sin => Op::SinCos {
+                arg,
+                cos_at: other as u32,
+            },
+            _ => Op::CosSin {
+                arg,
+                sin_at: other as u32,
+            },
+        };
+        ops[other] = Op::Computed;
     }
 }
 
@@ -149,6 +217,7 @@ impl Tape {
             reg[k] = (base + ops.len()) as u32;
             ops.push(op);
         }
+        fuse_sin_cos(&mut ops);
         let outputs = outputs.iter().map(|&o| reg[o]).collect();
         Self {
             vars,
@@ -189,8 +258,20 @@ impl Tape {
         }
         let base = n + self.constants.len();
         for (k, op) in self.ops.iter().enumerate() {
-            let v = T::apply(regs, &OpRef(*op));
-            regs[base + k] = v;
+            match *op {
+                Op::SinCos { arg, cos_at } => {
+                    let (sin, cos) = T::sin_cos(regs[arg as usize]);
+                    regs[base + k] = sin;
+                    regs[base + cos_at as usize] = cos;
+                }
+                Op::CosSin { arg, sin_at } => {
+                    let (sin, cos) = T::sin_cos(regs[arg as usize]);
+                    regs[base + k] = cos;
+                    regs[base + sin_at as usize] = sin;
+                }
+                Op::Computed => {}
+                _ => regs[base + k] = T::apply(regs, &OpRef(*op)),
+            }
         }
         for (o, &r) in out.iter_mut().zip(&self.outputs) {
             *o = regs[r as usize];

@@ -202,7 +202,8 @@ impl PortHamiltonian for LinearPh {
     fn output(&self, x: &[f64], y: &mut [f64]) {
         let n = x.len();
         if let ([x0], [y0]) = (x, &mut *y) {
-            *y0 = self.out[0] * x0;
+            // 0.0 + …: the general path's sum, whose sign of zero this keeps.
+            *y0 = 0.0 + self.out[0] * x0;
             return;
         }
         for (k, yk) in y.iter_mut().enumerate() {
@@ -224,15 +225,17 @@ fn affine<const N: usize, const M: usize>(
 ) {
     let (d, g) = (&d[..N * N], &g[..N * M]);
     let (x, u, dx) = (&x[..N], &u[..M], &mut dx[..N]);
+    // Summed as the general path sums (Dx and Gu each from 0.0, then added), so that
+    // both give the same bits, signed zeros included.
     for i in 0..N {
-        let mut acc = 0.0;
+        let (mut from_x, mut from_u) = (0.0, 0.0);
         for j in 0..N {
-            acc += d[i * N + j] * x[j];
+            from_x += d[i * N + j] * x[j];
         }
         for j in 0..M {
-            acc += g[i * M + j] * u[j];
+            from_u += g[i * M + j] * u[j];
         }
-        dx[i] = acc;
+        dx[i] = from_x + from_u;
     }
 }
 

@@ -4,10 +4,11 @@
 //!
 //! Why this pair: at the tolerance the simulator works at (1e-10) an 8th-order step is
 //! several times longer than a 5th-order one, so a run needs far fewer right-hand-side
-//! evaluations even at 12 per step. Why the layout: the stages of one state component
-//! sit together (`[f64; 16]` per component), so every stage combination is a short dot
-//! product with constant coefficients and no bounds checks — the integrator runs millions
-//! of steps in a table or a sweep, and allocates nothing per step.
+//! evaluations even at 12 per step. Why the layout: each stage's derivative is one
+//! contiguous vector, written by the right-hand side in place, and every stage
+//! combination is unrolled over the stages its row uses, with constant coefficients:
+//! the integrator runs millions of steps in a table or a sweep, and allocates nothing
+//! per step.
 
 // The coefficients are written as published (30 digits): the compiler rounds each to the
 // nearest f64, and they can be checked against the source digit by digit.

@@ -24,7 +24,7 @@ pub(super) struct Piece<'a> {
     pub y_hat: &'a [f64],
     pub y2_hat: Option<&'a [f64]>,
     pub method: PieceMethod,
-    /// Nothing the ODE depends on changed at t0 (see [`dop853_piece`]).
+    /// Nothing the ODE depends on changed at t0 (see [`super::dop853::dop853_piece`]).
     pub same_rhs: bool,
     pub dop: &'a mut Dop853Work,
     pub rk4: &'a mut OdeWork,
