@@ -895,18 +895,18 @@ mod tests {
     #[test]
     fn a_dimension_known_at_compile_time_gives_the_same_bits_as_one_known_at_run_time() {
         // Two coupled oscillators with a quadrature: six components, as the paper's loop.
-        let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
+        fn coupled(t: f64, y: &[f64], dy: &mut [f64]) {
             dy[0] = y[1];
             dy[1] = -y[0].sin() - 0.1 * y[1] + 0.3 * (y[2] - y[0]);
             dy[2] = y[3];
             dy[3] = -y[2] - 0.3 * (y[2] - y[0]);
             dy[4] = y[0] * y[0];
             dy[5] = t * y[1].abs();
-        };
-        let run = |fixed: bool, f: &mut dyn FnMut(f64, &[f64], &mut [f64])| {
+        }
+        let run = |fixed: bool| {
             let mut y = [1.0, 0.5, -0.3, 0.0, 0.0, 0.0];
             let mut w = Dop853Work::new(6);
-            let mut g = |t: f64, y: &[f64], dy: &mut [f64]| f(t, y, dy);
+            let mut g = coupled;
             for (a, b) in [(0.0, 0.7), (0.7, 2.0), (2.0, 9.5)] {
                 if fixed {
                     dop853_piece_in(
@@ -937,8 +937,8 @@ mod tests {
             }
             (y, w.steps, w.evaluations)
         };
-        let fixed = run(true, &mut f);
-        let dynamic = run(false, &mut f);
+        let fixed = run(true);
+        let dynamic = run(false);
         assert_eq!(fixed.0.map(f64::to_bits), dynamic.0.map(f64::to_bits));
         assert_eq!((fixed.1, fixed.2), (dynamic.1, dynamic.2));
     }
