@@ -69,6 +69,27 @@ mod tests {
     }
 
     #[test]
+    fn squares_and_cubes_give_the_bits_of_powi() {
+        let (square, cube) = (compile("x^2"), compile("y^3"));
+        for (x, y) in [
+            (0.3f64, -1.2f64),
+            (1e200, 3.0),
+            (-7.5, 1e-110),
+            (f64::NAN, -0.0),
+        ] {
+            let s = square.value.eval_vec(&[x, y])[0];
+            let c = cube.value.eval_vec(&[x, y])[0];
+            // The exponent hidden from the optimiser: the run-time powi the tape used to call.
+            let (two, three) = (std::hint::black_box(2), std::hint::black_box(3));
+            assert!(
+                s.to_bits() == x.powi(two).to_bits() || (s.is_nan() && x.is_nan()),
+                "{s}"
+            );
+            assert_eq!(c.to_bits(), y.powi(three).to_bits(), "{c}");
+        }
+    }
+
+    #[test]
     fn a_sine_and_a_cosine_of_one_argument_evaluate_as_the_two_calls_would() {
         // sin x and cos x are fused into one sin_cos; sin y and cos y too, whichever comes
         // first; a lone cos(x + y) is a plain call.

@@ -68,6 +68,10 @@ impl Value for f64 {
             Op::Mul(a, b) => g(a) * g(b),
             Op::Div(a, b) => g(a) / g(b),
             Op::Neg(a) => -g(a),
+            // Squares and cubes inline: `powi` is a call into compiler-builtins, and a
+            // pH energy is full of x²; the products are the bits powi gives.
+            Op::Powi(a, 2) => g(a) * g(a),
+            Op::Powi(a, 3) => g(a) * g(a) * g(a),
             Op::Powi(a, n) => g(a).powi(n),
             Op::Pow(a, b) => g(a).powf(g(b)),
             Op::Call(f, a) => f.apply(g(a)),

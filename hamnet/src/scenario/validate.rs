@@ -5,7 +5,7 @@ use super::{matrix, DelayKind, LossConfig, Scenario, ScenarioError, TriggerKind}
 /// Most grid steps T/dt a scenario may ask for (1e10: 116 days at dt = 1 ms, hours of
 /// CPU): more is a typo, refused with the number before anything runs.
 pub const MAX_GRID_STEPS: f64 = 1e10;
-use crate::ph::{asymmetry, min_eigenvalue, PortHamiltonian};
+use crate::ph::{asymmetry, min_eigenvalue, Model, PortHamiltonian};
 
 fn probability(key: &str, v: f64) -> Result<(), ScenarioError> {
     if (0.0..=1.0).contains(&v) {
@@ -274,6 +274,14 @@ impl Scenario {
     /// Checks everything a run relies on (models, port dimensions, h, σ, Ω, delays, x0,
     /// T, dt dividing h, the metric); the error names the offending dotted key.
     pub fn validate(&self) -> Result<(), ScenarioError> {
+        self.validated_models().map(|_| ())
+    }
+
+    /// [`Scenario::validate`], handing back the plant and controller it built to check
+    /// them. Why: building a `kind = "ph"` model parses, differentiates and compiles its
+    /// energy — a run that validates and then builds again pays that twice, and for a
+    /// 20 s run of a small model that is a tenth of the run.
+    pub fn validated_models(&self) -> Result<(Model, Model), ScenarioError> {
         let plant = self.build_plant()?;
         let controller = self.build_controller()?;
         let (n1, n2, m) = (plant.state_dim(), controller.state_dim(), plant.port_dim());
@@ -373,6 +381,6 @@ impl Scenario {
         e.metric
             .resolve(&states)
             .map_err(|problem| ScenarioError::new("experiment.metric", problem))?;
-        Ok(())
+        Ok((plant, controller))
     }
 }

@@ -150,8 +150,15 @@ pub struct ClosedLoop {
 impl ClosedLoop {
     /// Builds Σ1, Σ2 and the metric a scenario names.
     pub fn from_scenario(s: &Scenario) -> Result<Self, ScenarioError> {
-        let plant = s.build_plant()?;
-        let controller = s.build_controller()?;
+        Self::from_models(s, s.build_plant()?, s.build_controller()?)
+    }
+
+    /// The loop of `plant` and `controller` (built from `s`) with the metric `s` names.
+    pub fn from_models(
+        s: &Scenario,
+        plant: Model,
+        controller: Model,
+    ) -> Result<Self, ScenarioError> {
         let (n1, n2, m) = (plant.state_dim(), controller.state_dim(), plant.port_dim());
         Ok(Self {
             plant,

@@ -146,10 +146,10 @@ pub enum SimError {
 
 /// Runs the scenario with the chosen semantics.
 pub fn simulate(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
-    s.validate()?;
+    let (plant, controller) = s.validated_models()?;
     match opts.integrator {
         Integrator::Grid => run_grid(s, opts),
-        _ => run_piecewise(s, opts),
+        _ => run_piecewise(s, opts, ClosedLoop::from_models(s, plant, controller)?),
     }
 }
 
@@ -247,8 +247,11 @@ pub(crate) fn metrics_from(
     }
 }
 
-fn run_piecewise(s: &Scenario, opts: SimOptions) -> Result<SimResult, SimError> {
-    let mut cl = ClosedLoop::from_scenario(s)?;
+fn run_piecewise(
+    s: &Scenario,
+    opts: SimOptions,
+    mut cl: ClosedLoop,
+) -> Result<SimResult, SimError> {
     let (n1, n2, m) = (cl.n1, cl.n2, cl.m);
     let nx = n1 + n2;
     let mut y = vec![0.0; cl.dim()];
