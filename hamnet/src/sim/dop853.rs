@@ -659,18 +659,8 @@ where
 
 #[cfg(test)]
 mod tests {
+    use super::super::ode::decay_problem::{decay, exact};
     use super::*;
-
-    /// ẏ = −y with quadratures of s = y: ∫y², ∫|y|, ∫t|y| have closed forms.
-    fn decay(t: f64, y: &[f64], dy: &mut [f64]) {
-        dy[0] = -y[0];
-        crate::metrics::quadrature_rates(t, y[0], &mut dy[1..]);
-    }
-
-    fn exact(t: f64) -> [f64; 4] {
-        let e = (-t).exp();
-        [e, (1.0 - e * e) / 2.0, 1.0 - e, 1.0 - (1.0 + t) * e]
-    }
 
     /// The harmonic oscillator q̈ = −q from (1, 0): q = cos t, p = −sin t.
     fn oscillator(_t: f64, y: &[f64], dy: &mut [f64]) {

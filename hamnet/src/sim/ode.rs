@@ -77,20 +77,26 @@ pub fn rk4_piece<F, O>(
     }
 }
 
+/// A test problem both integrators are checked on.
 #[cfg(test)]
-mod tests {
-    use super::*;
-
+pub(super) mod decay_problem {
     /// ẏ = −y with quadratures of s = y: ∫y², ∫|y|, ∫t|y| have closed forms.
-    fn decay(_t: f64, y: &[f64], dy: &mut [f64]) {
+    pub fn decay(t: f64, y: &[f64], dy: &mut [f64]) {
         dy[0] = -y[0];
-        crate::metrics::quadrature_rates(_t, y[0], &mut dy[1..]);
+        crate::metrics::quadrature_rates(t, y[0], &mut dy[1..]);
     }
 
-    fn exact(t: f64) -> [f64; 4] {
+    /// The solution of [`decay`] from (1, 0, 0, 0) at t.
+    pub fn exact(t: f64) -> [f64; 4] {
         let e = (-t).exp();
         [e, (1.0 - e * e) / 2.0, 1.0 - e, 1.0 - (1.0 + t) * e]
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::decay_problem::{decay, exact};
+    use super::*;
 
     #[test]
     fn rk4_integrates_signals_with_known_integrals() {
