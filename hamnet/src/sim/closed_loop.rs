@@ -148,11 +148,6 @@ pub struct ClosedLoop {
 }
 
 impl ClosedLoop {
-    /// Builds Σ1, Σ2 and the metric a scenario names.
-    pub fn from_scenario(s: &Scenario) -> Result<Self, ScenarioError> {
-        Self::from_models(s, s.build_plant()?, s.build_controller()?)
-    }
-
     /// The loop of `plant` and `controller` (built from `s`) with the metric `s` names.
     pub fn from_models(
         s: &Scenario,
