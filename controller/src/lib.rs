@@ -175,7 +175,8 @@ fn run_in(
             .subscriber_builder()
             .create()
             .map_err(ipc("network subscriber"))?,
-        csv: CsvWriter::binary(&out.join("controller.rows"), &columns)?.for_mode(session.spec.mode),
+        csv: CsvWriter::binary(&out.join("controller.rows"), &columns)?
+            .for_mode(session.spec.mode)?,
         row: Vec::new(),
         dt: s.experiment.dt,
         steps_per_sample: s.steps_per_sample(),

@@ -7,6 +7,9 @@
 use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
 
 const MAGIC: &str = "hamnet-rows 1";
 
@@ -93,7 +96,40 @@ impl RowWriter {
     }
 }
 
-/// Reads a row file from the start, one row at a time, in bounded memory.
+/// Where a reader's data ends.
+#[derive(Debug, Clone)]
+enum End {
+    /// At the end of the file: its writer has finished.
+    OfFile,
+    /// The file is still being written: at its end once `writers_done` is set (until then
+    /// the reader waits for more, polling every `poll`).
+    WhenDone {
+        writers_done: Arc<AtomicBool>,
+        poll: Duration,
+    },
+}
+
+impl End {
+    fn reached(&self) -> bool {
+        match self {
+            End::OfFile => true,
+            End::WhenDone { writers_done, .. } => writers_done.load(Ordering::Acquire),
+        }
+    }
+
+    fn wait(&self) {
+        if let End::WhenDone { poll, .. } = self {
+            std::thread::sleep(*poll);
+        }
+    }
+}
+
+/// How often a following reader looks for more rows: often enough that it keeps up with
+/// a lock-step run (~1 ms of wall time is ~1000 rows), seldom enough to cost nothing.
+pub const FOLLOW_POLL: Duration = Duration::from_millis(2);
+
+/// Reads a row file from the start, one row at a time, in bounded memory — a finished
+/// file ([`RowReader::open`]) or one its writer is still writing ([`RowReader::follow`]).
 #[derive(Debug)]
 pub struct RowReader {
     input: BufReader<File>,
@@ -102,25 +138,49 @@ pub struct RowReader {
     buf: Vec<u8>,
     /// Bytes of a partial last row (the writer was killed mid-row).
     trailing: usize,
+    end: End,
 }
 
 impl RowReader {
-    /// Opens `path` and reads its header.
+    /// Opens the finished file `path` and reads its header.
     pub fn open(path: &Path) -> Result<Self, RowFileError> {
         let f = File::open(path).map_err(io_err(path))?;
+        Self::start(path, f, End::OfFile)
+    }
+
+    /// Follows `path` while its writer writes it: waits for the file to appear and for
+    /// its header, and at the end of the data written so far waits for more, until
+    /// `writers_done` is set (the writer has exited or flushed for good) — then the data
+    /// ends where the file does. This is how the launcher merges a run's traces while
+    /// the run goes on. The file must not exist from an earlier run (the launcher
+    /// removes stale row files before it starts the processes).
+    pub fn follow(path: &Path, writers_done: Arc<AtomicBool>) -> Result<Self, RowFileError> {
+        let end = End::WhenDone {
+            writers_done,
+            poll: FOLLOW_POLL,
+        };
+        loop {
+            let done = end.reached();
+            match File::open(path) {
+                Ok(f) => return Self::start(path, f, end),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound && !done => end.wait(),
+                Err(e) => return Err(io_err(path)(e)),
+            }
+        }
+    }
+
+    fn start(path: &Path, f: File, end: End) -> Result<Self, RowFileError> {
         let mut input = BufReader::with_capacity(1 << 16, f);
         let bad = |problem: &str| RowFileError::Format {
             path: path.to_path_buf(),
             problem: problem.to_string(),
         };
-        let mut line = String::new();
-        input.read_line(&mut line).map_err(io_err(path))?;
-        if line.trim_end() != MAGIC {
+        let magic = read_line(&mut input, &end, path)?;
+        if magic.trim_end() != MAGIC {
             return Err(bad("no `hamnet-rows 1` header"));
         }
-        line.clear();
-        input.read_line(&mut line).map_err(io_err(path))?;
-        let columns = parse_names(line.trim_end()).ok_or_else(|| bad("no column list"))?;
+        let names = read_line(&mut input, &end, path)?;
+        let columns = parse_names(names.trim_end()).ok_or_else(|| bad("no column list"))?;
         let width = columns.len();
         Ok(Self {
             input,
@@ -128,6 +188,7 @@ impl RowReader {
             path: path.to_path_buf(),
             buf: vec![0u8; 8 * width],
             trailing: 0,
+            end,
         })
     }
 
@@ -145,8 +206,12 @@ impl RowReader {
     pub fn next_row(&mut self, row: &mut Vec<f64>) -> Result<bool, RowFileError> {
         let mut filled = 0;
         while filled < self.buf.len() {
+            // Read after looking at the flag: what was written before the writers were
+            // done is then visible to this read.
+            let done = self.end.reached();
             match self.input.read(&mut self.buf[filled..]) {
-                Ok(0) => break,
+                Ok(0) if done => break,
+                Ok(0) => self.end.wait(),
                 Ok(n) => filled += n,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
                 Err(e) => return Err(io_err(&self.path)(e)),
@@ -164,6 +229,32 @@ impl RowReader {
         );
         Ok(true)
     }
+}
+
+/// One header line (without its newline), waiting for it while the file is followed.
+/// Header lines are short: a longer one is not a row file's.
+fn read_line(input: &mut BufReader<File>, end: &End, path: &Path) -> Result<String, RowFileError> {
+    const LONGEST: usize = 1 << 20;
+    let mut line = Vec::new();
+    loop {
+        let done = end.reached();
+        let n = input
+            .by_ref()
+            .take((LONGEST - line.len()) as u64)
+            .read_until(b'\n', &mut line)
+            .map_err(io_err(path))?;
+        if line.last() == Some(&b'\n') {
+            line.pop();
+            break;
+        }
+        if line.len() >= LONGEST || (n == 0 && done) {
+            break;
+        }
+        if n == 0 {
+            end.wait();
+        }
+    }
+    Ok(String::from_utf8_lossy(&line).into_owned())
 }
 
 /// The JSON array of strings written by [`RowWriter::create`] (names are Rust-escaped,
@@ -217,6 +308,51 @@ mod tests {
             assert_eq!(a.to_bits(), b.to_bits());
         }
         std::fs::remove_file(path).unwrap();
+    }
+
+    #[test]
+    fn a_follower_reads_every_row_of_a_file_written_while_it_reads_and_stops_when_told() {
+        let path = scratch("follow");
+        let _ = std::fs::remove_file(&path);
+        let done = Arc::new(AtomicBool::new(false));
+        let cols = vec!["tick".to_string(), "x".to_string()];
+        let writer = {
+            let (path, cols, done) = (path.clone(), cols.clone(), done.clone());
+            std::thread::spawn(move || {
+                // The file appears only after the reader started waiting for it.
+                std::thread::sleep(Duration::from_millis(20));
+                let mut w = RowWriter::create(&path, &cols).unwrap();
+                for k in 0..300 {
+                    w.rows(&[k as f64, (k as f64).sin()]).unwrap();
+                    if k % 50 == 0 {
+                        w.flush().unwrap();
+                        std::thread::sleep(Duration::from_millis(5));
+                    }
+                }
+                w.flush().unwrap();
+                done.store(true, Ordering::Release);
+            })
+        };
+        let mut r = RowReader::follow(&path, done).unwrap();
+        assert_eq!(r.columns(), cols.as_slice());
+        let mut row = Vec::new();
+        let mut ticks = Vec::new();
+        while r.next_row(&mut row).unwrap() {
+            assert_eq!(row[1].to_bits(), row[0].sin().to_bits());
+            ticks.push(row[0] as u64);
+        }
+        writer.join().unwrap();
+        assert_eq!(ticks, (0..300).collect::<Vec<_>>());
+        assert!(!r.truncated());
+        std::fs::remove_file(path).unwrap();
+    }
+
+    #[test]
+    fn a_follower_of_a_file_that_never_appears_says_so_once_the_writers_are_done() {
+        let path = scratch("never");
+        let _ = std::fs::remove_file(&path);
+        let e = RowReader::follow(&path, Arc::new(AtomicBool::new(true))).unwrap_err();
+        assert!(e.to_string().contains("never"), "{e}");
     }
 
     #[test]

@@ -303,7 +303,7 @@ fn run_in(
                 .subscriber_builder()
                 .create()
                 .map_err(ipc("output subscriber"))?,
-            CsvWriter::create(&out.join("actuation.csv"), &header)?.for_mode(session.spec.mode),
+            CsvWriter::create(&out.join("actuation.csv"), &header)?.for_mode(session.spec.mode)?,
         )),
         None => None,
     };
@@ -317,7 +317,7 @@ fn run_in(
             .publisher_builder()
             .create()
             .map_err(ipc("network publisher"))?,
-        csv: CsvWriter::create(&out.join("network.csv"), &header)?.for_mode(session.spec.mode),
+        csv: CsvWriter::create(&out.join("network.csv"), &header)?.for_mode(session.spec.mode)?,
         clock: RealClock::punctual(0, session.spec.speed),
         measure: session.spec.mode == Mode::Realtime,
         receptions: VecDeque::new(),

@@ -171,7 +171,7 @@ fn run_joined(
             .map_err(ipc("network publisher"))?;
         std::fs::create_dir_all(&dir)
             .map_err(|e| RunError::Io(format!("`{}`: {e}", dir.display())))?;
-        let csv = CsvWriter::create(&dir.join("network.csv"), &header)?.for_mode(args.mode);
+        let csv = CsvWriter::create(&dir.join("network.csv"), &header)?.for_mode(args.mode)?;
         loops.push(LoopPorts {
             name: l.name.clone(),
             session,

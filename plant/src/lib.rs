@@ -179,7 +179,7 @@ fn run_in(
             &out.join("plant.rows"),
             &TraceLayout::plant_file_columns(&plant),
         )?
-        .for_mode(session.spec.mode),
+        .for_mode(session.spec.mode)?,
         row: Vec::new(),
         dt: s.experiment.dt,
         steps_per_sample: sps,

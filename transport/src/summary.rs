@@ -21,13 +21,14 @@ pub const BATCH_ROWS: usize = 256;
 /// Messages (batches, flushes) that may wait for the writer thread.
 pub const WRITER_BACKLOG: usize = 4;
 
-/// Where the writer thread puts rows.
+/// Where rows end up.
 enum Sink {
     Csv(BufWriter<std::fs::File>),
     Rows(hamnet_io::rows::RowWriter),
 }
 
-/// What the realtime loop hands to the writer thread.
+/// What the loop hands to the sink (directly in lock-step, through the writer thread in
+/// realtime).
 enum WriterMsg {
     /// Rows of equal width, flattened.
     Rows(Vec<f64>, usize),
@@ -41,29 +42,93 @@ enum WriterMsg {
     Background,
 }
 
-/// A CSV file written row by row. Formatting and file IO happen on a writer thread, so a
-/// realtime loop only hands over its numbers (measured: synchronous flushes at every
-/// sampling instant stalled the plant for ~1 ms, several periods at speed 4). The file
-/// is complete once [`CsvWriter::close`] returns (or the writer is dropped).
+impl Sink {
+    /// Does what one message asks.
+    fn handle(&mut self, msg: WriterMsg, path: &Path) -> Result<(), RunError> {
+        let err = |e: std::io::Error| RunError::Io(format!("{}: {e}", path.display()));
+        match (msg, self) {
+            (WriterMsg::Rows(v, width), sink) => sink.rows(&v, width, path)?,
+            (WriterMsg::Raw(s), Sink::Csv(out)) => writeln!(out, "{s}").map_err(err)?,
+            (WriterMsg::Raw(_), Sink::Rows(_)) => {
+                return Err(RunError::Io(format!(
+                    "{}: text rows in a binary row file",
+                    path.display()
+                )))
+            }
+            (WriterMsg::Flush, sink) => sink.flush(path)?,
+            (WriterMsg::FlushAck(done), sink) => {
+                sink.flush(path)?;
+                let _ = done.send(());
+            }
+            (WriterMsg::SideFile(path, text), _) => {
+                let _ = std::fs::write(path, text);
+            }
+            (WriterMsg::Background, _) => background_priority(),
+        }
+        Ok(())
+    }
+
+    /// Writes rows of `width` values (flattened).
+    fn rows(&mut self, values: &[f64], width: usize, path: &Path) -> Result<(), RunError> {
+        match self {
+            Sink::Csv(out) => {
+                for r in values.chunks(width.max(1)) {
+                    write_row(out, r)
+                        .map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
+                }
+                Ok(())
+            }
+            Sink::Rows(w) => w.rows(values).map_err(|e| RunError::Io(e.to_string())),
+        }
+    }
+
+    /// Hands what is buffered to the OS.
+    fn flush(&mut self, path: &Path) -> Result<(), RunError> {
+        match self {
+            Sink::Csv(out) => out
+                .flush()
+                .map_err(|e| RunError::Io(format!("{}: {e}", path.display()))),
+            Sink::Rows(w) => w.flush().map_err(|e| RunError::Io(e.to_string())),
+        }
+    }
+}
+
+/// Who writes: the loop itself, or a writer thread.
+enum Target {
+    /// Lock-step: the loop writes its rows itself. Waiting costs no deadline there, and
+    /// handing rows to a thread cost two context switches per sampling period for each
+    /// process (measured: the largest share of a lock-step run's kernel time).
+    Inline(Sink),
+    /// Realtime: a writer thread does the formatting and file IO.
+    Thread {
+        tx: Option<std::sync::mpsc::SyncSender<WriterMsg>>,
+        thread: Option<std::thread::JoinHandle<Result<(), RunError>>>,
+        /// Never wait for the writer; what it cannot take yet waits here (it grows only
+        /// while the writer is starved of CPU, by the rows of that time).
+        never_block: bool,
+        backlog: std::collections::VecDeque<WriterMsg>,
+    },
+    /// Closed (or the sink failed).
+    Closed,
+}
+
+/// A trace file written row by row: CSV text or a binary row file. In lock-step the
+/// loop writes it itself; in realtime ([`CsvWriter::for_mode`]) formatting and file IO
+/// happen on a writer thread, so a realtime loop only hands over its numbers (measured:
+/// synchronous flushes at every sampling instant stalled the plant for ~1 ms, several
+/// periods at speed 4). The file is complete once [`CsvWriter::close`] returns (or the
+/// writer is dropped).
 pub struct CsvWriter {
     /// Rows collected here and handed over in batches: one wake-up of the writer thread
     /// per batch, not per tick.
     pending: Vec<f64>,
     width: usize,
-    tx: Option<std::sync::mpsc::SyncSender<WriterMsg>>,
-    thread: Option<std::thread::JoinHandle<Result<(), RunError>>>,
+    target: Target,
     path: std::path::PathBuf,
-    /// Realtime: never wait for the writer; what it cannot take yet waits here (it grows
-    /// only while the writer is starved of CPU, by the rows of that time).
-    never_block: bool,
-    backlog: std::collections::VecDeque<WriterMsg>,
 }
 
 /// A realtime loop's writer thread must never take a core from the loop: it runs under
 /// SCHED_IDLE (also when the process itself runs under SCHED_FIFO, which threads inherit).
-/// A lock-step loop's writer keeps the normal policy: the loop waits for its rows every
-/// sampling period, and under SCHED_IDLE that wait lasted as long as any other thread of
-/// the machine (the launcher's reference, the peer processes) kept both cores busy.
 fn background_priority() {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: changes the scheduling policy of the calling thread only (pid 0).
@@ -95,7 +160,7 @@ impl CsvWriter {
         let mut out = BufWriter::with_capacity(1 << 16, f);
         writeln!(out, "{}", header.join(","))
             .map_err(|e| RunError::Io(format!("{}: {e}", path.display())))?;
-        Self::start(path, header, Sink::Csv(out))
+        Ok(Self::inline(path, header, Sink::Csv(out)))
     }
 
     /// A row file (`hamnet_io::rows`: binary f64 rows, no formatting) with these columns:
@@ -103,124 +168,131 @@ impl CsvWriter {
     pub fn binary(path: &Path, header: &[String]) -> Result<Self, RunError> {
         let w = hamnet_io::rows::RowWriter::create(path, header)
             .map_err(|e| RunError::Io(e.to_string()))?;
-        Self::start(path, header, Sink::Rows(w))
+        Ok(Self::inline(path, header, Sink::Rows(w)))
     }
 
-    fn start(path: &Path, header: &[String], mut sink: Sink) -> Result<Self, RunError> {
-        // Bounded: when the writer falls behind, the loop waits for it instead of piling
-        // rows up in memory (a SIGKILL then loses at most this backlog and what the
-        // writer holds, and memory stays flat for runs of any length).
+    fn inline(path: &Path, header: &[String], sink: Sink) -> Self {
+        Self {
+            pending: Vec::new(),
+            width: header.len(),
+            target: Target::Inline(sink),
+            path: path.to_path_buf(),
+        }
+    }
+
+    /// Moves the sink onto a writer thread. Bounded: when the writer falls behind, the
+    /// loop waits for it (unless [`CsvWriter::never_block`]) instead of piling rows up
+    /// in memory (a SIGKILL then loses at most this backlog and what the writer holds,
+    /// and memory stays flat for runs of any length).
+    fn on_writer_thread(mut self) -> Result<Self, RunError> {
+        let Target::Inline(mut sink) = std::mem::replace(&mut self.target, Target::Closed) else {
+            return Ok(self);
+        };
         let (tx, rx) = std::sync::mpsc::sync_channel::<WriterMsg>(WRITER_BACKLOG);
-        let p = path.to_path_buf();
+        let p = self.path.clone();
         let thread = std::thread::Builder::new()
             .name("trace-writer".into())
             .spawn(move || {
-                let err = |e: std::io::Error| RunError::Io(format!("{}: {e}", p.display()));
-                let rows_err = |e: hamnet_io::rows::RowFileError| RunError::Io(e.to_string());
                 for msg in rx {
-                    match (msg, &mut sink) {
-                        (WriterMsg::Rows(v, width), Sink::Csv(out)) => {
-                            for r in v.chunks(width.max(1)) {
-                                write_row(out, r).map_err(err)?;
-                            }
-                        }
-                        (WriterMsg::Rows(v, _), Sink::Rows(w)) => w.rows(&v).map_err(rows_err)?,
-                        (WriterMsg::Raw(s), Sink::Csv(out)) => writeln!(out, "{s}").map_err(err)?,
-                        (WriterMsg::Raw(_), Sink::Rows(_)) => {
-                            return Err(RunError::Io(format!(
-                                "{}: text rows in a binary row file",
-                                p.display()
-                            )))
-                        }
-                        (WriterMsg::Flush, Sink::Csv(out)) => out.flush().map_err(err)?,
-                        (WriterMsg::Flush, Sink::Rows(w)) => w.flush().map_err(rows_err)?,
-                        (WriterMsg::FlushAck(done), sink) => {
-                            match sink {
-                                Sink::Csv(out) => out.flush().map_err(err)?,
-                                Sink::Rows(w) => w.flush().map_err(rows_err)?,
-                            }
-                            let _ = done.send(());
-                        }
-                        (WriterMsg::SideFile(path, text), _) => {
-                            let _ = std::fs::write(path, text);
-                        }
-                        (WriterMsg::Background, _) => background_priority(),
-                    }
+                    sink.handle(msg, &p)?;
                 }
-                match &mut sink {
-                    Sink::Csv(out) => out.flush().map_err(err),
-                    Sink::Rows(w) => w.flush().map_err(rows_err),
-                }
+                sink.flush(&p)
             })
             .map_err(|e| RunError::Io(format!("cannot start the trace writer: {e}")))?;
-        Ok(Self {
-            pending: Vec::new(),
-            width: header.len(),
+        self.target = Target::Thread {
             tx: Some(tx),
             thread: Some(thread),
-            path: path.to_path_buf(),
             never_block: false,
             backlog: Default::default(),
-        })
+        };
+        Ok(self)
     }
 
-    /// The writer policy of a run's mode: a realtime loop never waits for the writer
-    /// ([`CsvWriter::never_block`]); a lock-step one does when the writer falls behind
-    /// (bounded backlog).
-    pub fn for_mode(self, mode: Mode) -> Self {
+    /// The writer policy of a run's mode: a realtime loop hands its rows to a writer
+    /// thread and never waits for it ([`CsvWriter::never_block`]); a lock-step one writes
+    /// them itself.
+    pub fn for_mode(self, mode: Mode) -> Result<Self, RunError> {
         match mode {
             Mode::Realtime => self.never_block(),
-            Mode::Lockstep => self,
+            Mode::Lockstep => Ok(self),
         }
     }
 
-    /// Never make the caller wait for the writer thread (a realtime loop must not block
-    /// on file IO): messages it cannot take yet are kept and handed over later.
-    pub fn never_block(mut self) -> Self {
-        self.never_block = true;
-        // The first message of an empty channel: it cannot be full.
-        if let Some(tx) = &self.tx {
-            let _ = tx.try_send(WriterMsg::Background);
-        }
-        self
-    }
-
-    /// Hands a message to the writer thread; when the thread has stopped (a write
-    /// failed, e.g. no space left on the device), its own error, naming the file.
-    fn send(&mut self, m: WriterMsg) -> Result<(), RunError> {
-        if self.never_block {
-            use std::sync::mpsc::TrySendError;
-            self.backlog.push_back(m);
-            while let Some(next) = self.backlog.pop_front() {
-                match self.tx.as_ref().map(|tx| tx.try_send(next)) {
-                    Some(Ok(())) => {}
-                    Some(Err(TrySendError::Full(back))) => {
-                        self.backlog.push_front(back);
-                        return Ok(());
-                    }
-                    _ => return self.stopped(),
-                }
+    /// Never make the caller wait for file IO (a realtime loop must not block on it):
+    /// the rows go to a writer thread under SCHED_IDLE, and messages it cannot take yet
+    /// are kept and handed over later.
+    pub fn never_block(self) -> Result<Self, RunError> {
+        let mut w = self.on_writer_thread()?;
+        if let Target::Thread {
+            tx, never_block, ..
+        } = &mut w.target
+        {
+            *never_block = true;
+            // The first message of an empty channel: it cannot be full.
+            if let Some(tx) = tx {
+                let _ = tx.try_send(WriterMsg::Background);
             }
-            return Ok(());
         }
-        if self.tx.as_ref().is_some_and(|tx| tx.send(m).is_ok()) {
-            return Ok(());
-        }
-        self.stopped()
+        Ok(w)
     }
 
-    /// The writer thread has stopped: its own error, or that it stopped.
+    /// Hands a message to the sink (or the writer thread); when the sink or the thread
+    /// has failed (e.g. no space left on the device), its own error, naming the file.
+    fn send(&mut self, m: WriterMsg) -> Result<(), RunError> {
+        match &mut self.target {
+            Target::Inline(sink) => {
+                let r = sink.handle(m, &self.path);
+                if r.is_err() {
+                    self.target = Target::Closed;
+                }
+                r
+            }
+            Target::Thread {
+                tx,
+                never_block: true,
+                backlog,
+                ..
+            } => {
+                use std::sync::mpsc::TrySendError;
+                backlog.push_back(m);
+                while let Some(next) = backlog.pop_front() {
+                    match tx.as_ref().map(|tx| tx.try_send(next)) {
+                        Some(Ok(())) => {}
+                        Some(Err(TrySendError::Full(back))) => {
+                            backlog.push_front(back);
+                            return Ok(());
+                        }
+                        _ => return self.stopped(),
+                    }
+                }
+                Ok(())
+            }
+            Target::Thread { tx, .. } => {
+                if tx.as_ref().is_some_and(|tx| tx.send(m).is_ok()) {
+                    return Ok(());
+                }
+                self.stopped()
+            }
+            Target::Closed => self.stopped(),
+        }
+    }
+
+    /// The writer has stopped: the thread's own error, or that it stopped.
     fn stopped(&mut self) -> Result<(), RunError> {
-        self.tx = None;
         let stopped = RunError::Io(format!("{}: the trace writer stopped", self.path.display()));
-        match self.thread.take().map(|t| t.join()) {
-            Some(Ok(Err(e))) => Err(e),
+        match std::mem::replace(&mut self.target, Target::Closed) {
+            Target::Thread {
+                thread: Some(t), ..
+            } => match t.join() {
+                Ok(Err(e)) => Err(e),
+                _ => Err(stopped),
+            },
             _ => Err(stopped),
         }
     }
 
     /// Queues one row of numbers (shortest round-trip formatting); rows are handed to
-    /// the writer thread in batches of [`BATCH_ROWS`].
+    /// the sink in batches of [`BATCH_ROWS`].
     pub fn row(&mut self, values: &[f64]) -> Result<(), RunError> {
         if values.len() != self.width {
             return Err(RunError::Io(format!(
@@ -241,6 +313,15 @@ impl CsvWriter {
         if self.pending.is_empty() {
             return Ok(());
         }
+        if let Target::Inline(sink) = &mut self.target {
+            // No hand-over: the batch buffer is reused.
+            let r = sink.rows(&self.pending, self.width, &self.path);
+            self.pending.clear();
+            if r.is_err() {
+                self.target = Target::Closed;
+            }
+            return r;
+        }
         let rows = std::mem::replace(
             &mut self.pending,
             Vec::with_capacity(BATCH_ROWS * self.width),
@@ -254,46 +335,63 @@ impl CsvWriter {
         self.send(WriterMsg::Raw(fields.join(",")))
     }
 
-    /// Hands over what is pending and asks the writer thread to flush (does not wait).
+    /// Hands over what is pending and asks for it to be flushed to the OS (a writer
+    /// thread is not waited for).
     pub fn flush(&mut self) -> Result<(), RunError> {
         self.ship()?;
         self.send(WriterMsg::Flush)
     }
 
-    /// Hands over what is pending and waits until the writer thread has written it to
-    /// the OS: afterwards a SIGKILL loses none of it. For lock-step runs, where waiting
-    /// costs no deadline (a round trip per sampling period).
+    /// Hands over what is pending and waits until it has been written to the OS:
+    /// afterwards a SIGKILL loses none of it. For lock-step runs, where waiting costs no
+    /// deadline (there the loop writes itself, so this is one `write`).
     pub fn flush_and_wait(&mut self) -> Result<(), RunError> {
         self.ship()?;
+        if matches!(self.target, Target::Inline(_)) {
+            return self.send(WriterMsg::Flush);
+        }
         let (tx, rx) = std::sync::mpsc::sync_channel(1);
         self.send(WriterMsg::FlushAck(tx))?;
         rx.recv()
             .map_err(|_| RunError::Io(format!("{}: the trace writer stopped", self.path.display())))
     }
 
-    /// Has the writer thread replace a small side file.
+    /// Has the writer replace a small side file.
     pub fn side_file(&mut self, path: &Path, text: String) -> Result<(), RunError> {
         self.send(WriterMsg::SideFile(path.to_path_buf(), text))
     }
 
     /// Writes everything queued and closes the file.
     pub fn close(&mut self) -> Result<(), RunError> {
-        if self.tx.is_some() {
+        if !matches!(self.target, Target::Closed) {
             self.ship()?;
-            self.never_block = false;
-            while let Some(m) = self.backlog.pop_front() {
-                self.send(m)?;
-            }
         }
-        self.tx = None;
-        match self.thread.take() {
-            Some(t) => t.join().map_err(|_| {
-                RunError::Io(format!(
-                    "{}: the trace writer panicked",
-                    self.path.display()
-                ))
-            })?,
-            None => Ok(()),
+        match std::mem::replace(&mut self.target, Target::Closed) {
+            Target::Inline(mut sink) => sink.flush(&self.path),
+            Target::Thread {
+                tx,
+                thread,
+                backlog,
+                ..
+            } => {
+                if let Some(tx) = tx {
+                    for m in backlog {
+                        if tx.send(m).is_err() {
+                            break;
+                        }
+                    }
+                }
+                match thread {
+                    Some(t) => t.join().map_err(|_| {
+                        RunError::Io(format!(
+                            "{}: the trace writer panicked",
+                            self.path.display()
+                        ))
+                    })?,
+                    None => Ok(()),
+                }
+            }
+            Target::Closed => Ok(()),
         }
     }
 }

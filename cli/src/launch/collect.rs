@@ -181,19 +181,39 @@ struct RowComparison {
     max_abs_state: f64,
 }
 
+/// The row files the processes and the reference write into the run directory.
+pub const ROW_FILES: [&str; 3] = ["plant.rows", "controller.rows", REFERENCE_ROWS];
+
+/// The rows of a run merged into its recording, which is not finished yet (the packets
+/// and the final metadata come once the processes have exited).
+pub struct MergedRows {
+    rec: RecordingWriter,
+    path: std::path::PathBuf,
+    cmp: RowComparison,
+}
+
+impl MergedRows {
+    /// The run did not complete: the recording is removed, the row files stay.
+    pub fn abandon(self) {
+        self.rec.abandon();
+    }
+}
+
 /// Joins `plant.rows` and `controller.rows` on the tick, compares each row with
-/// `reference.rows`, writes the recording (rows and the packets of `network.csv`), and
-/// removes the row files once the recording is complete.
-pub fn collect(
+/// `reference.rows` and writes the rows into the recording — while the run goes on: the
+/// files are followed until `writers_done` is set (the processes have exited and the
+/// reference has finished), so a lock-step launch merges its traces on the core the
+/// run leaves free instead of after it.
+pub fn merge_rows(
     dir: &Path,
     s: &Scenario,
-    reference: &SimResult,
     mode: Mode,
-    tolerance: f64,
     every: u64,
-) -> Result<Collected, CliError> {
+    writers_done: std::sync::Arc<AtomicBool>,
+) -> Result<MergedRows, CliError> {
     let layout = TraceLayout::new(&s.build_plant()?, &s.build_controller()?);
-    let open = |name: &str| RowReader::open(&dir.join(name)).map_err(failed);
+    let open =
+        |name: &str| RowReader::follow(&dir.join(name), writers_done.clone()).map_err(failed);
     let mut plant = open("plant.rows")?;
     let mut ctrl = open("controller.rows")?;
     let mut refr = open(REFERENCE_ROWS)?;
@@ -269,6 +289,31 @@ pub fn collect(
             cmp.identical = false;
             cmp.max_abs_state = f64::INFINITY;
         }
+        Ok(())
+    })();
+    match written {
+        Ok(()) => Ok(MergedRows { rec, path, cmp }),
+        Err(e) => {
+            rec.abandon();
+            Err(e)
+        }
+    }
+}
+
+/// Finishes collecting a completed run: the packets of `network.csv` (and
+/// `actuation.csv`) into the recording after its rows, the metrics from the summaries,
+/// the comparison with the reference; removes the row files once the recording is
+/// complete.
+pub fn collect(
+    dir: &Path,
+    s: &Scenario,
+    reference: &SimResult,
+    mode: Mode,
+    tolerance: f64,
+    merged: MergedRows,
+) -> Result<Collected, CliError> {
+    let MergedRows { mut rec, path, cmp } = merged;
+    let packets = (|| -> Result<(), CliError> {
         for packet in network_packets(&dir.join("network.csv"), s.experiment.dt)? {
             rec.packet(&packet).map_err(failed)?;
         }
@@ -279,12 +324,12 @@ pub fn collect(
         }
         Ok(())
     })();
-    if let Err(e) = written {
+    if let Err(e) = packets {
         rec.abandon();
         return Err(e);
     }
     rec.finish().map_err(failed)?;
-    for f in ["plant.rows", "controller.rows", REFERENCE_ROWS] {
+    for f in ROW_FILES {
         let _ = std::fs::remove_file(dir.join(f));
     }
     let recording_bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
@@ -554,6 +599,12 @@ pub fn text(m: &super::Manifest, c: &Collected) -> String {
         m.simulated_per_wall,
         m.processes_wall_time_s,
         m.duration / m.processes_wall_time_s.max(1e-9)
+    );
+    let p = &m.phases;
+    let _ = writeln!(
+        s,
+        "  by phase        certify {:.3} s, prepare {:.3} s, processes {:.3} s, reference wait {:.3} s, collect {:.3} s",
+        p.certify_s, p.prepare_s, p.processes_s, p.reference_wait_s, p.collect_s
     );
     s
 }

@@ -70,6 +70,24 @@ pub struct LaunchArgs {
     pub bin_dir: Option<PathBuf>,
 }
 
+/// The whole command's wall time by phase (s): what `wall_time_s` is made of, so a slow
+/// launch says whether the certificate, the processes or the collection was slow.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Phases {
+    /// Loading the scenario and the certificate gate (Clarabel and the re-check).
+    pub certify_s: f64,
+    /// Writing the run directory's scenario and preparing the launch.
+    pub prepare_s: f64,
+    /// Starting, running and stopping the three processes (the reference runs beside them
+    /// in lock-step).
+    pub processes_s: f64,
+    /// After the processes ended: waiting for the reference and the merge of the traces
+    /// (lock-step: they run beside the processes), or running them (realtime).
+    pub reference_wait_s: f64,
+    /// Finishing the recording (the packets), the metrics and the comparison.
+    pub collect_s: f64,
+}
+
 /// The gate's record in run.json.
 #[derive(Debug, Clone, Serialize)]
 pub struct Gate {
@@ -171,6 +189,8 @@ pub struct Manifest {
     pub simulated_per_wall: f64,
     /// From starting the three processes to the last one's exit (s).
     pub processes_wall_time_s: f64,
+    /// Where the whole command's wall time went.
+    pub phases: Phases,
     /// Simulated duration T (s).
     pub duration: f64,
     /// The recording written.
@@ -257,6 +277,10 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
             e => CliError::BadInput(e.to_string()),
         })?;
     let gate = gate_of(&report, args.uncertified);
+    let mut phases = Phases {
+        certify_s: command_started.elapsed().as_secs_f64(),
+        ..Phases::default()
+    };
     // A regional certificate covers the run only when x0 is inside its region.
     if report.verdict == Verdict::Certified && !report.admits_run() {
         if !args.uncertified {
@@ -343,14 +367,51 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         r
     };
     let cancel_reference = || cancel.store(true, std::sync::atomic::Ordering::Relaxed);
-    // Lock-step: the reference runs on the other core while the processes run. Realtime:
-    // afterwards, so that it cannot disturb the processes' deadlines.
+    // Row files of an earlier run in the same directory would be followed as this one's.
+    for f in collect::ROW_FILES {
+        let _ = std::fs::remove_file(dir.join(f));
+    }
+    let writers_done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let merge = || {
+        collect::merge_rows(
+            &dir,
+            &scenario,
+            args.mode,
+            args.trace_every,
+            writers_done.clone(),
+        )
+    };
+    // Lock-step: the reference and the merge of the traces run on the other core while
+    // the processes run. Realtime: afterwards, so that they cannot disturb the
+    // processes' deadlines.
     let processes_started = std::time::Instant::now();
-    let (outcome, processes_wall, reference) =
-        supervise::run_with_reference(&plan, processes_started, reference_sim, &cancel_reference);
+    phases.prepare_s = (processes_started - command_started).as_secs_f64() - phases.certify_s;
+    let (outcome, processes_wall, reference, merged) = std::thread::scope(|scope| {
+        let merging = (args.mode == Mode::Lockstep).then(|| scope.spawn(merge));
+        let (outcome, wall, reference) = supervise::run_with_reference(
+            &plan,
+            processes_started,
+            reference_sim,
+            &cancel_reference,
+        );
+        writers_done.store(true, std::sync::atomic::Ordering::Release);
+        let merged = match merging {
+            Some(m) => m.join(),
+            None if outcome.is_ok() => Ok(merge()),
+            None => Ok(Err(CliError::Failed("not merged".into()))),
+        };
+        (outcome, wall, reference, merged)
+    });
+    phases.processes_s = processes_wall;
+    phases.reference_wait_s = processes_started.elapsed().as_secs_f64() - processes_wall;
     let reference = reference.unwrap_or_else(|| Ok(Err(CliError::Failed("not run".into()))));
+    let merged =
+        merged.unwrap_or_else(|_| Err(CliError::Failed("merging the traces panicked".into())));
     transport::cleanup::remove_run_files(&run_id);
     if let Err(e) = outcome {
+        if let Ok(m) = merged {
+            m.abandon();
+        }
         let _ = std::fs::remove_file(dir.join(collect::REFERENCE_ROWS));
         // The manifest of a run that did not complete: why, and what each process said.
         let processes: Vec<serde_json::Value> = Role::ALL
@@ -376,14 +437,16 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
     }
     let reference =
         reference.map_err(|_| CliError::Failed("the reference simulation panicked".into()))??;
+    let collect_started = std::time::Instant::now();
     let collected = collect(
         &dir,
         &scenario,
         &reference,
         args.mode,
         args.realtime_tolerance(),
-        args.trace_every,
+        merged?,
     )?;
+    phases.collect_s = collect_started.elapsed().as_secs_f64();
     let wall = command_started.elapsed().as_secs_f64();
     let manifest = Manifest {
         run_id,
@@ -415,6 +478,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         wall_time_s: wall,
         simulated_per_wall: scenario.experiment.duration / wall,
         processes_wall_time_s: processes_wall,
+        phases,
         duration: scenario.experiment.duration,
         recording: RecordingInfo {
             file: hamnet_io::recording::RECORDING_FILE.into(),
@@ -464,6 +528,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         v["wall_time_s"] = wall.into();
         v["simulated_per_wall"] = manifest.simulated_per_wall.into();
         v["processes_wall_time_s"] = manifest.processes_wall_time_s.into();
+        v["phases"] = serde_json::to_value(manifest.phases).expect("json");
         v["recording"] = serde_json::to_value(&manifest.recording).expect("json");
         v["peak_rss_kb"] = serde_json::to_value(manifest.peak_rss_kb).expect("json");
         crate::print_json(out, &v).map_err(io)?;

@@ -239,13 +239,16 @@ fn outcome_of(
         actuation_packets: Vec::new(),
         trace: None,
     };
+    // The loop's files are complete: writers done.
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let merged = collect::merge_rows(loop_dir, &l.scenario, mode, every, done)?;
     let collected = collect::collect(
         loop_dir,
         &l.scenario,
         &reference_run,
         mode,
         tolerance,
-        every,
+        merged,
     )?;
     let _ = std::fs::remove_file(loop_dir.join(REFERENCE_ROWS));
     // What `hamnet report <dir>/<loop>` reads next to the recording.
