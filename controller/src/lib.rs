@@ -72,8 +72,11 @@ impl Ports for ControllerPorts {
         Role::Network
     }
 
-    /// Outputs go out in batches of [`BATCH`] consecutive ticks (the plant waits for a
-    /// full batch only in lock-step, where it is woken).
+    /// Outputs go out in batches of [`BATCH`] consecutive ticks. A full batch is
+    /// published without waking the plant: in lock-step the plant is woken once, when
+    /// the controller blocks at its horizon (the scheduler's flush), not per batch —
+    /// measured, a wake-up per batch cost more than the overlap it bought on two cores.
+    /// A realtime plant polls at its own deadlines.
     fn send(&mut self, session: &Session, o: Output) -> Result<(), RunError> {
         if self.batch.count == 0 {
             self.batch.first_tick = o.tick;
@@ -86,7 +89,7 @@ impl Ports for ControllerPorts {
             self.wake_network = true;
         }
         if self.batch.count as usize == BATCH {
-            self.publish(session, true)?;
+            self.publish(session, false)?;
         }
         Ok(())
     }
