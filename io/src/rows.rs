@@ -204,8 +204,17 @@ impl RowReader {
 
     /// The next row into `row`; false at the end of the file.
     pub fn next_row(&mut self, row: &mut Vec<f64>) -> Result<bool, RowFileError> {
+        let width = self.buf.len();
+        // The usual case: the whole row is in the reader's buffer, decoded in place (a
+        // copy into `buf` first cost a memcpy call per row, the launcher's largest item).
+        let buffered = self.input.buffer();
+        if buffered.len() >= width {
+            decode(&buffered[..width], row);
+            self.input.consume(width);
+            return Ok(true);
+        }
         let mut filled = 0;
-        while filled < self.buf.len() {
+        while filled < width {
             // Read after looking at the flag: what was written before the writers were
             // done is then visible to this read.
             let done = self.end.reached();
@@ -217,18 +226,23 @@ impl RowReader {
                 Err(e) => return Err(io_err(&self.path)(e)),
             }
         }
-        if filled < self.buf.len() {
+        if filled < width {
             self.trailing = filled;
             return Ok(false);
         }
-        row.clear();
-        row.extend(
-            self.buf
-                .chunks_exact(8)
-                .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))),
-        );
+        decode(&self.buf, row);
         Ok(true)
     }
+}
+
+/// Little-endian f64s of `bytes` into `row` (replacing its contents).
+fn decode(bytes: &[u8], row: &mut Vec<f64>) {
+    row.clear();
+    row.extend(
+        bytes
+            .chunks_exact(8)
+            .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))),
+    );
 }
 
 /// One header line (without its newline), waiting for it while the file is followed.

@@ -51,16 +51,14 @@ impl PlantStepper {
     /// One RK4 step of `dt` from time `t` with u1 = −y2 and the controller's energy H2
     /// held (H2 matters only when the metric is H).
     pub fn step(&mut self, t: f64, u1: &[f64], h2: f64, dt: f64) {
-        let plant = &self.plant;
-        let metric = self.metric;
-        let n1 = plant.state_dim();
-        let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
-            let h1 = plant.dynamics_and_energy(&y[..n1], u1, &mut dy[..n1]);
-            let s = metric.value(&y[..n1], h1, h2);
-            quadrature_rates(t, s, &mut dy[n1..]);
-        };
-        rk4_step(&mut f, t, &mut self.state, dt, &mut self.work);
-        flush_subnormals(&mut self.state[..n1]);
+        // One match per step, not per evaluation: the four evaluations of the step are
+        // then direct (inlinable) calls of the concrete model.
+        let (state, work, metric) = (&mut self.state, &mut self.work, self.metric);
+        match &self.plant {
+            Model::Pendulum(p) => plant_step(p, metric, state, work, t, u1, h2, dt),
+            Model::Linear(p) => plant_step(p, metric, state, work, t, u1, h2, dt),
+            Model::Expression(p) => plant_step(p, metric, state, work, t, u1, h2, dt),
+        }
     }
 
     /// The plant state x1.
@@ -85,6 +83,44 @@ impl PlantStepper {
     }
 }
 
+/// [`PlantStepper::step`] for a concrete plant model.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn plant_step<P: PortHamiltonian>(
+    plant: &P,
+    metric: Metric,
+    state: &mut [f64],
+    work: &mut OdeWork,
+    t: f64,
+    u1: &[f64],
+    h2: f64,
+    dt: f64,
+) {
+    let n1 = plant.state_dim();
+    let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
+        let h1 = plant.dynamics_and_energy(&y[..n1], u1, &mut dy[..n1]);
+        let s = metric.value(&y[..n1], h1, h2);
+        quadrature_rates(t, s, &mut dy[n1..]);
+    };
+    rk4_step(&mut f, t, state, dt, work);
+    flush_subnormals(&mut state[..n1]);
+}
+
+/// [`ControllerStepper::step`] for a concrete controller model.
+#[inline(always)]
+fn controller_step<C: PortHamiltonian>(
+    c: &C,
+    state: &mut [f64],
+    work: &mut OdeWork,
+    t: f64,
+    u2: &[f64],
+    dt: f64,
+) {
+    let mut f = |_t: f64, y: &[f64], dy: &mut [f64]| c.dynamics(y, u2, dy);
+    rk4_step(&mut f, t, state, dt, work);
+    flush_subnormals(state);
+}
+
 /// Controller side of one grid step: Σ2 advances by one RK4 step with u2 = ŷ1 held.
 #[derive(Debug)]
 pub struct ControllerStepper {
@@ -106,10 +142,12 @@ impl ControllerStepper {
 
     /// One RK4 step of `dt` from time `t` with u2 = ŷ1 held.
     pub fn step(&mut self, t: f64, u2: &[f64], dt: f64) {
-        let c = &self.controller;
-        let mut f = |_t: f64, y: &[f64], dy: &mut [f64]| c.dynamics(y, u2, dy);
-        rk4_step(&mut f, t, &mut self.state, dt, &mut self.work);
-        flush_subnormals(&mut self.state);
+        let (state, work) = (&mut self.state, &mut self.work);
+        match &self.controller {
+            Model::Pendulum(c) => controller_step(c, state, work, t, u2, dt),
+            Model::Linear(c) => controller_step(c, state, work, t, u2, dt),
+            Model::Expression(c) => controller_step(c, state, work, t, u2, dt),
+        }
     }
 
     /// The controller state x2.
