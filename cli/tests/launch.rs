@@ -201,6 +201,46 @@ fn a_lockstep_launch_of_the_paper_is_bit_identical_to_the_grid_simulation() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// A sampling period of exactly 64 ticks (one full output batch) ends on a full batch,
+/// which the controller publishes without waking the plant; the wake-up it then owes the
+/// plant when it blocks must not be lost (it was, once: the plant slept out its 5 ms wait
+/// slice every period, and this 200 s run took ≥ 3125 × 5 ms ≈ 16 s instead of ~1.5 s).
+#[test]
+fn a_lockstep_launch_whose_sampling_period_is_one_full_output_batch_does_not_stall() {
+    let run = run_id("batch64");
+    let _guard = guard(&run);
+    let dir = scratch(&run);
+    let started = Instant::now();
+    let o = launch(
+        &run,
+        &dir,
+        &[
+            "--mode",
+            "lockstep",
+            "--set",
+            "trigger.h=0.064",
+            "--set",
+            "experiment.duration=200",
+        ],
+    );
+    let wall = started.elapsed();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v = json(&o);
+    assert_eq!(v["comparison"]["bit_identical"], true);
+    // Half the stall's lower bound: far above a loaded machine's ~3 s, far below 16 s.
+    assert!(
+        wall < Duration::from_secs(8),
+        "a 200 s lock-step run with 64-tick sampling periods took {wall:?}"
+    );
+    assert_no_leftovers(&run);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 #[test]
 fn a_short_realtime_launch_at_speed_four_is_within_tolerance_of_the_reference() {
     let run = run_id("realtime");

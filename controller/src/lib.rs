@@ -42,9 +42,15 @@ struct ControllerPorts {
     steps_per_actuation: Option<u64>,
     /// The batch being filled holds an actuation sampling tick.
     wake_network: bool,
+    /// Outputs were published since the plant was last notified.
+    plant_unwoken: bool,
 }
 
 impl ControllerPorts {
+    /// Publishes the batch being filled (if any). With `wake`, notifies the plant when
+    /// anything was published since its last notification — also when that was a full
+    /// batch published without waking it and the batch now is empty (a sampling period
+    /// that is a multiple of [`BATCH`] ticks ends on a full batch).
     fn publish(&mut self, session: &Session, wake: bool) -> Result<(), RunError> {
         if self.batch.count > 0 {
             self.batch.sent_ns = monotonic_ns();
@@ -53,12 +59,13 @@ impl ControllerPorts {
                 .map_err(ipc("cannot publish outputs"))?;
             let next = self.batch.first_tick + u64::from(self.batch.count);
             self.batch = OutputBatch::empty(next, self.batch.m as usize);
-            if wake {
-                session.notify(Role::Plant)?;
-            }
+            self.plant_unwoken = true;
             if std::mem::take(&mut self.wake_network) {
                 session.notify(Role::Network)?;
             }
+        }
+        if wake && std::mem::take(&mut self.plant_unwoken) {
+            session.notify(Role::Plant)?;
         }
         Ok(())
     }
@@ -192,6 +199,7 @@ fn run_in(
         wait_for_rows: session.spec.mode == transport::Mode::Lockstep,
         steps_per_actuation: s.steps_per_actuation(),
         wake_network: false,
+        plant_unwoken: false,
     };
 
     // The plant holds y2(0), H2(0) until the first output arrives.

@@ -366,7 +366,13 @@ mod tests {
         let path = scratch("never");
         let _ = std::fs::remove_file(&path);
         let e = RowReader::follow(&path, Arc::new(AtomicBool::new(true))).unwrap_err();
-        assert!(e.to_string().contains("never"), "{e}");
+        match &e {
+            RowFileError::Io { path: p, source } => {
+                assert_eq!(source.kind(), std::io::ErrorKind::NotFound, "{e}");
+                assert_eq!(p, &path);
+            }
+            other => panic!("expected a not-found error, got {other}"),
+        }
     }
 
     #[test]

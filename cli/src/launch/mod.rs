@@ -88,6 +88,15 @@ pub struct Phases {
     pub collect_s: f64,
 }
 
+/// Sets its flag when dropped (also while unwinding).
+struct SetOnDrop<'a>(&'a std::sync::atomic::AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, std::sync::atomic::Ordering::Release);
+    }
+}
+
 /// The gate's record in run.json.
 #[derive(Debug, Clone, Serialize)]
 pub struct Gate {
@@ -388,13 +397,16 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
     phases.prepare_s = (processes_started - command_started).as_secs_f64() - phases.certify_s;
     let (outcome, processes_wall, reference, merged) = std::thread::scope(|scope| {
         let merging = (args.mode == Mode::Lockstep).then(|| scope.spawn(merge));
+        // Set also when supervision panics: the scope then joins the merge, which would
+        // otherwise follow the row files for ever.
+        let done = SetOnDrop(&writers_done);
         let (outcome, wall, reference) = supervise::run_with_reference(
             &plan,
             processes_started,
             reference_sim,
             &cancel_reference,
         );
-        writers_done.store(true, std::sync::atomic::Ordering::Release);
+        drop(done);
         let merged = match merging {
             Some(m) => m.join(),
             None if outcome.is_ok() => Ok(merge()),
@@ -435,8 +447,18 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         );
         return Err(e);
     }
-    let reference =
-        reference.map_err(|_| CliError::Failed("the reference simulation panicked".into()))??;
+    let reference = match reference
+        .map_err(|_| CliError::Failed("the reference simulation panicked".into()))
+        .and_then(|r| r)
+    {
+        Ok(r) => r,
+        Err(e) => {
+            if let Ok(m) = merged {
+                m.abandon();
+            }
+            return Err(e);
+        }
+    };
     let collect_started = std::time::Instant::now();
     let collected = collect(
         &dir,
