@@ -114,6 +114,18 @@ fn lockstep_speed() {
     // 100 s three times (with and without the wake-up latency request), 3600 s once:
     // issue 10's targets are ≥ 1000× for the whole command, launcher ≤ 64 MB resident,
     // ≤ 20 MB of run directory per simulated hour.
+    // The fixed cost of a launch (processes, iceoryx2 nodes and services, barrier,
+    // teardown, certify): a 1000× launch of 100 s has 0.1 s in all.
+    let floor = (0..3)
+        .map(|_| {
+            let (v, wall) = launch(&["--mode", "lockstep", "--set", "experiment.duration=0.2"]);
+            assert_eq!(v["comparison"]["bit_identical"], true);
+            wall
+        })
+        .fold(f64::INFINITY, f64::min);
+    println!(
+        "lock-step launch of 0.2 simulated s (the fixed cost of a launch): best of 3 {floor:.3} s whole command"
+    );
     for (seconds, repeats, allow_idle) in [(100, 3, false), (100, 3, true), (3600, 1, false)] {
         let mut best = 0.0f64;
         let mut walls = Vec::new();
@@ -131,13 +143,16 @@ fn lockstep_speed() {
             last = v;
         }
         let processes = last["processes_wall_time_s"].as_f64().unwrap_or(f64::NAN);
+        let phase = |k: &str| last["phases"][k].as_f64().unwrap_or(f64::NAN);
         let bytes = last["recording"]["bytes"].as_f64().unwrap_or(f64::NAN);
         let rss_mb = last["peak_rss_kb"].as_f64().unwrap_or(f64::NAN) / 1024.0;
         println!(
-            "lock-step launch{}, paper pendulum, {seconds} simulated s at dt = 1 ms: wall {} s (whole command) → best {best:.0}× real time (target ≥ 1000×); last run: processes {processes:.3} s ({:.0}×), launcher peak RSS {rss_mb:.1} MB (≤ 64), recording {:.2} MB = {:.1} MB per simulated hour (≤ 20)",
+            "lock-step launch{}, paper pendulum, {seconds} simulated s at dt = 1 ms: wall {} s (whole command) → best {best:.0}× real time (target ≥ 1000×); last run: processes {processes:.3} s ({:.0}×; certify {:.3} s, collect after them {:.3} s), launcher peak RSS {rss_mb:.1} MB (≤ 64), recording {:.2} MB = {:.1} MB per simulated hour (≤ 20)",
             if allow_idle { " --allow-cpu-idle" } else { "" },
             walls.join(" / "),
             f64::from(seconds) / processes,
+            phase("certify_s"),
+            phase("reference_wait_s") + phase("collect_s"),
             bytes / 1e6,
             bytes / 1e6 * 3600.0 / f64::from(seconds),
         );
