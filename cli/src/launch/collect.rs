@@ -207,11 +207,11 @@ impl MergedRows {
 pub fn merge_rows(
     dir: &Path,
     s: &Scenario,
+    layout: &TraceLayout,
     mode: Mode,
     every: u64,
     writers_done: std::sync::Arc<AtomicBool>,
 ) -> Result<MergedRows, CliError> {
-    let layout = TraceLayout::new(&s.build_plant()?, &s.build_controller()?);
     let open =
         |name: &str| RowReader::follow(&dir.join(name), writers_done.clone()).map_err(failed);
     let mut plant = open("plant.rows")?;

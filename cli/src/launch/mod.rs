@@ -385,6 +385,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         collect::merge_rows(
             &dir,
             &scenario,
+            &layout,
             args.mode,
             args.trace_every,
             writers_done.clone(),

@@ -241,7 +241,9 @@ fn outcome_of(
     };
     // The loop's files are complete: writers done.
     let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
-    let merged = collect::merge_rows(loop_dir, &l.scenario, mode, every, done)?;
+    let layout =
+        hamnet::sim::TraceLayout::new(&l.scenario.build_plant()?, &l.scenario.build_controller()?);
+    let merged = collect::merge_rows(loop_dir, &l.scenario, &layout, mode, every, done)?;
     let collected = collect::collect(
         loop_dir,
         &l.scenario,
