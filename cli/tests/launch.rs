@@ -59,19 +59,36 @@ fn assert_no_leftovers(run: &str) {
 
 /// For processes started without the launcher: after the cleanup the next start would do
 /// (stale resources of dead nodes), only iceoryx2's per-prefix management segment may be
-/// left — every service of the run was removed by its processes — and, after a refusal at
-/// the barrier, the refusal left for late joiners (`…refused`, ignored after 10 s). Then
-/// those go too.
+/// left — every service of the run was removed by its processes — with the run's iceoryx2
+/// root holding no file (its empty directories), and, after a refusal at the barrier, the
+/// refusal left for late joiners (`…refused`, ignored after 10 s). Then those go too.
 fn assert_only_the_management_segment_left(run: &str) {
     let run = &rid(run);
     transport::clean_stale_resources(run);
+    let root = transport::names::run_root(run);
+    let root_name = root.file_name().unwrap().to_string_lossy().into_owned();
     let left: Vec<String> = transport::cleanup::leftover_files(run)
         .into_iter()
         .filter(|f| !f.ends_with(".global_mgmt") && !f.ends_with(".refused"))
+        .filter(|f| *f != root_name || !files_under(&root).is_empty())
         .collect();
     transport::cleanup::remove_run_files(run);
     assert!(left.is_empty(), "left in /dev/shm: {left:?}");
     assert!(transport::cleanup::leftover_files(run).is_empty());
+}
+
+/// Every file (not directory) under `dir`, at any depth.
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .flat_map(|e| match e.file_type() {
+            Ok(t) if t.is_dir() => files_under(&e.path()),
+            _ => vec![e.path()],
+        })
+        .collect()
 }
 
 fn launch(run: &str, dir: &Path, extra: &[&str]) -> Output {

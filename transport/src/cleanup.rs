@@ -26,8 +26,9 @@ pub fn clean_stale_resources(run: &RunId) -> usize {
 }
 
 /// Removes the files a finished (or dead) run left in /dev/shm: iceoryx2 keeps a small
-/// management segment per config prefix after the last node is gone. Only call this when
-/// no process of the run is alive.
+/// management segment per config prefix after the last node is gone, and the run's
+/// iceoryx2 root ([`crate::names::run_root`]) keeps its (empty) directories. Only call
+/// this when no process of the run is alive.
 pub fn remove_run_files(run: &RunId) -> usize {
     remove_files_but(run, |_| false)
 }
@@ -44,7 +45,13 @@ fn remove_files_but(run: &RunId, keep: impl Fn(&std::path::Path) -> bool) -> usi
         .flatten()
         .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
         .filter(|e| !keep(&e.path()))
-        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .filter(|e| {
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                std::fs::remove_dir_all(e.path()).is_ok()
+            } else {
+                std::fs::remove_file(e.path()).is_ok()
+            }
+        })
         .count()
 }
 
@@ -159,4 +166,21 @@ pub fn kill_and_clean(run: &RunId, pids: &[u32], within: Duration) {
         std::thread::sleep(Duration::from_millis(5));
     }
     remove_run_files(run);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_finished_runs_cleanup_removes_its_iceoryx2_root_with_the_directories_in_it() {
+        let run = RunId::new(&format!("cleanup-root-{}", std::process::id())).unwrap();
+        let root = crate::names::run_root(&run);
+        std::fs::create_dir_all(root.join("services")).unwrap();
+        std::fs::create_dir_all(root.join("nodes/0123")).unwrap();
+        assert_eq!(leftover_files(&run).len(), 1);
+        assert_eq!(remove_run_files(&run), 1);
+        assert!(!root.exists());
+        assert!(leftover_files(&run).is_empty());
+    }
 }

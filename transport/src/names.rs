@@ -5,18 +5,53 @@ use crate::role::Role;
 use crate::run_id::RunId;
 use iceoryx2::prelude::*;
 
-/// The file prefix of a run's iceoryx2 resources (in /dev/shm and iceoryx2's directory).
-/// It ends in '.', which a run id cannot contain: no run's prefix is the start of another's
-/// (with '_', run `a`'s prefix would match every file of run `a_b`).
+/// The file prefix of a run's iceoryx2 resources (in /dev/shm and in the run's iceoryx2
+/// root): `iox2_hamnet_<run>.` for a run id of up to [`READABLE_RUN_ID`] characters,
+/// `iox2_hamnet_.<12 hex digits of a hash of the run id>.` for a longer one. Why the hash:
+/// iceoryx2 names each event socket `<root>/<prefix><30 digits>.event`, the prefix is in
+/// the root's name too, and a socket path has at most 107 characters; a 40-character run
+/// id would make it 131. Either form ends in '.', which a run id cannot contain, and the
+/// hashed form starts with "iox2_hamnet_." where a readable one has a run id character:
+/// no run's prefix is the start of another's (with '_', run `a`'s prefix would match
+/// every file of run `a_b`).
 pub fn file_prefix(run: &RunId) -> String {
-    format!("iox2_hamnet_{run}.")
+    let id = run.as_str();
+    if id.len() <= READABLE_RUN_ID {
+        format!("iox2_hamnet_{id}.")
+    } else {
+        // FNV-1a: stable across builds and machines (the prefix must be the same in every
+        // process of the run), and 48 bits make two live runs' prefixes equal with a
+        // chance of ~1e-14.
+        let hash = id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        });
+        format!("iox2_hamnet_.{:012x}.", hash >> 16)
+    }
 }
 
-/// The iceoryx2 configuration of a run.
+/// The longest run id that appears as itself in the run's file prefix.
+pub const READABLE_RUN_ID: usize = 15;
+
+/// The directory of a run's iceoryx2 static files (service and node descriptions):
+/// `/dev/shm/<run prefix>root/`. Why not iceoryx2's default `/tmp/iceoryx2`: iceoryx2
+/// fsyncs every static file it writes, and /tmp is usually a disk; a process's start-up
+/// made ~28 fsyncs there, and a 0.2 s lock-step launch took 0.130 s at best (median
+/// 0.191 s) against 0.071 s (0.088 s) with the root on tmpfs, where fsync costs nothing.
+/// The files are not worth keeping across a reboot (they describe live processes). It
+/// starts with the run's file prefix, so the run's cleanup removes it with its files.
+pub fn run_root(run: &RunId) -> std::path::PathBuf {
+    std::path::PathBuf::from(format!("/dev/shm/{}root", file_prefix(run)))
+}
+
+/// The iceoryx2 configuration of a run: its own file prefix and root directory.
 pub fn run_config(run: &RunId) -> Config {
     let mut config = Config::default();
     config.global.prefix =
         FileName::new(file_prefix(run).as_bytes()).expect("a validated run id makes a file name");
+    let root = format!("{}/", run_root(run).display());
+    config.global.set_root_path(
+        &Path::new(root.as_bytes()).expect("a validated run id makes a path under /dev/shm"),
+    );
     config
 }
 
@@ -82,11 +117,71 @@ mod tests {
     }
 
     #[test]
+    fn a_runs_iceoryx2_root_is_in_dev_shm_under_the_runs_prefix() {
+        let r1 = RunId::new("r1").unwrap();
+        let root = run_root(&r1);
+        assert!(root.starts_with("/dev/shm"));
+        let name = root.file_name().unwrap().to_string_lossy().into_owned();
+        assert!(name.starts_with(&file_prefix(&r1)), "{name}");
+        let config = run_config(&r1);
+        assert_eq!(
+            String::from_utf8_lossy(config.global.root_path().as_bytes()),
+            format!("{}/", root.display())
+        );
+    }
+
+    #[test]
+    fn the_longest_event_socket_path_of_the_longest_run_id_fits_in_a_unix_socket_address() {
+        for id in [
+            "r12345-123456",
+            "abcdefghijklmno",
+            &"x".repeat(16),
+            &"y".repeat(40),
+        ] {
+            let run = RunId::new(id).unwrap();
+            let socket = format!(
+                "{}/{}{}.event",
+                run_root(&run).display(),
+                file_prefix(&run),
+                "9".repeat(30)
+            );
+            assert!(
+                socket.len() <= 107,
+                "{socket} has {} characters",
+                socket.len()
+            );
+        }
+    }
+
+    #[test]
+    fn a_long_run_ids_prefix_is_a_hash_that_differs_from_its_neighbours() {
+        let long = |s: &str| file_prefix(&RunId::new(s).unwrap());
+        let a = long("a-long-run-id-of-the-tests-1");
+        assert!(a.starts_with("iox2_hamnet_.") && a.ends_with('.'), "{a}");
+        assert_eq!(a, long("a-long-run-id-of-the-tests-1"));
+        assert_ne!(a, long("a-long-run-id-of-the-tests-2"));
+        assert_eq!(a.len(), long("b".repeat(40).as_str()).len());
+    }
+
+    #[test]
     fn no_runs_file_prefix_is_the_start_of_anothers() {
-        let a = file_prefix(&RunId::new("a").unwrap());
-        for other in ["a_b", "a-b", "ab", "a_"] {
-            let o = file_prefix(&RunId::new(other).unwrap());
-            assert!(!o.starts_with(&a), "{o} starts with {a}");
+        let ids = [
+            "a",
+            "a_b",
+            "a-b",
+            "ab",
+            "a_",
+            "a-run-id-too-long-to-read",
+            "a-run-id-too-long-to-read2",
+        ];
+        for x in ids {
+            for y in ids.iter().filter(|y| **y != x) {
+                let (px, py) = (
+                    file_prefix(&RunId::new(x).unwrap()),
+                    file_prefix(&RunId::new(y).unwrap()),
+                );
+                assert!(!py.starts_with(&px), "{py} starts with {px}");
+            }
         }
     }
 }

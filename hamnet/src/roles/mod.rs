@@ -71,6 +71,18 @@ pub trait TickRole {
     fn apply(&mut self, k: u64, out: &mut Vec<Self::Output>) -> Result<(), RoleError>;
     /// Advances the role's state from tick `k` to `k + 1`.
     fn step(&mut self, k: u64) -> Result<(), RoleError>;
+
+    /// Lock-step: the first tick at or after `k` (and at most [`TickRole::last_tick`]) at
+    /// which the role does anything, given what it has accepted so far. A scheduler may
+    /// go straight to it: the ticks in between would have emitted nothing, needed no
+    /// input and left the state as it was. Why: the network has something to do at its
+    /// sampling ticks and releases only, and looping over the ~200 idle ticks between
+    /// them was on the critical path of every sampling period. The default is `k` (a
+    /// role that steps every tick skips nothing). A role whose ports record a row per
+    /// tick must not skip.
+    fn next_active_tick(&self, k: u64) -> u64 {
+        k
+    }
 }
 
 /// A role driven by events on a continuous clock (the realtime network).

@@ -77,6 +77,18 @@ impl ChannelState {
             .filter(|t| *t <= t_end)
     }
 
+    /// The first tick at or after `k` at which this channel needs its sample or has a
+    /// packet to release (or a loss to report), if any.
+    fn next_active_tick(&self, k: u64) -> Option<u64> {
+        if !self.lost.is_empty() {
+            return Some(k);
+        }
+        let sampling = (self.next_sample <= self.last_sample)
+            .then(|| (self.next_sample * self.steps_per_sample).max(k));
+        let release = self.link.next_in_flight().map(|p| p.apply_tick.max(k));
+        sampling.into_iter().chain(release).min()
+    }
+
     fn release_through_time(&mut self, t: f64, out: &mut Vec<NetEvent>) {
         self.report_lost(out);
         let d = self.direction;
@@ -199,6 +211,17 @@ impl TickRole for NetworkRole {
 
     fn step(&mut self, _k: u64) -> Result<(), RoleError> {
         Ok(())
+    }
+
+    /// The next sampling tick of a channel (its sample is what the network waits for) or
+    /// release of a packet in flight, whichever comes first; the last tick when neither
+    /// comes before it.
+    fn next_active_tick(&self, k: u64) -> u64 {
+        self.channels()
+            .filter_map(|c| c.next_active_tick(k))
+            .min()
+            .unwrap_or(self.last_tick)
+            .min(self.last_tick)
     }
 }
 

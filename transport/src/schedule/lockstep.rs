@@ -19,7 +19,8 @@ where
     let role_err = |e| RunError::from_role(e, peer);
     let mut out = Vec::new();
     let last = role.last_tick();
-    for k in 0..=last {
+    let mut k = role.next_active_tick(0);
+    while k <= last {
         role.begin(k, &mut out).map_err(role_err)?;
         send_all(session, ports, &mut out)?;
         if !role.ready(k) {
@@ -39,9 +40,11 @@ where
         role.apply(k, &mut out).map_err(role_err)?;
         send_all(session, ports, &mut out)?;
         ports.record(k, role)?;
-        if k < last {
-            role.step(k).map_err(role_err)?;
+        if k == last {
+            break;
         }
+        role.step(k).map_err(role_err)?;
+        k = role.next_active_tick(k + 1).max(k + 1);
     }
     if let Some(p) = role.progress(last + 1) {
         ports.send(session, p)?;
