@@ -252,3 +252,39 @@ impl EventRole for NetworkRole {
         !self.awaiting_input() && self.next_due().is_none()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::roles::{Port, Sample};
+
+    fn sample(index: u64, tick: u64, y: f64) -> NetInput {
+        NetInput::Sensor(Sample {
+            index,
+            tick,
+            t: tick as f64 * 0.001,
+            y: Port::from_slice(&[y]),
+        })
+    }
+
+    #[test]
+    fn a_lockstep_network_is_idle_between_its_sampling_ticks_and_releases_only() {
+        let s = Scenario::from_toml_str(crate::PAPER_SCENARIO, &[]).unwrap();
+        let sps = s.steps_per_sample();
+        let mut n = NetworkRole::new(&s);
+        let mut out = Vec::new();
+        assert_eq!(n.next_active_tick(0), 0, "sample 0 is awaited at tick 0");
+        n.accept(sample(0, 0, 1.0)).unwrap();
+        n.apply(0, &mut out).unwrap();
+        assert_eq!(n.next_active_tick(1), sps, "nothing in flight: the next sample");
+        n.accept(sample(1, sps, -5.0)).unwrap();
+        let release = n.link().next_in_flight().expect("a large error is sent").apply_tick;
+        assert!(release > sps && release < 2 * sps, "delay in (0, 0.1] s: {release}");
+        assert_eq!(n.next_active_tick(sps + 1), release);
+        out.clear();
+        n.apply(release, &mut out).unwrap();
+        assert!(matches!(out[..], [NetEvent::Released(_, _, Fate::Applied)]));
+        assert_eq!(n.next_active_tick(release + 1), 2 * sps);
+        assert_eq!(n.next_active_tick(n.last_tick() + 5), n.last_tick(), "never past the end");
+    }
+}
