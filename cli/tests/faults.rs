@@ -474,6 +474,9 @@ fn a_full_disk_is_named_with_its_path_and_leaves_no_recording_that_looks_complet
         "a recording was left behind"
     );
     assert!(!err.contains("panicked"), "{err}");
+    // The failed launch's row files stay for a post-mortem (and fill the disk); the sim
+    // below gets the disk's 200 KB afresh.
+    let _ = std::fs::remove_dir_all(&run_dir);
 
     let sim_dir = disk.0.join("sim");
     let o = run(

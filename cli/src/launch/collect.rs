@@ -3,6 +3,7 @@
 //! written into the run's recording (`recording.mcap`) with the network's packet log;
 //! the metrics assembled from the summaries. Memory does not grow with the run's length.
 
+use super::reference_rows::{RowsIn, RowsOut};
 use crate::CliError;
 use hamnet::metrics::Metrics;
 use hamnet::sim::{RowSink, TraceLayout};
@@ -19,11 +20,11 @@ use transport::Mode;
 /// The reference's row file in the run directory (removed after collection).
 pub const REFERENCE_ROWS: &str = "reference.rows";
 
-/// Streams the reference simulation's rows into a row file, keeping every `every`-th
-/// tick (and the last); stops when `cancel` is set (the run it is the reference of
-/// ended without a result).
+/// Streams the reference simulation's rows into a row file or to the merge in memory
+/// ([`RowsOut`]), keeping every `every`-th tick (and the last); stops when `cancel` is
+/// set (the run it is the reference of ended without a result).
 pub struct ReferenceSink<'a> {
-    writer: RowWriter,
+    out: RowsOut,
     every: u64,
     last: u64,
     cancel: &'a AtomicBool,
@@ -39,24 +40,28 @@ impl<'a> ReferenceSink<'a> {
         every: u64,
         cancel: &'a AtomicBool,
     ) -> Result<Self, CliError> {
-        Ok(Self {
-            writer: RowWriter::create(path, &layout.merged())
-                .map_err(|e| CliError::Failed(e.to_string()))?,
+        let writer = RowWriter::create(path, &layout.merged())
+            .map_err(|e| CliError::Failed(e.to_string()))?;
+        Ok(Self::to(RowsOut::File(writer), s, every, cancel))
+    }
+
+    /// A sink handing its rows to `out`.
+    pub fn to(out: RowsOut, s: &Scenario, every: u64, cancel: &'a AtomicBool) -> Self {
+        Self {
+            out,
             every: every.max(1),
             last: s.ticks(),
             cancel,
             error: None,
-        })
+        }
     }
 
-    /// Flushes the file; the first write error, if any.
+    /// Hands on the rows still held (flushes the file); the first error, if any.
     pub fn finish(mut self) -> Result<(), CliError> {
         if let Some(e) = self.error {
             return Err(CliError::Failed(e));
         }
-        self.writer
-            .flush()
-            .map_err(|e| CliError::Failed(e.to_string()))
+        self.out.finish(self.cancel)
     }
 }
 
@@ -68,7 +73,7 @@ impl RowSink for ReferenceSink<'_> {
         if self.cancel.load(Ordering::Relaxed) {
             return std::ops::ControlFlow::Break(());
         }
-        if let Err(e) = self.writer.rows(row) {
+        if let Err(e) = self.out.row(row, self.cancel) {
             self.error = Some(e.to_string());
             return std::ops::ControlFlow::Break(());
         }
@@ -199,11 +204,13 @@ impl MergedRows {
     }
 }
 
-/// Joins `plant.rows` and `controller.rows` on the tick, compares each row with
-/// `reference.rows` and writes the rows into the recording — while the run goes on: the
-/// files are followed until `writers_done` is set (the processes have exited and the
-/// reference has finished), so a lock-step launch merges its traces on the core the
-/// run leaves free instead of after it.
+/// Joins `plant.rows` and `controller.rows` on the tick, compares each row with the
+/// reference's (`reference`, or `reference.rows` when it is None) and writes the rows
+/// into the recording — while the run goes on: the files are followed until
+/// `writers_done` is set (the processes have exited and the reference has finished), so
+/// a lock-step launch merges its traces on the core the run leaves free instead of after
+/// it.
+#[allow(clippy::too_many_arguments)]
 pub fn merge_rows(
     dir: &Path,
     s: &Scenario,
@@ -211,12 +218,19 @@ pub fn merge_rows(
     mode: Mode,
     every: u64,
     writers_done: std::sync::Arc<AtomicBool>,
+    reference: Option<RowsIn>,
 ) -> Result<MergedRows, CliError> {
     let open =
         |name: &str| RowReader::follow(&dir.join(name), writers_done.clone()).map_err(failed);
     let mut plant = open("plant.rows")?;
     let mut ctrl = open("controller.rows")?;
-    let mut refr = open(REFERENCE_ROWS)?;
+    let reference_file = match reference {
+        Some(_) => None,
+        None => Some(open(REFERENCE_ROWS)?),
+    };
+    let reference_header = reference_file.as_ref().map(|r| r.columns().to_vec());
+    let mut refr = reference.unwrap_or_else(|| RowsIn::File(reference_file.expect("opened")));
+    let merged_columns = layout.merged();
     for (file, header, expected) in [
         ("plant.rows", plant.columns(), layout.plant_columns()),
         (
@@ -224,7 +238,11 @@ pub fn merge_rows(
             ctrl.columns(),
             layout.controller_columns(),
         ),
-        (REFERENCE_ROWS, refr.columns(), layout.merged()),
+        (
+            REFERENCE_ROWS,
+            reference_header.as_deref().unwrap_or(&merged_columns),
+            merged_columns.clone(),
+        ),
     ] {
         if header != expected.as_slice() {
             return Err(CliError::Failed(format!(
@@ -267,7 +285,7 @@ pub fn merge_rows(
                 )));
             }
             layout.merge_file_rows(&mut merged, &p, &c);
-            if refr.next_row(&mut r).map_err(failed)? {
+            if refr.next_row(&mut r)? {
                 cmp.reference_rows += 1;
                 cmp.identical &= merged.len() == r.len()
                     && merged
@@ -284,7 +302,7 @@ pub fn merge_rows(
             rec.row(&merged).map_err(failed)?;
             cmp.rows += 1;
         }
-        while refr.next_row(&mut r).map_err(failed)? {
+        while refr.next_row(&mut r)? {
             cmp.reference_rows += 1;
             cmp.identical = false;
             cmp.max_abs_state = f64::INFINITY;

@@ -7,6 +7,7 @@
 
 mod collect;
 mod multi;
+mod reference_rows;
 mod supervise;
 
 use crate::CliError;
@@ -357,19 +358,31 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         },
         processes: None,
     };
-    // The reference streams its rows into a row file of the run directory (never a whole
-    // run in memory) and is cancelled when the run ends without a result.
+    // The reference streams its rows (never a whole run in memory) to the merge: in
+    // memory in lock-step, where both run beside the processes, through a row file of the
+    // run directory in realtime, where the merge comes after the run. It is cancelled
+    // when the run ends without a result.
     let layout =
         hamnet::sim::TraceLayout::new(&scenario.build_plant()?, &scenario.build_controller()?);
     let cancel = std::sync::atomic::AtomicBool::new(false);
+    let (reference_out, reference_in) = match args.mode {
+        Mode::Lockstep => {
+            let (out, inp) = reference_rows::in_memory(layout.merged().len());
+            (Some(out), Some(inp))
+        }
+        Mode::Realtime => (None, None),
+    };
     let reference_sim = || -> Result<hamnet::SimResult, CliError> {
-        let mut sink = collect::ReferenceSink::create(
-            &dir.join(collect::REFERENCE_ROWS),
-            &layout,
-            &scenario,
-            args.trace_every,
-            &cancel,
-        )?;
+        let mut sink = match reference_out {
+            Some(out) => collect::ReferenceSink::to(out, &scenario, args.trace_every, &cancel),
+            None => collect::ReferenceSink::create(
+                &dir.join(collect::REFERENCE_ROWS),
+                &layout,
+                &scenario,
+                args.trace_every,
+                &cancel,
+            )?,
+        };
         let r = hamnet::sim::run_grid_into(&scenario, &mut sink)
             .map_err(|e| CliError::Failed(format!("reference simulation: {e}")));
         sink.finish()?;
@@ -381,7 +394,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         let _ = std::fs::remove_file(dir.join(f));
     }
     let writers_done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let merge = || {
+    let merge = |reference| {
         collect::merge_rows(
             &dir,
             &scenario,
@@ -389,6 +402,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
             args.mode,
             args.trace_every,
             writers_done.clone(),
+            reference,
         )
     };
     // Lock-step: the reference and the merge of the traces run on the other core while
@@ -397,7 +411,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
     let processes_started = std::time::Instant::now();
     phases.prepare_s = (processes_started - command_started).as_secs_f64() - phases.certify_s;
     let (outcome, processes_wall, reference, merged) = std::thread::scope(|scope| {
-        let merging = (args.mode == Mode::Lockstep).then(|| scope.spawn(merge));
+        let merging = (args.mode == Mode::Lockstep).then(|| scope.spawn(|| merge(reference_in)));
         // Set also when supervision panics: the scope then joins the merge, which would
         // otherwise follow the row files for ever.
         let done = SetOnDrop(&writers_done);
@@ -410,7 +424,7 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         drop(done);
         let merged = match merging {
             Some(m) => m.join(),
-            None if outcome.is_ok() => Ok(merge()),
+            None if outcome.is_ok() => Ok(merge(None)),
             None => Ok(Err(CliError::Failed("not merged".into()))),
         };
         (outcome, wall, reference, merged)
@@ -453,12 +467,15 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         .and_then(|r| r)
     {
         Ok(r) => r,
-        Err(e) => {
-            if let Ok(m) = merged {
+        // When both failed, the merge's error is the cause: a reference whose rows the
+        // merge stopped taking stops too.
+        Err(e) => match merged {
+            Ok(m) => {
                 m.abandon();
+                return Err(e);
             }
-            return Err(e);
-        }
+            Err(merge_error) => return Err(merge_error),
+        },
     };
     let collect_started = std::time::Instant::now();
     let collected = collect(

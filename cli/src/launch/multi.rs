@@ -243,7 +243,7 @@ fn outcome_of(
     let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
     let layout =
         hamnet::sim::TraceLayout::new(&l.scenario.build_plant()?, &l.scenario.build_controller()?);
-    let merged = collect::merge_rows(loop_dir, &l.scenario, &layout, mode, every, done)?;
+    let merged = collect::merge_rows(loop_dir, &l.scenario, &layout, mode, every, done, None)?;
     let collected = collect::collect(
         loop_dir,
         &l.scenario,

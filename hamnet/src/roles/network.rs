@@ -276,15 +276,30 @@ mod tests {
         assert_eq!(n.next_active_tick(0), 0, "sample 0 is awaited at tick 0");
         n.accept(sample(0, 0, 1.0)).unwrap();
         n.apply(0, &mut out).unwrap();
-        assert_eq!(n.next_active_tick(1), sps, "nothing in flight: the next sample");
+        assert_eq!(
+            n.next_active_tick(1),
+            sps,
+            "nothing in flight: the next sample"
+        );
         n.accept(sample(1, sps, -5.0)).unwrap();
-        let release = n.link().next_in_flight().expect("a large error is sent").apply_tick;
-        assert!(release > sps && release < 2 * sps, "delay in (0, 0.1] s: {release}");
+        let release = n
+            .link()
+            .next_in_flight()
+            .expect("a large error is sent")
+            .apply_tick;
+        assert!(
+            release > sps && release < 2 * sps,
+            "delay in (0, 0.1] s: {release}"
+        );
         assert_eq!(n.next_active_tick(sps + 1), release);
         out.clear();
         n.apply(release, &mut out).unwrap();
         assert!(matches!(out[..], [NetEvent::Released(_, _, Fate::Applied)]));
         assert_eq!(n.next_active_tick(release + 1), 2 * sps);
-        assert_eq!(n.next_active_tick(n.last_tick() + 5), n.last_tick(), "never past the end");
+        assert_eq!(
+            n.next_active_tick(n.last_tick() + 5),
+            n.last_tick(),
+            "never past the end"
+        );
     }
 }
