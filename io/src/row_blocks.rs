@@ -79,6 +79,82 @@ fn best_order(col: &[f64]) -> usize {
     (0..ORDERS).fold(0, |best, k| if cost[k] < cost[best] { k } else { best })
 }
 
+/// Values per window of [`sampled_best_order`], and windows per column.
+const WINDOW: usize = 64;
+const WINDOWS: usize = 4;
+
+/// [`best_order`] judged on [`WINDOWS`] windows of [`WINDOW`] values spread over the
+/// column (each after the [`MAX_ORDER`] values before it, so that the differences are
+/// warmed up) when the column is longer than the windows together; the whole column
+/// otherwise. Why: judging every value of a 4096-row block took 80 ns per row of the
+/// paper's pendulum, a third of the whole encoding; four spread windows pick an order
+/// as good to within 0.5 % of the block's size, and any order decodes bit for bit.
+fn sampled_best_order(col: &[f64]) -> usize {
+    let n = col.len();
+    let warm = usize::from(MAX_ORDER);
+    if n <= WINDOWS * (WINDOW + warm) {
+        return best_order(col);
+    }
+    let mut cost = [0u64; ORDERS];
+    for w in 0..WINDOWS {
+        let start = (n - WINDOW) * w / (WINDOWS - 1);
+        let from = start.saturating_sub(warm);
+        let mut prev = [0i64; ORDERS];
+        for (i, v) in col[from..start + WINDOW].iter().enumerate() {
+            let d = differences(v.to_bits() as i64, &mut prev);
+            if from + i >= start {
+                for k in 0..ORDERS {
+                    cost[k] += bits(d[k]);
+                }
+            }
+        }
+    }
+    (0..ORDERS).fold(0, |best, k| if cost[k] < cost[best] { k } else { best })
+}
+
+/// Transposes the 8×8 byte matrix whose rows are `a` (row r = the bytes of `a[r]`,
+/// little-endian): afterwards byte r of `a[c]` is what byte c of `a[r]` was. Three rounds
+/// of block swaps (4×4, 2×2, 1×1), 24 operations for 64 bytes.
+#[inline]
+fn transpose_bytes(a: &mut [u64; 8]) {
+    for r in 0..4 {
+        let t = ((a[r] >> 32) ^ a[r + 4]) & 0x0000_0000_FFFF_FFFF;
+        a[r] ^= t << 32;
+        a[r + 4] ^= t;
+    }
+    for r in [0, 1, 4, 5] {
+        let t = ((a[r] >> 16) ^ a[r + 2]) & 0x0000_FFFF_0000_FFFF;
+        a[r] ^= t << 16;
+        a[r + 2] ^= t;
+    }
+    for r in [0, 2, 4, 6] {
+        let t = ((a[r] >> 8) ^ a[r + 1]) & 0x00FF_00FF_00FF_00FF;
+        a[r] ^= t << 8;
+        a[r + 1] ^= t;
+    }
+}
+
+/// Writes the 8 byte planes of `values` (plane p = byte p of every value, plane 0 first)
+/// into `planes` (8 × values.len() bytes). Eight values at a time through one 8×8 byte
+/// transpose: a pass per plane cost 8 loads and shifts per value.
+fn split_planes(values: &[u64], planes: &mut [u8]) {
+    let n = values.len();
+    debug_assert_eq!(planes.len(), 8 * n);
+    let whole = n - n % 8;
+    for i in (0..whole).step_by(8) {
+        let mut a: [u64; 8] = values[i..i + 8].try_into().expect("8 values");
+        transpose_bytes(&mut a);
+        for (p, word) in a.iter().enumerate() {
+            planes[p * n + i..p * n + i + 8].copy_from_slice(&word.to_le_bytes());
+        }
+    }
+    for (i, v) in values.iter().enumerate().skip(whole) {
+        for p in 0..8 {
+            planes[p * n + i] = (v >> (8 * p)) as u8;
+        }
+    }
+}
+
 /// Encodes the columns (each of the same length n ≤ u32::MAX, at most u16::MAX columns)
 /// into `out` (cleared first). `work` is scratch space, kept by the caller so that a run
 /// does not allocate per block.
@@ -90,18 +166,28 @@ pub fn encode(columns: &[Vec<f64>], work: &mut Vec<i64>, out: &mut Vec<u8>) {
     out.push(VERSION);
     out.extend_from_slice(&(n as u32).to_le_bytes());
     out.extend_from_slice(&(columns.len() as u16).to_le_bytes());
+    let mut zigzagged = Vec::with_capacity(n);
     for col in columns {
-        let order = best_order(col);
+        let order = sampled_best_order(col);
+        // The order-th differences as order passes of first differences (with 0 before
+        // the first value): the same wrapping arithmetic as `differences`, in loops the
+        // compiler vectorises.
         work.clear();
-        let mut prev = [0i64; ORDERS];
-        work.extend(
-            col.iter()
-                .map(|v| differences(v.to_bits() as i64, &mut prev)[order]),
-        );
-        out.push(order as u8);
-        for plane in 0..8 {
-            out.extend(work.iter().map(|&v| (zigzag(v) >> (8 * plane)) as u8));
+        work.extend(col.iter().map(|v| v.to_bits() as i64));
+        for _ in 0..order {
+            let mut prev = 0i64;
+            for w in work.iter_mut() {
+                let x = *w;
+                *w = x.wrapping_sub(prev);
+                prev = x;
+            }
         }
+        zigzagged.clear();
+        zigzagged.extend(work.iter().map(|&v| zigzag(v)));
+        out.push(order as u8);
+        let at = out.len();
+        out.resize(at + 8 * n, 0);
+        split_planes(&zigzagged, &mut out[at..]);
     }
 }
 
@@ -195,6 +281,50 @@ mod tests {
             let columns = vec![sig, held];
             prop_assert!(same_bits(&round_trip(&columns), &columns));
         }
+    }
+
+    #[test]
+    fn the_byte_transpose_puts_byte_c_of_row_r_at_byte_r_of_row_c() {
+        let rows: [u64; 8] = std::array::from_fn(|r| {
+            u64::from_le_bytes(std::array::from_fn(|c| (16 * r + c) as u8))
+        });
+        let mut a = rows;
+        transpose_bytes(&mut a);
+        for (r, row) in rows.iter().enumerate() {
+            for (c, column) in a.iter().enumerate() {
+                assert_eq!(column.to_le_bytes()[r], row.to_le_bytes()[c], "r {r} c {c}");
+            }
+        }
+    }
+
+    #[test]
+    fn planes_split_eight_at_a_time_are_those_split_one_value_at_a_time() {
+        for n in [0, 1, 7, 8, 9, 64, 100] {
+            let values: Vec<u64> = (0..n as u64)
+                .map(|i| i.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (i << 40))
+                .collect();
+            let mut planes = vec![0u8; 8 * n];
+            split_planes(&values, &mut planes);
+            for (i, v) in values.iter().enumerate() {
+                for p in 0..8 {
+                    assert_eq!(planes[p * n + i], (v >> (8 * p)) as u8, "n {n} i {i} p {p}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_long_block_judged_on_windows_comes_back_bit_for_bit_and_keeps_a_smooth_signals_order() {
+        let n = 4096;
+        let smooth: Vec<f64> = (0..n).map(|i| (i as f64 * 1e-3).sin()).collect();
+        let held: Vec<f64> = (0..n).map(|i| ((i / 700) as f64).cos()).collect();
+        let noise: Vec<f64> = (0..n as u64)
+            .map(|i| f64::from_bits(i.wrapping_mul(0x9E37_79B9_7F4A_7C15)))
+            .collect();
+        let columns = vec![smooth.clone(), held.clone(), noise];
+        assert!(same_bits(&round_trip(&columns), &columns));
+        assert_eq!(sampled_best_order(&smooth), best_order(&smooth));
+        assert_eq!(sampled_best_order(&held), best_order(&held));
     }
 
     #[test]

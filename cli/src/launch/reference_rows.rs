@@ -161,8 +161,10 @@ impl RowsIn {
                         Err(_) => return Ok(false),
                     }
                 }
+                // Element by element: a row is a handful of values, and a memcpy call
+                // per row cost more than the copy.
                 row.clear();
-                row.extend_from_slice(&chunk[*at..*at + *width]);
+                row.extend(chunk[*at..*at + *width].iter().copied());
                 *at += *width;
                 Ok(true)
             }

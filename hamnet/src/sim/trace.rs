@@ -369,10 +369,25 @@ impl TraceLayout {
     ) {
         row.clear();
         row.push(t);
-        row.extend_from_slice(x1);
-        row.extend_from_slice(x2);
-        row.extend_from_slice(u1);
-        row.extend_from_slice(u2);
+        push_all(row, x1);
+        push_all(row, x2);
+        push_all(row, u1);
+        push_all(row, u2);
         row.push(h1);
+    }
+}
+
+/// `row.extend_from_slice(values)` without a `memcpy` call for the one or two values a
+/// part of a row usually has: the calls were the launcher's largest item while it merged
+/// a lock-step run's rows (one row per tick, five parts each).
+#[inline]
+fn push_all(row: &mut Vec<f64>, values: &[f64]) {
+    match *values {
+        [a] => row.push(a),
+        [a, b] => {
+            row.push(a);
+            row.push(b);
+        }
+        _ => row.extend_from_slice(values),
     }
 }
