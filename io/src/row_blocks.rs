@@ -85,7 +85,7 @@ const WINDOWS: usize = 4;
 
 /// [`best_order`] judged on [`WINDOWS`] windows of [`WINDOW`] values spread over the
 /// column (each after the [`MAX_ORDER`] values before it, so that the differences are
-/// warmed up) when the column is longer than the windows together; the whole column
+/// warmed up; the first starts the column, as the whole column's judgement does) when the column is longer than the windows together; the whole column
 /// otherwise. Why: judging every value of a 4096-row block took 80 ns per row of the
 /// paper's pendulum, a third of the whole encoding; four spread windows pick an order
 /// as good to within 0.5 % of the block's size, and any order decodes bit for bit.
@@ -134,23 +134,24 @@ fn transpose_bytes(a: &mut [u64; 8]) {
     }
 }
 
-/// Writes the 8 byte planes of `values` (plane p = byte p of every value, plane 0 first)
+/// Writes the 8 byte planes of `values` (zigzagged, their bits read as u64; plane p = byte
+/// p of every value, plane 0 first)
 /// into `planes` (8 × values.len() bytes). Eight values at a time through one 8×8 byte
 /// transpose: a pass per plane cost 8 loads and shifts per value.
-fn split_planes(values: &[u64], planes: &mut [u8]) {
+fn split_planes(values: &[i64], planes: &mut [u8]) {
     let n = values.len();
     debug_assert_eq!(planes.len(), 8 * n);
     let whole = n - n % 8;
     for i in (0..whole).step_by(8) {
-        let mut a: [u64; 8] = values[i..i + 8].try_into().expect("8 values");
+        let mut a: [u64; 8] = std::array::from_fn(|k| values[i + k] as u64);
         transpose_bytes(&mut a);
         for (p, word) in a.iter().enumerate() {
             planes[p * n + i..p * n + i + 8].copy_from_slice(&word.to_le_bytes());
         }
     }
-    for (i, v) in values.iter().enumerate().skip(whole) {
+    for (i, &v) in values.iter().enumerate().skip(whole) {
         for p in 0..8 {
-            planes[p * n + i] = (v >> (8 * p)) as u8;
+            planes[p * n + i] = (v as u64 >> (8 * p)) as u8;
         }
     }
 }
@@ -166,7 +167,6 @@ pub fn encode(columns: &[Vec<f64>], work: &mut Vec<i64>, out: &mut Vec<u8>) {
     out.push(VERSION);
     out.extend_from_slice(&(n as u32).to_le_bytes());
     out.extend_from_slice(&(columns.len() as u16).to_le_bytes());
-    let mut zigzagged = Vec::with_capacity(n);
     for col in columns {
         let order = sampled_best_order(col);
         // The order-th differences as order passes of first differences (with 0 before
@@ -182,12 +182,13 @@ pub fn encode(columns: &[Vec<f64>], work: &mut Vec<i64>, out: &mut Vec<u8>) {
                 prev = x;
             }
         }
-        zigzagged.clear();
-        zigzagged.extend(work.iter().map(|&v| zigzag(v)));
+        for w in work.iter_mut() {
+            *w = zigzag(*w) as i64;
+        }
         out.push(order as u8);
         let at = out.len();
         out.resize(at + 8 * n, 0);
-        split_planes(&zigzagged, &mut out[at..]);
+        split_planes(work, &mut out[at..]);
     }
 }
 
@@ -300,14 +301,18 @@ mod tests {
     #[test]
     fn planes_split_eight_at_a_time_are_those_split_one_value_at_a_time() {
         for n in [0, 1, 7, 8, 9, 64, 100] {
-            let values: Vec<u64> = (0..n as u64)
-                .map(|i| i.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (i << 40))
+            let values: Vec<i64> = (0..n as u64)
+                .map(|i| (i.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (i << 40)) as i64)
                 .collect();
             let mut planes = vec![0u8; 8 * n];
             split_planes(&values, &mut planes);
-            for (i, v) in values.iter().enumerate() {
+            for (i, &v) in values.iter().enumerate() {
                 for p in 0..8 {
-                    assert_eq!(planes[p * n + i], (v >> (8 * p)) as u8, "n {n} i {i} p {p}");
+                    assert_eq!(
+                        planes[p * n + i],
+                        (v as u64 >> (8 * p)) as u8,
+                        "n {n} i {i} p {p}"
+                    );
                 }
             }
         }

@@ -47,12 +47,28 @@ fn remove_files_but(run: &RunId, keep: impl Fn(&std::path::Path) -> bool) -> usi
         .filter(|e| !keep(&e.path()))
         .filter(|e| {
             if e.file_type().is_ok_and(|t| t.is_dir()) {
-                std::fs::remove_dir_all(e.path()).is_ok()
+                remove_empty_tree(&e.path())
             } else {
                 std::fs::remove_file(e.path()).is_ok()
             }
         })
         .count()
+}
+
+/// Removes `dir` and the directories in it, bottom up, if no file is left in any of
+/// them; true when `dir` is gone. Only `rmdir`, never a file: a process of the run that
+/// went on without the /dev/shm lock (after [`SHM_LOCK_PATIENCE`]) and is creating its
+/// node's files meanwhile keeps them, and its directory (rmdir refuses a directory that
+/// is not empty).
+fn remove_empty_tree(dir: &std::path::Path) -> bool {
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                remove_empty_tree(&e.path());
+            }
+        }
+    }
+    std::fs::remove_dir(dir).is_ok()
 }
 
 /// An exclusive advisory lock (flock) on /dev/shm itself, held while a process creates its
@@ -181,6 +197,21 @@ mod tests {
         assert_eq!(leftover_files(&run).len(), 1);
         assert_eq!(remove_run_files(&run), 1);
         assert!(!root.exists());
+        assert!(leftover_files(&run).is_empty());
+    }
+
+    #[test]
+    fn a_root_that_still_holds_a_file_is_kept_with_the_file() {
+        let run = RunId::new(&format!("cleanup-kept-{}", std::process::id())).unwrap();
+        let root = crate::names::run_root(&run);
+        std::fs::create_dir_all(root.join("nodes/4567")).unwrap();
+        std::fs::create_dir_all(root.join("services")).unwrap();
+        let live = root.join("nodes/4567/details");
+        std::fs::write(&live, "a live node's").unwrap();
+        assert_eq!(remove_run_files(&run), 0);
+        assert!(live.exists(), "a file under the root was removed");
+        assert!(!root.join("services").exists(), "an empty directory stayed");
+        std::fs::remove_dir_all(&root).unwrap();
         assert!(leftover_files(&run).is_empty());
     }
 }

@@ -6,41 +6,51 @@ use crate::run_id::RunId;
 use iceoryx2::prelude::*;
 
 /// The file prefix of a run's iceoryx2 resources (in /dev/shm and in the run's iceoryx2
-/// root): `iox2_hamnet_<run>.` for a run id of up to [`READABLE_RUN_ID`] characters,
-/// `iox2_hamnet_.<12 hex digits of a hash of the run id>.` for a longer one. Why the hash:
-/// iceoryx2 names each event socket `<root>/<prefix><30 digits>.event`, the prefix is in
-/// the root's name too, and a socket path has at most 107 characters; a 40-character run
-/// id would make it 131. Either form ends in '.', which a run id cannot contain, and the
-/// hashed form starts with "iox2_hamnet_." where a readable one has a run id character:
-/// no run's prefix is the start of another's (with '_', run `a`'s prefix would match
-/// every file of run `a_b`).
+/// root): `hamnet_<run>.` for a run id of up to [`READABLE_RUN_ID`] characters,
+/// `hamnet_.<10 hex digits of a hash of the run id>.` for a longer one. Why the hash:
+/// iceoryx2 names each event socket `<root>/<prefix><listener id>.event`, the listener id
+/// has 29 to 39 digits (a u128 with a per-process counter in its top bits), the prefix is
+/// in the root's name too, and a socket path has at most 107 characters; a 40-character
+/// run id would make it 153. Either form ends in '.', which a run id cannot contain, and
+/// the hashed form has a '.' where a readable one has a run id character: no run's
+/// prefix is the start of another's (with '_', run `a`'s prefix would match every file
+/// of run `a_b`). (Not iceoryx2's default `iox2_`: the five characters count twice in
+/// every socket path.)
 pub fn file_prefix(run: &RunId) -> String {
     let id = run.as_str();
     if id.len() <= READABLE_RUN_ID {
-        format!("iox2_hamnet_{id}.")
+        format!("hamnet_{id}.")
     } else {
         // FNV-1a: stable across builds and machines (the prefix must be the same in every
-        // process of the run), and 48 bits make two live runs' prefixes equal with a
-        // chance of ~1e-14.
+        // process of the run); 40 bits make two live runs' prefixes equal with a chance
+        // of ~1e-12.
         let hash = id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
             (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
         });
-        format!("iox2_hamnet_.{:012x}.", hash >> 16)
+        format!("hamnet_.{:010x}.", hash >> 24)
     }
 }
 
-/// The longest run id that appears as itself in the run's file prefix.
-pub const READABLE_RUN_ID: usize = 15;
+/// The longest run id that appears as itself in the run's file prefix (the launcher's
+/// own ids, `r<pid>-<6 digits>`, have up to 15 characters).
+pub const READABLE_RUN_ID: usize = 17;
 
-/// The directory of a run's iceoryx2 static files (service and node descriptions):
-/// `/dev/shm/<run prefix>root/`. Why not iceoryx2's default `/tmp/iceoryx2`: iceoryx2
-/// fsyncs every static file it writes, and /tmp is usually a disk; a process's start-up
-/// made ~28 fsyncs there, and a 0.2 s lock-step launch took 0.130 s at best (median
-/// 0.191 s) against 0.071 s (0.088 s) with the root on tmpfs, where fsync costs nothing.
-/// The files are not worth keeping across a reboot (they describe live processes). It
-/// starts with the run's file prefix, so the run's cleanup removes it with its files.
+/// The longest event socket path a run can have — `/dev/shm/`, the root's name, '/', the
+/// prefix, a 39-digit listener id, `.event` — and the limit of a socket address.
+pub const LONGEST_SOCKET_PATH: usize = 9 + (25 + 1) + 1 + 25 + 39 + 6;
+const SOCKET_PATH_LIMIT: usize = 107;
+const _: () = assert!(LONGEST_SOCKET_PATH <= SOCKET_PATH_LIMIT);
+
+/// The directory of a run's iceoryx2 static files (service and node descriptions) and
+/// event sockets: `/dev/shm/<run prefix>d/`. Why not iceoryx2's default `/tmp/iceoryx2`:
+/// iceoryx2 fsyncs every static file it writes, and /tmp is usually a disk; a process's
+/// start-up made ~28 fsyncs there, and a 0.2 s lock-step launch took 0.130 s at best
+/// (median 0.191 s) against 0.071 s (0.088 s) with the root on tmpfs, where fsync costs
+/// nothing. The files are not worth keeping across a reboot (they describe live
+/// processes). It starts with the run's file prefix, so the run's cleanup finds it with
+/// its files; its name is short because every socket path contains it.
 pub fn run_root(run: &RunId) -> std::path::PathBuf {
-    std::path::PathBuf::from(format!("/dev/shm/{}root", file_prefix(run)))
+    std::path::PathBuf::from(format!("/dev/shm/{}d", file_prefix(run)))
 }
 
 /// The iceoryx2 configuration of a run: its own file prefix and root directory.
@@ -113,7 +123,7 @@ mod tests {
             .global
             .prefix
             .as_str()
-            .starts_with("iox2_hamnet_r1."));
+            .starts_with("hamnet_r1."));
     }
 
     #[test]
@@ -131,22 +141,24 @@ mod tests {
     }
 
     #[test]
-    fn the_longest_event_socket_path_of_the_longest_run_id_fits_in_a_unix_socket_address() {
+    fn the_longest_event_socket_path_of_any_run_id_fits_in_a_unix_socket_address() {
         for id in [
             "r12345-123456",
-            "abcdefghijklmno",
-            &"x".repeat(16),
+            "abcdefghijkl",
+            "abcdefghijklm",
             &"y".repeat(40),
         ] {
             let run = RunId::new(id).unwrap();
+            // The longest listener id: a u128 with the per-process counter at u32::MAX.
+            let listener = ((u128::from(u32::MAX) << 96) | u128::from(u64::MAX)).to_string();
+            assert_eq!(listener.len(), 39);
             let socket = format!(
-                "{}/{}{}.event",
+                "{}/{}{listener}.event",
                 run_root(&run).display(),
-                file_prefix(&run),
-                "9".repeat(30)
+                file_prefix(&run)
             );
             assert!(
-                socket.len() <= 107,
+                socket.len() <= LONGEST_SOCKET_PATH,
                 "{socket} has {} characters",
                 socket.len()
             );
@@ -157,7 +169,7 @@ mod tests {
     fn a_long_run_ids_prefix_is_a_hash_that_differs_from_its_neighbours() {
         let long = |s: &str| file_prefix(&RunId::new(s).unwrap());
         let a = long("a-long-run-id-of-the-tests-1");
-        assert!(a.starts_with("iox2_hamnet_.") && a.ends_with('.'), "{a}");
+        assert!(a.starts_with("hamnet_.") && a.ends_with('.'), "{a}");
         assert_eq!(a, long("a-long-run-id-of-the-tests-1"));
         assert_ne!(a, long("a-long-run-id-of-the-tests-2"));
         assert_eq!(a.len(), long("b".repeat(40).as_str()).len());

@@ -361,6 +361,10 @@ pub fn run_with_reference<R: Send>(
     match plan.mode {
         Mode::Lockstep => std::thread::scope(|scope| {
             let handle = scope.spawn(reference);
+            // Also when supervision panics: the scope joins the reference before the panic
+            // goes on, and a reference waiting for the merge (which waits for the end of
+            // the run) would otherwise wait for ever.
+            let _cancel_on_unwind = CancelOnUnwind(cancel);
             let outcome = run(plan);
             let wall = started.elapsed().as_secs_f64();
             if outcome.is_err() {
@@ -373,6 +377,17 @@ pub fn run_with_reference<R: Send>(
             let wall = started.elapsed().as_secs_f64();
             let reference = outcome.is_ok().then(|| Ok(reference()));
             (outcome, wall, reference)
+        }
+    }
+}
+
+/// Calls its function when dropped while the thread panics.
+struct CancelOnUnwind<'a>(&'a (dyn Fn() + Sync));
+
+impl Drop for CancelOnUnwind<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            (self.0)();
         }
     }
 }
