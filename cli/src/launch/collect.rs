@@ -224,12 +224,10 @@ pub fn merge_rows(
         |name: &str| RowReader::follow(&dir.join(name), writers_done.clone()).map_err(failed);
     let mut plant = open("plant.rows")?;
     let mut ctrl = open("controller.rows")?;
-    let reference_file = match reference {
-        Some(_) => None,
-        None => Some(open(REFERENCE_ROWS)?),
+    let mut refr = match reference {
+        Some(rows) => rows,
+        None => RowsIn::File(open(REFERENCE_ROWS)?),
     };
-    let reference_header = reference_file.as_ref().map(|r| r.columns().to_vec());
-    let mut refr = reference.unwrap_or_else(|| RowsIn::File(reference_file.expect("opened")));
     let merged_columns = layout.merged();
     for (file, header, expected) in [
         ("plant.rows", plant.columns(), layout.plant_columns()),
@@ -240,7 +238,7 @@ pub fn merge_rows(
         ),
         (
             REFERENCE_ROWS,
-            reference_header.as_deref().unwrap_or(&merged_columns),
+            refr.columns().unwrap_or(&merged_columns),
             merged_columns.clone(),
         ),
     ] {

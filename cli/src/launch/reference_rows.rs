@@ -141,6 +141,15 @@ fn send(
 }
 
 impl RowsIn {
+    /// The row file's header; None in memory, where the rows are the layout's by
+    /// construction.
+    pub fn columns(&self) -> Option<&[String]> {
+        match self {
+            RowsIn::File(r) => Some(r.columns()),
+            RowsIn::Memory { .. } => None,
+        }
+    }
+
     /// The next row into `row`; false at the end (the file's end once its writers are
     /// done, or the reference's end: it finished, failed or was cancelled).
     pub fn next_row(&mut self, row: &mut Vec<f64>) -> Result<bool, CliError> {
