@@ -77,6 +77,16 @@ fn assert_only_the_management_segment_left(run: &str) {
     assert!(transport::cleanup::leftover_files(run).is_empty());
 }
 
+/// The command exited 0 (its stderr otherwise).
+fn assert_succeeded(o: &Output) {
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
 /// Every file (not directory) under `dir`, at any depth.
 fn files_under(dir: &Path) -> Vec<PathBuf> {
     let Ok(entries) = std::fs::read_dir(dir) else {
@@ -135,12 +145,7 @@ fn a_lockstep_launch_of_the_paper_is_bit_identical_to_the_grid_simulation() {
     let _guard = guard(&run);
     let dir = scratch(&run);
     let o = launch(&run, &dir, &["--mode", "lockstep", "--allow-cpu-idle"]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_succeeded(&o);
     let v = json(&o);
     assert_eq!(v["comparison"]["bit_identical"], true, "{v}");
     for role in ["plant", "network", "controller"] {
@@ -241,12 +246,7 @@ fn a_lockstep_launch_whose_sampling_period_is_one_full_output_batch_does_not_sta
         ],
     );
     let wall = started.elapsed();
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_succeeded(&o);
     let v = json(&o);
     assert_eq!(v["comparison"]["bit_identical"], true);
     // Half the stall's lower bound: far above a loaded machine's ~3 s, far below 16 s.
@@ -279,12 +279,7 @@ fn a_short_realtime_launch_at_speed_four_is_within_tolerance_of_the_reference() 
         ],
     );
     let wall = started.elapsed();
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_succeeded(&o);
     let v = json(&o);
     // 4 simulated seconds at speed 4 take one wall second at least.
     assert!(wall >= Duration::from_millis(950), "{wall:?}");
@@ -697,12 +692,7 @@ fn a_killed_run_leaves_stale_resources_that_the_next_start_cleans() {
     );
     // A new run with the same id starts, cleans the dead nodes' resources and completes.
     let o = launch(&run, &dir, &["--set", "experiment.duration=2"]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_succeeded(&o);
     assert_no_leftovers(&run);
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -778,12 +768,7 @@ fn lockstep_runs_with_overtaking_packets_are_bit_identical_to_the_grid_simulatio
             extra.extend(["--set", set.as_str()]);
         }
         let o = launch(&run, &dir, &extra);
-        assert_eq!(
-            o.status.code(),
-            Some(0),
-            "{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        assert_succeeded(&o);
         let v = json(&o);
         assert_eq!(
             v["comparison"]["bit_identical"], true,
@@ -815,12 +800,7 @@ fn a_long_lockstep_run_keeps_every_process_in_bounded_memory_and_stays_bit_ident
         &dir,
         &["--allow-cpu-idle", "--set", "experiment.duration=1500"],
     );
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_succeeded(&o);
     let v = json(&o);
     assert_eq!(v["comparison"]["bit_identical"], true);
     assert_eq!(v["recording"]["rows"], 1_500_001);
@@ -1039,12 +1019,7 @@ fn a_regional_certificate_lets_the_papers_own_experiment_launch_and_refuses_a_st
             "certify.condition=\"region\"",
         ],
     );
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_succeeded(&o);
     let v = json(&o);
     assert_eq!(v["certificate"]["verdict"], "certified");
     assert_eq!(v["certificate"]["x0_inside"], true);
