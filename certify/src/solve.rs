@@ -16,16 +16,26 @@ extern "C" {
     /// OpenBLAS's thread-count setter (exported by libopenblas, which `openblas-src`
     /// links).
     fn openblas_set_num_threads(num_threads: std::os::raw::c_int);
+    /// Stops OpenBLAS's thread pool (exported; its own fork handler calls it). A later
+    /// call that wanted threads would start the pool again.
+    fn blas_thread_shutdown_() -> std::os::raw::c_int;
 }
 
 /// One BLAS thread for this process, set once before the first solve (the cones here are
-/// at most 17×17, where BLAS threads only add wake-up latency); every solver calls it.
-pub(crate) fn single_threaded_blas() {
+/// at most 17×17, where BLAS threads only add wake-up latency); every solver calls it,
+/// and a binary that solves may call it first thing. It also stops the pool of worker
+/// threads OpenBLAS starts when it is loaded: they spin on `sched_yield` for their first
+/// ~0.1 s (measured: an eighth of a short lock-step launch's CPU time, on the two cores
+/// its processes start on).
+pub fn single_threaded_blas() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
-        // SAFETY: a plain setter of OpenBLAS's global configuration, called once
-        // before any BLAS work of this process's solver.
-        unsafe { openblas_set_num_threads(1) }
+        // SAFETY: plain setters of OpenBLAS's global state, called once, before any BLAS
+        // work of this process (the pool has no work to lose).
+        unsafe {
+            openblas_set_num_threads(1);
+            blas_thread_shutdown_();
+        }
     });
 }
 

@@ -116,6 +116,7 @@ impl LoopPorts {
 /// Runs the shared network of `ms` to the end; writes each loop's `network.csv` and
 /// `network.json` in `<out>/<loop>/`.
 pub fn run_shared(args: &ProcessArgs, ms: &MultiScenario) -> Result<(), RunError> {
+    args.stop_with_parent()?;
     let mut joined = Vec::with_capacity(ms.loops.len());
     let result = run_joined(args, ms, &mut joined);
     // Every loop's session is gone here: the runs this process was last in leave nothing.

@@ -1,4 +1,4 @@
-//! The `plant` binary on its own: bad input and a lonely start barrier.
+//! The `plant` binary on its own: bad input, a lonely start barrier, a parent already gone.
 
 use std::path::{Path, PathBuf};
 
@@ -14,6 +14,15 @@ fn bad_input_exits_two_naming_the_problem() {
 #[test]
 fn alone_at_the_barrier_it_names_the_missing_processes_and_leaves_nothing_behind() {
     testkit::binary_checks::alone_at_the_barrier_names_the_missing(
+        Path::new(env!("CARGO_BIN_EXE_plant")),
+        &paper(),
+        transport::Role::Plant,
+    );
+}
+
+#[test]
+fn told_to_stop_with_a_process_that_is_not_its_parent_it_stops_at_once() {
+    testkit::binary_checks::stops_at_once_when_the_process_to_stop_with_is_not_its_parent(
         Path::new(env!("CARGO_BIN_EXE_plant")),
         &paper(),
         transport::Role::Plant,

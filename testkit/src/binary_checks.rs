@@ -57,3 +57,52 @@ pub fn alone_at_the_barrier_names_the_missing(bin: &Path, scenario: &Path, role:
     assert!(transport::cleanup::leftover_files(&run).is_empty());
     std::fs::remove_dir_all(out).expect("scratch directory");
 }
+
+/// Told to stop with a process that is not its parent (`--stop-with`: its parent is gone
+/// already), the process stops at once by SIGTERM instead of waiting at the barrier for
+/// peers that will never come, and leaves nothing in /dev/shm.
+pub fn stops_at_once_when_the_process_to_stop_with_is_not_its_parent(
+    bin: &Path,
+    scenario: &Path,
+    role: Role,
+) {
+    use std::os::unix::process::ExitStatusExt;
+    let run = RunId::new(&format!("t-{}-orphan-{}", role.name(), std::process::id()))
+        .expect("a valid run id");
+    let out = std::env::temp_dir().join(&run);
+    let started = Instant::now();
+    // pid 1 is never this test's child's parent: this test is.
+    let mut child = Command::new(bin)
+        .arg("--scenario")
+        .arg(scenario)
+        .args([
+            "--run",
+            run.as_str(),
+            "--barrier-timeout",
+            "30",
+            "--stop-with",
+            "1",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .spawn()
+        .expect("the binary runs");
+    let status = loop {
+        if let Some(st) = child.try_wait().expect("wait") {
+            break st;
+        }
+        if started.elapsed() > Duration::from_secs(10) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "the {} waited on although its parent was not the one to stop with",
+                role.name()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert_eq!(status.signal(), Some(libc::SIGTERM), "{status:?}");
+    transport::cleanup::remove_run_files(&run);
+    assert!(transport::cleanup::leftover_files(&run).is_empty());
+    let _ = std::fs::remove_dir_all(out);
+}

@@ -44,9 +44,36 @@ pub struct ProcessArgs {
     /// Record every N-th tick's row in the trace (and the last tick's).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub trace_every: u64,
+    /// Stop as on Ctrl-C (SIGTERM) when the process PID, which must be this process's
+    /// parent, exits — also by SIGKILL. `hamnet launch` passes its own pid.
+    #[arg(long, value_name = "PID")]
+    pub stop_with: Option<u32>,
 }
 
 impl ProcessArgs {
+    /// Applies `--stop-with`: the kernel sends this process SIGTERM when its parent
+    /// exits (PR_SET_PDEATHSIG). A parent that is not PID (it exited before the request
+    /// was made, and this process was handed to another) is the same as one that exits
+    /// now: SIGTERM at once.
+    pub fn stop_with_parent(&self) -> Result<(), RunError> {
+        let Some(pid) = self.stop_with else {
+            return Ok(());
+        };
+        // SAFETY: prctl with an integer argument, getppid and raise have no memory effects.
+        unsafe {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(RunError::Io(format!(
+                    "cannot ask to be stopped with process {pid}: {}",
+                    std::io::Error::last_os_error()
+                )));
+            }
+            if libc::getppid() as u32 != pid {
+                libc::raise(libc::SIGTERM);
+            }
+        }
+        Ok(())
+    }
+
     /// Directory for this process's trace and summary: `--out`, or `runs/<run id>`.
     pub fn out_dir(&self) -> PathBuf {
         self.out

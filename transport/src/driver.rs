@@ -20,6 +20,7 @@ pub fn run_role(
     args: &ProcessArgs,
     body: RoleLoop,
 ) -> Result<ProcessSummary, RunError> {
+    args.stop_with_parent()?;
     let (scenario, spec) = args.load()?;
     args.apply_priority()?;
     let cpu_latency = args.cpu_latency_request();

@@ -186,16 +186,12 @@ fn spawn(plan: &Plan, p: &Proc) -> Result<Child, CliError> {
         .stderr(Stdio::from(log2))
         .kill_on_drop(true);
     // If the launcher itself is killed (SIGKILL: no chance to stop the run), each process
-    // gets SIGTERM from the kernel and stops as on Ctrl-C, with its traces.
-    // SAFETY: the closure runs in the child between fork and exec and only calls prctl.
-    unsafe {
-        cmd.pre_exec(|| {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
+    // gets SIGTERM from the kernel and stops as on Ctrl-C, with its traces: it asks for
+    // that itself (`--stop-with`, PR_SET_PDEATHSIG). Why not a `pre_exec` hook here: a
+    // hook makes the standard library fork the launcher (copying its page tables, ~4 ms
+    // per process here, with the merge's threads running) where it can otherwise use
+    // posix_spawn.
+    cmd.args(["--stop-with", &std::process::id().to_string()]);
     cmd.spawn()
         .map_err(|e| CliError::Failed(format!("cannot start the {name}: {e}")))
 }
@@ -211,14 +207,20 @@ fn signal(pid: Option<u32>, sig: libc::c_int) {
 
 /// Runs the plan to completion; Ok only when all three processes exited with status 0.
 pub fn run(plan: &Plan) -> Result<(), CliError> {
+    run_then(plan, || {})
+}
+
+/// [`run`], calling `spawned` once every process has been started (not when starting one
+/// failed).
+fn run_then(plan: &Plan, spawned: impl FnOnce()) -> Result<(), CliError> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .map_err(|e| CliError::Failed(format!("tokio runtime: {e}")))?;
-    rt.block_on(supervise(plan))
+    rt.block_on(supervise(plan, spawned))
 }
 
-async fn supervise(plan: &Plan) -> Result<(), CliError> {
+async fn supervise(plan: &Plan, spawned: impl FnOnce()) -> Result<(), CliError> {
     let procs = plan.procs();
     // Processes are told apart by their index in `procs` (a multi-loop run has many
     // plants).
@@ -242,6 +244,7 @@ async fn supervise(plan: &Plan) -> Result<(), CliError> {
         .into();
     let _ = std::fs::write(plan.dir.join("pids.json"), pids.to_string());
     tracing::info!(run = %plan.run_id, %pids, "started plant, network and controller");
+    spawned();
 
     let pid_of: Vec<(usize, Option<u32>)> = children.iter().map(|(i, c)| (*i, c.id())).collect();
     let deadline = tokio::time::Instant::now() + plan.timeout;
@@ -360,17 +363,22 @@ pub fn run_with_reference<R: Send>(
 ) -> (Result<(), CliError>, f64, Option<std::thread::Result<R>>) {
     match plan.mode {
         Mode::Lockstep => std::thread::scope(|scope| {
-            let handle = scope.spawn(reference);
+            // Started once the processes are: they start sooner when the reference is
+            // not yet competing for the two cores.
+            let mut handle = None;
+            let mut reference = Some(reference);
             // Also when supervision panics: the scope joins the reference before the panic
             // goes on, and a reference waiting for the merge (which waits for the end of
             // the run) would otherwise wait for ever.
             let _cancel_on_unwind = CancelOnUnwind(cancel);
-            let outcome = run(plan);
+            let outcome = run_then(plan, || {
+                handle = reference.take().map(|r| scope.spawn(r));
+            });
             let wall = started.elapsed().as_secs_f64();
             if outcome.is_err() {
                 cancel();
             }
-            (outcome, wall, Some(handle.join()))
+            (outcome, wall, handle.map(|h| h.join()))
         }),
         Mode::Realtime => {
             let outcome = run(plan);
