@@ -274,6 +274,56 @@ pub struct LoopRhs<'a, P, C> {
 }
 
 impl<P: PortHamiltonian, C: PortHamiltonian> LoopRhs<'_, P, C> {
+    /// How many leading components of y [`LoopRhs::eval`] reads: ξ = (x1, x2), never the
+    /// quadratures after them.
+    pub fn reads(&self) -> usize {
+        self.n1 + self.n2
+    }
+
+    /// (n1, n2, m): the dimensions of x1, x2 and the ports.
+    pub fn dims(&self) -> (usize, usize, usize) {
+        (self.n1, self.n2, self.y2.len())
+    }
+
+    /// [`LoopRhs::eval`] for the dimensions (N1, N2, M) = [`LoopRhs::dims`], known at
+    /// compile time: every slice then has a constant length, so the models' branches on
+    /// their lengths and the bounds checks fold away (measured: two thirds of an
+    /// evaluation of the paper's loop besides sin/cos were that). The same operations in
+    /// the same order as `eval`: the same bits.
+    #[inline(always)]
+    pub fn eval_fixed<const N1: usize, const N2: usize, const M: usize>(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        y_hat: &[f64],
+        y2_hat: Option<&[f64]>,
+        dy: &mut [f64],
+    ) {
+        debug_assert_eq!(self.dims(), (N1, N2, M));
+        let x1 = &y[..N1];
+        let x2 = &y[N1..N1 + N2];
+        let mut y2 = [0.0; M];
+        match y2_hat {
+            Some(held) => y2.copy_from_slice(&held[..M]),
+            None => self.controller.output(x2, &mut y2),
+        }
+        let mut u1 = [0.0; M];
+        for (u, v) in u1.iter_mut().zip(y2.iter()) {
+            *u = -v;
+        }
+        let (dx, dq) = dy[..N1 + N2 + QUADRATURE_STATES].split_at_mut(N1 + N2);
+        let (dx1, dx2) = dx.split_at_mut(N1);
+        let h1 = self.plant.dynamics_and_energy(x1, &u1, dx1);
+        self.controller.dynamics(x2, &y_hat[..M], dx2);
+        let h2 = if self.metric.needs_h2() {
+            self.controller.hamiltonian(x2)
+        } else {
+            0.0
+        };
+        let s = self.metric.value(x1, h1, h2);
+        quadrature_rates(t, s, dq);
+    }
+
     /// ξ̇ and the quadrature rates at (t, y) with u2 = ŷ1 held, and u1 = −y2 (direct)
     /// or u1 = −ŷ2 held (`y2_hat`, networked actuation).
     #[inline(always)]
@@ -322,5 +372,65 @@ impl LoopVisitor for Evaluate<'_> {
     type Output = ();
     fn visit<P: PortHamiltonian, C: PortHamiltonian>(self, mut rhs: LoopRhs<'_, P, C>) {
         rhs.eval(self.t, self.y, self.y_hat, self.y2_hat, self.dy);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Evaluates the loop's right-hand side both ways; the two derivative vectors' bits.
+    struct BothWays {
+        t: f64,
+        y: Vec<f64>,
+        y_hat: Vec<f64>,
+        y2_hat: Option<Vec<f64>>,
+    }
+
+    impl LoopVisitor for BothWays {
+        type Output = (Vec<u64>, Vec<u64>);
+        fn visit<P: PortHamiltonian, C: PortHamiltonian>(
+            self,
+            mut rhs: LoopRhs<'_, P, C>,
+        ) -> Self::Output {
+            let (mut general, mut fixed) = (vec![0.0; 6], vec![0.0; 6]);
+            let held = self.y2_hat.as_deref();
+            rhs.eval(self.t, &self.y, &self.y_hat, held, &mut general);
+            rhs.eval_fixed::<2, 1, 1>(self.t, &self.y, &self.y_hat, held, &mut fixed);
+            let bits = |v: Vec<f64>| v.into_iter().map(f64::to_bits).collect();
+            (bits(general), bits(fixed))
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(12), ..ProptestConfig::default() })]
+
+        #[test]
+        fn the_evaluation_with_dimensions_known_at_compile_time_gives_the_general_ones_bits(
+            q in -7.0..7.0f64, p in -5.0..5.0f64, x2 in -3.0..3.0f64, t in 0.0..20.0f64,
+            y_hat in -2.0..2.0f64, held in proptest::option::of(-2.0..2.0f64),
+            metric in 0usize..3,
+        ) {
+            let metric = ["H1", "H", "q"][metric];
+            let s = crate::Scenario::from_toml_str(
+                crate::PAPER_SCENARIO,
+                &[format!("experiment.metric=\"{metric}\"")],
+            )
+            .unwrap();
+            let mut cl = ClosedLoop::from_models(
+                &s,
+                s.build_plant().unwrap(),
+                s.build_controller().unwrap(),
+            )
+            .unwrap();
+            let (general, fixed) = cl.visit(BothWays {
+                t,
+                y: vec![q, p, x2, 0.5, 0.25, 0.125],
+                y_hat: vec![y_hat],
+                y2_hat: held.map(|h| vec![h]),
+            });
+            prop_assert_eq!(general, fixed);
+        }
     }
 }

@@ -356,11 +356,13 @@ const D: [[f64; 16]; 4] = [
 
 /// Builds the interpolant of the accepted step from (t0, y0) of length h to y1 into `d`
 /// (y0, then the seven coefficient vectors), evaluating the three extra stages into
-/// `k`; stages 0–12 must hold the step's. Returns the evaluations it made.
+/// `k` (their states only for the first `reads` components, which are all f reads);
+/// stages 0–12 must hold the step's. Returns the evaluations it made.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn interpolant<F>(
     f: &mut F,
+    reads: usize,
     t0: f64,
     h: f64,
     y0: &[f64],
@@ -375,7 +377,7 @@ where
     let n = y0.len();
     for (e, (a, c)) in A_EXTRA.iter().zip(C_EXTRA).enumerate() {
         let s = 13 + e;
-        for i in 0..n {
+        for i in 0..reads {
             let mut acc = 0.0;
             for (j, &aj) in a.iter().enumerate().take(s) {
                 acc += aj * k[j * n + i];
@@ -422,14 +424,15 @@ const USED: [&[usize]; 13] = [
     &[0, 5, 6, 7, 8, 9, 10, 11],
 ];
 
-/// `out = y + h Σ_j A[S][j] k_j` for every component. `S` is a constant so that the
-/// sum unrolls over the stages row S uses, with its coefficients as immediates.
+/// `out = y + h Σ_j A[S][j] k_j` for the first `reads` components (of `y.len()`). `S` is
+/// a constant so that the sum unrolls over the stages row S uses, with its coefficients
+/// as immediates.
 #[inline(always)]
-fn combine<const S: usize>(out: &mut [f64], y: &[f64], k: &[f64], h: f64) {
+fn combine<const S: usize>(out: &mut [f64], y: &[f64], k: &[f64], h: f64, reads: usize) {
     let n = y.len();
     let out = &mut out[..n];
     let stage = |j: usize| &k[j * n..][..n];
-    for i in 0..n {
+    for i in 0..reads.min(n) {
         let mut acc = 0.0;
         for &j in USED[S] {
             acc += A[S][j] * stage(j)[i];
@@ -503,14 +506,31 @@ where
     F: FnMut(f64, &[f64], &mut [f64]),
     O: FnMut(f64, &[f64], Option<&DenseStep>),
 {
-    dop853_piece_in(Dynamic(y.len()), f, t0, t1, y, tol, same_rhs, w, observe)
+    dop853_piece_in(
+        Dynamic(y.len()),
+        y.len(),
+        f,
+        t0,
+        t1,
+        y,
+        tol,
+        same_rhs,
+        w,
+        observe,
+    )
 }
 
-/// [`dop853_piece`] for a state of dimension `dim` (which must be `y.len()`).
+/// [`dop853_piece`] for a state of dimension `dim` (which must be `y.len()`) of which f
+/// reads the first `reads` components only: the others (the run's quadratures, whose
+/// rates depend on the state but never on themselves) get no stage states, which f
+/// would not read. Why: they are half the state of the paper's loop, and the stage
+/// states are most of a step's arithmetic besides f. The result is the same to the bit:
+/// every component's step and error estimate are the same sums of the same derivatives.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn dop853_piece_in<D, F, O>(
     dim: D,
+    reads: usize,
     f: &mut F,
     t0: f64,
     t1: f64,
@@ -526,6 +546,7 @@ where
     O: FnMut(f64, &[f64], Option<&DenseStep>),
 {
     let n = dim.get();
+    let reads = reads.min(n);
     assert!(
         y.len() == n && w.k.len() == 16 * n,
         "a state of dimension {} for work buffers of {} and a dimension of {n}",
@@ -561,13 +582,13 @@ where
         let h = if last { t1 - t } else { dt };
         macro_rules! stages {
             ($($s:literal)*) => {$(
-                combine::<$s>(stage_y, y, k, h);
+                combine::<$s>(stage_y, y, k, h, reads);
                 evaluate(f, t + C[$s] * h, stage_y, k, $s);
             )*};
         }
         stages!(1 2 3 4 5 6 7 8 9 10 11);
         evaluations += 11;
-        combine::<12>(y_new, y, k, h);
+        combine::<12>(y_new, y, k, h, n);
         let (mut err5, mut err3) = (0.0, 0.0);
         for i in 0..n {
             let scale = tol * (1.0 + y[i].abs().max(y_new[i].abs()));
@@ -598,7 +619,7 @@ where
             evaluate(f, t, stage_y, k, 12);
             evaluations += 1;
             if let Some(d) = dense.as_deref_mut() {
-                evaluations += interpolant(f, t_old, h, y, y_new, k, stage_y, d);
+                evaluations += interpolant(f, reads, t_old, h, y, y_new, k, stage_y, d);
             }
             y.copy_from_slice(y_new);
             k.copy_within(12 * n..13 * n, 0);
@@ -883,8 +904,9 @@ mod tests {
     }
 
     #[test]
-    fn a_dimension_known_at_compile_time_gives_the_same_bits_as_one_known_at_run_time() {
-        // Two coupled oscillators with a quadrature: six components, as the paper's loop.
+    fn a_known_dimension_and_stage_states_left_out_for_what_f_never_reads_change_no_bit() {
+        // Two coupled oscillators with two quadratures: six components, as the paper's
+        // loop; f reads the first four only.
         fn coupled(t: f64, y: &[f64], dy: &mut [f64]) {
             dy[0] = y[1];
             dy[1] = -y[0].sin() - 0.1 * y[1] + 0.3 * (y[2] - y[0]);
@@ -893,26 +915,29 @@ mod tests {
             dy[4] = y[0] * y[0];
             dy[5] = t * y[1].abs();
         }
-        let run = |fixed: bool| {
+        let run = |fixed: bool, reads: usize, dense: bool| {
             let mut y = [1.0, 0.5, -0.3, 0.0, 0.0, 0.0];
-            let mut w = Dop853Work::new(6);
+            let mut w = if dense {
+                Dop853Work::with_dense_output(6)
+            } else {
+                Dop853Work::new(6)
+            };
             let mut g = coupled;
+            let mut interpolants = Vec::new();
             for (a, b) in [(0.0, 0.7), (0.7, 2.0), (2.0, 9.5)] {
+                let observe = |_: f64, _: &[f64], d: Option<&DenseStep>| {
+                    if let Some(d) = d {
+                        interpolants.extend(d.coefficients().iter().map(|c| c.to_bits()));
+                    }
+                };
                 if fixed {
                     dop853_piece_in(
-                        Fixed::<6>,
-                        &mut g,
-                        a,
-                        b,
-                        &mut y,
-                        1e-10,
-                        true,
-                        &mut w,
-                        |_, _, _| {},
+                        Fixed::<6>, reads, &mut g, a, b, &mut y, 1e-10, true, &mut w, observe,
                     )
                 } else {
                     dop853_piece_in(
                         Dynamic(6),
+                        reads,
                         &mut g,
                         a,
                         b,
@@ -920,17 +945,28 @@ mod tests {
                         1e-10,
                         true,
                         &mut w,
-                        |_, _, _| {},
+                        observe,
                     )
                 }
                 .unwrap();
             }
-            (y, w.steps, w.evaluations)
+            (y.map(f64::to_bits), w.steps, w.evaluations, interpolants)
         };
-        let fixed = run(true);
-        let dynamic = run(false);
-        assert_eq!(fixed.0.map(f64::to_bits), dynamic.0.map(f64::to_bits));
-        assert_eq!((fixed.1, fixed.2), (dynamic.1, dynamic.2));
+        for dense in [false, true] {
+            let reference = run(false, 6, dense);
+            assert!(reference.1 > 10, "{} steps", reference.1);
+            assert_eq!(
+                run(true, 6, dense),
+                reference,
+                "fixed dimension, dense {dense}"
+            );
+            assert_eq!(run(true, 4, dense), reference, "four read, dense {dense}");
+            assert_eq!(
+                run(false, 4, dense),
+                reference,
+                "dynamic, four read, dense {dense}"
+            );
+        }
     }
 
     #[test]

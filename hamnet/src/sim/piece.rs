@@ -4,6 +4,7 @@
 use super::closed_loop::{LoopRhs, LoopVisitor};
 use super::dop853::{dop853_piece_in, DenseStep, Dop853Work, Dynamic, Fixed, OdeError};
 use super::ode::{rk4_piece, OdeWork};
+use crate::metrics::QUADRATURE_STATES;
 use crate::ph::PortHamiltonian;
 
 /// How a piece is integrated.
@@ -42,7 +43,8 @@ impl LoopVisitor for Piece<'_> {
         mut rhs: LoopRhs<'_, P, C>,
     ) -> Result<(), OdeError> {
         let (y_hat, y2_hat) = (self.y_hat, self.y2_hat);
-        let mut f = |t: f64, y: &[f64], dy: &mut [f64]| rhs.eval(t, y, y_hat, y2_hat, dy);
+        let reads = rhs.reads();
+        debug_assert_eq!(reads + QUADRATURE_STATES, self.y.len());
         let mut steps = self.steps;
         let mut dense_steps = self.dense;
         let observe = |t: f64, y: &[f64], dense: Option<&DenseStep>| {
@@ -55,15 +57,39 @@ impl LoopVisitor for Piece<'_> {
         };
         match self.method {
             PieceMethod::Dop853 { tolerance } => {
+                // The loops of the scenarios people run most (a pendulum-like plant of two
+                // or four states, or one state, with a one-state controller and one port)
+                // with every dimension known at compile time.
+                macro_rules! by_dimensions {
+                    ($(($n1:literal, $n2:literal, $m:literal))*) => {
+                        match rhs.dims() {
+                            $(($n1, $n2, $m) => {
+                                let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
+                                    rhs.eval_fixed::<$n1, $n2, $m>(t, y, y_hat, y2_hat, dy)
+                                };
+                                return dop853_piece_in(
+                                    Fixed::<{ $n1 + $n2 + QUADRATURE_STATES }>, $n1 + $n2,
+                                    &mut f, self.t0, self.t1, self.y, tolerance,
+                                    self.same_rhs, self.dop, observe,
+                                );
+                            })*
+                            _ => {}
+                        }
+                    };
+                }
+                by_dimensions!((1, 1, 1)(2, 1, 1)(4, 1, 1));
+                let mut f = |t: f64, y: &[f64], dy: &mut [f64]| rhs.eval(t, y, y_hat, y2_hat, dy);
                 macro_rules! by_dimension {
                     ($($n:literal)*) => {
                         match self.y.len() {
+                            // The quadratures are the last components: a constant
+                            // number read, so that the stage loops unroll.
                             $($n => dop853_piece_in(
-                                Fixed::<$n>, &mut f, self.t0, self.t1, self.y, tolerance,
+                                Fixed::<$n>, $n - QUADRATURE_STATES, &mut f, self.t0, self.t1, self.y, tolerance,
                                 self.same_rhs, self.dop, observe,
                             ),)*
                             n => dop853_piece_in(
-                                Dynamic(n), &mut f, self.t0, self.t1, self.y, tolerance,
+                                Dynamic(n), reads, &mut f, self.t0, self.t1, self.y, tolerance,
                                 self.same_rhs, self.dop, observe,
                             ),
                         }
@@ -73,6 +99,7 @@ impl LoopVisitor for Piece<'_> {
                 by_dimension!(5 6 7 8 9 10 11)
             }
             PieceMethod::Rk4 { max_step } => {
+                let mut f = |t: f64, y: &[f64], dy: &mut [f64]| rhs.eval(t, y, y_hat, y2_hat, dy);
                 let mut observe = observe;
                 let observe = |t: f64, y: &[f64]| observe(t, y, None);
                 rk4_piece(
