@@ -19,6 +19,7 @@ pub mod roles;
 pub mod scenario;
 pub mod sim;
 pub mod tables;
+pub mod trig;
 pub mod trigger;
 
 pub use scenario::{Condition, Scenario, ScenarioError, ScenarioHash};

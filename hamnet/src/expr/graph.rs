@@ -59,12 +59,12 @@ impl Func {
             .expect("every function is listed")
     }
 
-    /// f(x) in f64.
+    /// f(x) in f64 (sin and cos: the simulations' own, [`crate::trig`]).
     #[inline]
     pub fn apply(self, x: f64) -> f64 {
         match self {
-            Func::Sin => x.sin(),
-            Func::Cos => x.cos(),
+            Func::Sin => crate::trig::sin(x),
+            Func::Cos => crate::trig::cos(x),
             Func::Exp => x.exp(),
             Func::Log => x.ln(),
             Func::Sqrt => x.sqrt(),

@@ -82,7 +82,7 @@ impl Value for f64 {
     }
     #[inline]
     fn sin_cos(x: f64) -> (f64, f64) {
-        x.sin_cos()
+        crate::trig::sin_cos(x)
     }
 }
 

@@ -63,14 +63,14 @@ impl PortHamiltonian for Pendulum {
         "pendulum"
     }
     fn hamiltonian(&self, x: &[f64]) -> f64 {
-        0.5 * x[1] * x[1] + (1.0 - x[0].cos())
+        0.5 * x[1] * x[1] + (1.0 - crate::trig::cos(x[0]))
     }
     fn gradient(&self, x: &[f64], out: &mut [f64]) {
-        out[0] = x[0].sin();
+        out[0] = crate::trig::sin(x[0]);
         out[1] = x[1];
     }
     fn hessian(&self, x: &[f64]) -> DMatrix<f64> {
-        dmatrix![x[0].cos(), 0.0; 0.0, 1.0]
+        dmatrix![crate::trig::cos(x[0]), 0.0; 0.0, 1.0]
     }
     fn structure(&self, _x: &[f64]) -> DMatrix<f64> {
         dmatrix![0.0, 1.0; -1.0, 0.0]
@@ -173,11 +173,11 @@ impl PortHamiltonian for Pendulum {
     /// q̇ = p, ṗ = −sin q − ζp + u (the hot path of every simulation).
     fn dynamics(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         dx[0] = x[1];
-        dx[1] = -x[0].sin() - self.zeta * x[1] + u[0];
+        dx[1] = -crate::trig::sin(x[0]) - self.zeta * x[1] + u[0];
     }
     #[inline(always)]
     fn dynamics_and_energy(&self, x: &[f64], u: &[f64], dx: &mut [f64]) -> f64 {
-        let (sin, cos) = x[0].sin_cos();
+        let (sin, cos) = crate::trig::sin_cos(x[0]);
         dx[0] = x[1];
         dx[1] = -sin - self.zeta * x[1] + u[0];
         0.5 * x[1] * x[1] + (1.0 - cos)
