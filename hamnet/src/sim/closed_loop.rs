@@ -96,6 +96,30 @@ fn plant_step<P: PortHamiltonian>(
     h2: f64,
     dt: f64,
 ) {
+    // The plants people run most (two states as the pendulum, one, or four; one port)
+    // with their dimensions known at compile time: the models' branches on slice lengths
+    // and the bounds checks fold away. The same operations, the same bits.
+    match (plant.state_dim(), u1.len()) {
+        (2, 1) => plant_step_fixed::<P, 2, 1>(plant, metric, state, work, t, u1, h2, dt),
+        (1, 1) => plant_step_fixed::<P, 1, 1>(plant, metric, state, work, t, u1, h2, dt),
+        (4, 1) => plant_step_fixed::<P, 4, 1>(plant, metric, state, work, t, u1, h2, dt),
+        _ => plant_step_any(plant, metric, state, work, t, u1, h2, dt),
+    }
+}
+
+/// [`plant_step`] for any dimensions, known at run time.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn plant_step_any<P: PortHamiltonian>(
+    plant: &P,
+    metric: Metric,
+    state: &mut [f64],
+    work: &mut OdeWork,
+    t: f64,
+    u1: &[f64],
+    h2: f64,
+    dt: f64,
+) {
     let n1 = plant.state_dim();
     let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
         let h1 = plant.dynamics_and_energy(&y[..n1], u1, &mut dy[..n1]);
@@ -104,6 +128,29 @@ fn plant_step<P: PortHamiltonian>(
     };
     rk4_step(&mut f, t, state, dt, work);
     flush_subnormals(&mut state[..n1]);
+}
+
+/// [`plant_step`] for N1 states and M ports.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn plant_step_fixed<P: PortHamiltonian, const N1: usize, const M: usize>(
+    plant: &P,
+    metric: Metric,
+    state: &mut [f64],
+    work: &mut OdeWork,
+    t: f64,
+    u1: &[f64],
+    h2: f64,
+    dt: f64,
+) {
+    let u1: [f64; M] = u1.try_into().expect("M ports were matched");
+    let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
+        let h1 = plant.dynamics_and_energy(&y[..N1], &u1, &mut dy[..N1]);
+        let s = metric.value(&y[..N1], h1, h2);
+        quadrature_rates(t, s, &mut dy[N1..N1 + QUADRATURE_STATES]);
+    };
+    rk4_step(&mut f, t, &mut state[..N1 + QUADRATURE_STATES], dt, work);
+    flush_subnormals(&mut state[..N1]);
 }
 
 /// [`ControllerStepper::step`] for a concrete controller model.
@@ -116,9 +163,44 @@ fn controller_step<C: PortHamiltonian>(
     u2: &[f64],
     dt: f64,
 ) {
+    // As for the plant: the common controllers (one or two states, one port) with their
+    // dimensions known at compile time.
+    match (state.len(), u2.len()) {
+        (1, 1) => controller_step_fixed::<C, 1, 1>(c, state, work, t, u2, dt),
+        (2, 1) => controller_step_fixed::<C, 2, 1>(c, state, work, t, u2, dt),
+        _ => controller_step_any(c, state, work, t, u2, dt),
+    }
+}
+
+/// [`controller_step`] for any dimensions, known at run time.
+#[inline(always)]
+fn controller_step_any<C: PortHamiltonian>(
+    c: &C,
+    state: &mut [f64],
+    work: &mut OdeWork,
+    t: f64,
+    u2: &[f64],
+    dt: f64,
+) {
     let mut f = |_t: f64, y: &[f64], dy: &mut [f64]| c.dynamics(y, u2, dy);
     rk4_step(&mut f, t, state, dt, work);
     flush_subnormals(state);
+}
+
+/// [`controller_step`] for N2 states and M ports.
+#[inline(always)]
+fn controller_step_fixed<C: PortHamiltonian, const N2: usize, const M: usize>(
+    c: &C,
+    state: &mut [f64],
+    work: &mut OdeWork,
+    t: f64,
+    u2: &[f64],
+    dt: f64,
+) {
+    let u2: [f64; M] = u2.try_into().expect("M ports were matched");
+    let mut f = |_t: f64, y: &[f64], dy: &mut [f64]| c.dynamics(&y[..N2], &u2, &mut dy[..N2]);
+    rk4_step(&mut f, t, &mut state[..N2], dt, work);
+    flush_subnormals(&mut state[..N2]);
 }
 
 /// Controller side of one grid step: Σ2 advances by one RK4 step with u2 = ŷ1 held.
@@ -405,6 +487,35 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(12), ..ProptestConfig::default() })]
+
+        #[test]
+        fn grid_steps_with_dimensions_known_at_compile_time_give_the_general_ones_bits(
+            q in -7.0..7.0f64, p in -5.0..5.0f64, x2 in -3.0..3.0f64, t in 0.0..20.0f64,
+            u in -2.0..2.0f64, h2 in 0.0..3.0f64, metric in 0usize..3,
+        ) {
+            let metric_name = ["H1", "H", "q"][metric];
+            let s = crate::Scenario::from_toml_str(
+                crate::PAPER_SCENARIO,
+                &[format!("experiment.metric=\"{metric_name}\"")],
+            )
+            .unwrap();
+            let (plant, controller) = (s.build_plant().unwrap(), s.build_controller().unwrap());
+            let metric = s.metric().unwrap();
+            let (Model::Pendulum(pendulum), Model::Linear(spring)) = (&plant, &controller) else {
+                panic!("the paper's loop");
+            };
+            let start = vec![q, p, 0.5, 0.25, 0.125];
+            let (mut a, mut b) = (start.clone(), start);
+            let (mut wa, mut wb) = (OdeWork::new(5), OdeWork::new(5));
+            plant_step_fixed::<_, 2, 1>(pendulum, metric, &mut a, &mut wa, t, &[u], h2, 1e-3);
+            plant_step_any(pendulum, metric, &mut b, &mut wb, t, &[u], h2, 1e-3);
+            prop_assert_eq!(a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), b.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+            let (mut ca, mut cb) = ([x2], [x2]);
+            let (mut wa, mut wb) = (OdeWork::new(1), OdeWork::new(1));
+            controller_step_fixed::<_, 1, 1>(spring, &mut ca, &mut wa, t, &[u], 1e-3);
+            controller_step_any(spring, &mut cb, &mut wb, t, &[u], 1e-3);
+            prop_assert_eq!(ca[0].to_bits(), cb[0].to_bits());
+        }
 
         #[test]
         fn the_evaluation_with_dimensions_known_at_compile_time_gives_the_general_ones_bits(
