@@ -70,7 +70,6 @@ pub fn stops_at_once_when_the_process_to_stop_with_is_not_its_parent(
     let run = RunId::new(&format!("t-{}-orphan-{}", role.name(), std::process::id()))
         .expect("a valid run id");
     let out = std::env::temp_dir().join(&run);
-    let started = Instant::now();
     // pid 1 is never this test's child's parent: this test is.
     let mut child = Command::new(bin)
         .arg("--scenario")
@@ -87,20 +86,14 @@ pub fn stops_at_once_when_the_process_to_stop_with_is_not_its_parent(
         .arg(&out)
         .spawn()
         .expect("the binary runs");
-    let status = loop {
-        if let Some(st) = child.try_wait().expect("wait") {
-            break st;
-        }
-        if started.elapsed() > Duration::from_secs(10) {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!(
-                "the {} waited on although its parent was not the one to stop with",
-                role.name()
-            );
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    };
+    let status = crate::watchdog::wait_or_kill(
+        &mut child,
+        Duration::from_secs(10),
+        &format!(
+            "the {} whose parent is not the one to stop with",
+            role.name()
+        ),
+    );
     assert_eq!(status.signal(), Some(libc::SIGTERM), "{status:?}");
     transport::cleanup::remove_run_files(&run);
     assert!(transport::cleanup::leftover_files(&run).is_empty());
