@@ -208,7 +208,7 @@ pub struct RecordingWriter {
     /// The block being filled, column by column, and the time of its first row.
     block: Vec<Vec<f64>>,
     block_t0: f64,
-    work: Vec<i64>,
+    work: Vec<u64>,
     /// The VIEW_PERIOD bucket of the last `/view` row, and the last row if it was not one.
     view_bucket: Option<i64>,
     unviewed: Option<Vec<f64>>,
@@ -639,10 +639,11 @@ impl RecordingReader {
                                 }
                                 if c.topic == ROWS_TOPIC {
                                     let codec = c.metadata.get("codec").map(String::as_str);
-                                    if codec != Some(row_blocks::CODEC) {
+                                    if !codec.is_some_and(|c| row_blocks::CODECS_READ.contains(&c))
+                                    {
                                         return Err(self.bad(&format!(
-                                            "its /rows channel is in the codec {codec:?}, this hamnet reads `{}`",
-                                            row_blocks::CODEC
+                                            "its /rows channel is in the codec {codec:?}, this hamnet reads {:?}",
+                                            row_blocks::CODECS_READ
                                         )));
                                     }
                                     self.rows_channel = Some(RowChannel::Blocks(c.id));

@@ -5,23 +5,40 @@
 //! row of 7 values). Within a binade an f64's bit pattern, read as an integer, is linear
 //! in its value, so integer differences of bit patterns act like differences of the
 //! signal in ulps; the 6th difference of a smooth signal sampled at 1 ms is a few ulps
-//! of rounding noise, which the byte planes then carry in their low bytes and zstd (the
-//! MCAP chunk compression) squeezes the zero high planes to nothing (~6 bytes per row,
-//! measured on the paper's pendulum). Wrapping integer arithmetic makes every step
-//! exactly invertible: NaN payloads, ±0, infinities and subnormals come back bit for bit.
+//! of rounding noise. Wrapping integer arithmetic makes every step exactly invertible:
+//! NaN payloads, ±0, infinities and subnormals come back bit for bit.
 //!
-//! Block layout (little-endian): `u8` version (1), `u32` rows n, `u16` columns c, then per
-//! column a `u8` difference order k (0…[`MAX_ORDER`]) and the n values
-//! zigzag(Δᵏ bits) as 8 byte planes of n bytes each (plane 0 = the low bytes).
+//! Version 2 (written): per column, the zigzagged differences are cut at a byte width w
+//! chosen per block — the w low byte planes of every value, and the few values that need
+//! more (the differences jump at a zero crossing or a change of binade) whole, as
+//! exceptions. Why: version 1 kept all 8 byte planes and left the zero high planes to
+//! zstd (the MCAP chunk compression), which then read 56 bytes per row to find ~10; the
+//! cut hands it about a quarter of that, and zstd's time is proportional to what it reads.
+//!
+//! Block layout (little-endian): `u8` version, `u32` rows n, `u16` columns c, then per
+//! column
+//! - version 1: a `u8` difference order k (0…[`MAX_ORDER`]) and the n values
+//!   zigzag(Δᵏ bits) as 8 byte planes of n bytes each (plane 0 = the low bytes);
+//! - version 2: a `u8` order k, a `u8` width w (0…8), a `u32` exception count e, the w
+//!   low byte planes of the n values zigzag(Δᵏ bits), then e exceptions (w < 8), each a
+//!   `u32` count of rows since the row after the previous exception (since row 0 for the
+//!   first) and a `u64`, the bytes of the value above its w low bytes.
 
 /// The codec's name, in the `/rows` channel's `codec` metadata.
-pub const CODEC: &str = "hamnet-rows-v1";
+pub const CODEC: &str = "hamnet-rows-v2";
+/// Every codec name this hamnet reads (the block's version byte tells them apart).
+pub const CODECS_READ: [&str; 2] = ["hamnet-rows-v1", CODEC];
 /// Highest difference order tried per column and block.
 pub const MAX_ORDER: u8 = 6;
 /// Rows per block: a block is one `/rows` message (about 4 s at dt = 1 ms).
 pub const BLOCK_ROWS: usize = 4096;
-const VERSION: u8 = 1;
+/// Most rows a block may hold: a decoder allocates for them before it reads the columns
+/// (a version-2 column of zeros takes 6 bytes whatever its length).
+pub const MAX_ROWS: usize = 1 << 20;
+const VERSION: u8 = 2;
 const HEADER: usize = 1 + 4 + 2;
+/// Bytes of one exception: its row index and its value.
+const EXCEPTION: usize = 4 + 8;
 
 /// Why a block cannot be decoded.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -134,108 +151,213 @@ fn transpose_bytes(a: &mut [u64; 8]) {
     }
 }
 
-/// Writes the 8 byte planes of `values` (zigzagged, their bits read as u64; plane p = byte
-/// p of every value, plane 0 first)
-/// into `planes` (8 × values.len() bytes). Eight values at a time through one 8×8 byte
-/// transpose: a pass per plane cost 8 loads and shifts per value.
-fn split_planes(values: &[i64], planes: &mut [u8]) {
+/// Writes the `width` low byte planes of `values` (plane p = byte p of every value, plane
+/// 0 first) into `planes` (width × values.len() bytes). Eight values at a time through one
+/// 8×8 byte transpose: a pass per plane cost 8 loads and shifts per value.
+fn split_planes(values: &[u64], width: usize, planes: &mut [u8]) {
     let n = values.len();
-    debug_assert_eq!(planes.len(), 8 * n);
+    debug_assert!(width <= 8);
+    debug_assert_eq!(planes.len(), width * n);
     let whole = n - n % 8;
     for i in (0..whole).step_by(8) {
-        let mut a: [u64; 8] = std::array::from_fn(|k| values[i + k] as u64);
+        let mut a: [u64; 8] = values[i..i + 8].try_into().expect("8 values");
         transpose_bytes(&mut a);
-        for (p, word) in a.iter().enumerate() {
+        for (p, word) in a.iter().take(width).enumerate() {
             planes[p * n + i..p * n + i + 8].copy_from_slice(&word.to_le_bytes());
         }
     }
     for (i, &v) in values.iter().enumerate().skip(whole) {
-        for p in 0..8 {
-            planes[p * n + i] = (v as u64 >> (8 * p)) as u8;
+        for p in 0..width {
+            planes[p * n + i] = (v >> (8 * p)) as u8;
         }
     }
 }
 
-/// Encodes the columns (each of the same length n ≤ u32::MAX, at most u16::MAX columns)
-/// into `out` (cleared first). `work` is scratch space, kept by the caller so that a run
-/// does not allocate per block.
-pub fn encode(columns: &[Vec<f64>], work: &mut Vec<i64>, out: &mut Vec<u8>) {
+/// Bytes a value needs (0 for 0).
+#[inline]
+fn bytes_needed(u: u64) -> usize {
+    (71 - u.leading_zeros() as usize) / 8
+}
+
+/// The byte width whose planes and exceptions take the fewest bytes (the narrowest on a
+/// tie), from the count of values needing each number of bytes.
+fn best_width(needed: &[u32; 9], n: usize) -> usize {
+    let mut above = n; // values needing more than w bytes, for w = 0 first
+    let mut best = (usize::MAX, 0);
+    for (w, &count) in needed.iter().enumerate() {
+        above -= count as usize;
+        let cost = w * n + EXCEPTION * above;
+        if cost < best.0 {
+            best = (cost, w);
+        }
+    }
+    best.1
+}
+
+/// zigzag(Δᴷ bits) of `col` into `work` (of its length), in one pass with the K
+/// recurrences in registers (the same wrapping arithmetic as [`differences`]), counting
+/// in `needed` the values that need each number of bytes.
+fn zigzag_differences<const K: usize>(col: &[f64], work: &mut [u64], needed: &mut [u32; 9]) {
+    let mut prev = [0i64; K];
+    for (w, v) in work.iter_mut().zip(col) {
+        let mut d = v.to_bits() as i64;
+        for p in prev.iter_mut() {
+            let next = d.wrapping_sub(*p);
+            *p = d;
+            d = next;
+        }
+        let z = zigzag(d);
+        needed[bytes_needed(z)] += 1;
+        *w = z;
+    }
+}
+
+/// Encodes the columns (each of the same length n ≤ [`MAX_ROWS`], at most u16::MAX columns)
+/// into `out` (cleared first), in version 2. `work` is scratch space, kept by the caller so
+/// that a run does not allocate per block.
+pub fn encode(columns: &[Vec<f64>], work: &mut Vec<u64>, out: &mut Vec<u8>) {
     let n = columns.first().map_or(0, Vec::len);
     debug_assert!(columns.iter().all(|c| c.len() == n));
     debug_assert!(columns.len() <= usize::from(u16::MAX));
+    debug_assert!(n <= MAX_ROWS);
     out.clear();
     out.push(VERSION);
     out.extend_from_slice(&(n as u32).to_le_bytes());
     out.extend_from_slice(&(columns.len() as u16).to_le_bytes());
     for col in columns {
         let order = sampled_best_order(col);
-        // The order-th differences as order passes of first differences (with 0 before
-        // the first value): the same wrapping arithmetic as `differences`, in loops the
-        // compiler vectorises.
+        let mut needed = [0u32; 9];
         work.clear();
-        work.extend(col.iter().map(|v| v.to_bits() as i64));
-        for _ in 0..order {
-            let mut prev = 0i64;
-            for w in work.iter_mut() {
-                let x = *w;
-                *w = x.wrapping_sub(prev);
-                prev = x;
+        work.resize(n, 0);
+        match order {
+            0 => zigzag_differences::<0>(col, work, &mut needed),
+            1 => zigzag_differences::<1>(col, work, &mut needed),
+            2 => zigzag_differences::<2>(col, work, &mut needed),
+            3 => zigzag_differences::<3>(col, work, &mut needed),
+            4 => zigzag_differences::<4>(col, work, &mut needed),
+            5 => zigzag_differences::<5>(col, work, &mut needed),
+            _ => zigzag_differences::<6>(col, work, &mut needed),
+        }
+        let width = best_width(&needed, n);
+        let exceptions: usize = needed[width + 1..].iter().map(|&c| c as usize).sum();
+        out.push(order as u8);
+        out.push(width as u8);
+        out.extend_from_slice(&(exceptions as u32).to_le_bytes());
+        let at = out.len();
+        out.resize(at + width * n, 0);
+        split_planes(work, width, &mut out[at..]);
+        if exceptions > 0 {
+            // width < 8 here: a value of 8 bytes is never an exception of width 8.
+            let mut next = 0;
+            for (i, &z) in work.iter().enumerate() {
+                let high = z >> (8 * width);
+                if high != 0 {
+                    out.extend_from_slice(&((i - next) as u32).to_le_bytes());
+                    out.extend_from_slice(&high.to_le_bytes());
+                    next = i + 1;
+                }
             }
         }
-        for w in work.iter_mut() {
-            *w = zigzag(*w) as i64;
-        }
-        out.push(order as u8);
-        let at = out.len();
-        out.resize(at + 8 * n, 0);
-        split_planes(work, &mut out[at..]);
     }
 }
 
-/// Decodes a block into its columns (`columns` is resized to the block's).
+/// Reads `len` bytes at `*at` of `block`, advancing `*at`.
+fn take<'b>(block: &'b [u8], at: &mut usize, len: usize) -> Result<&'b [u8], BlockError> {
+    let end = at
+        .checked_add(len)
+        .filter(|&e| e <= block.len())
+        .ok_or(BlockError::Malformed("a block cut short"))?;
+    let bytes = &block[*at..end];
+    *at = end;
+    Ok(bytes)
+}
+
+/// Decodes a block (version 1 or 2) into its columns (`columns` is resized to the block's).
 pub fn decode(block: &[u8], columns: &mut Vec<Vec<f64>>) -> Result<(), BlockError> {
-    if block.len() < HEADER || block[0] != VERSION {
-        return Err(BlockError::Malformed("no version-1 header"));
+    if block.len() < HEADER || !(1..=VERSION).contains(&block[0]) {
+        return Err(BlockError::Malformed("no version-1 or version-2 header"));
     }
+    let version = block[0];
     let n = u32::from_le_bytes(block[1..5].try_into().expect("4 bytes")) as usize;
     let c = u16::from_le_bytes(block[5..7].try_into().expect("2 bytes")) as usize;
-    let per_column = n
-        .checked_mul(8)
-        .and_then(|b| b.checked_add(1))
-        .ok_or(BlockError::Malformed("a row count that overflows"))?;
-    if per_column
-        .checked_mul(c)
-        .and_then(|b| b.checked_add(HEADER))
-        != Some(block.len())
-    {
-        return Err(BlockError::Malformed(
-            "a size that is not its rows × columns",
-        ));
-    }
     if c == 0 && n > 0 {
         return Err(BlockError::Malformed("rows without columns"));
     }
+    if n > MAX_ROWS {
+        return Err(BlockError::Malformed("more rows than a block holds"));
+    }
+    // Every column holds at least its order byte and n bytes (version 1) or its 6 bytes
+    // of column header (version 2): a row count the block cannot hold is refused before
+    // anything is allocated for it.
+    let least = if version == 1 { 1 + 8 * n } else { 6 };
+    if least
+        .checked_mul(c)
+        .and_then(|b| b.checked_add(HEADER))
+        .is_none_or(|b| b > block.len())
+    {
+        return Err(BlockError::Malformed("a block cut short"));
+    }
     columns.resize_with(c, Vec::new);
-    let mut work = vec![0i64; n];
-    for (j, col) in columns.iter_mut().enumerate() {
-        let at = HEADER + j * per_column;
-        let order = block[at];
+    let mut work = vec![0u64; if c == 0 { 0 } else { n }];
+    let mut at = HEADER;
+    for col in columns.iter_mut() {
+        let order = take(block, &mut at, 1)?[0];
         if order > MAX_ORDER {
             return Err(BlockError::Malformed("a difference order above 6"));
         }
-        let planes = &block[at + 1..at + per_column];
+        let (width, exceptions) = if version == 1 {
+            (8, 0)
+        } else {
+            let w = take(block, &mut at, 1)?[0] as usize;
+            if w > 8 {
+                return Err(BlockError::Malformed("a byte width above 8"));
+            }
+            let e = u32::from_le_bytes(take(block, &mut at, 4)?.try_into().expect("4 bytes"));
+            (w, e as usize)
+        };
+        let planes = take(
+            block,
+            &mut at,
+            width
+                .checked_mul(n)
+                .ok_or(BlockError::Malformed("a block cut short"))?,
+        )?;
         for (i, w) in work.iter_mut().enumerate() {
             let mut u = 0u64;
-            for plane in 0..8 {
+            for plane in 0..width {
                 u |= u64::from(planes[plane * n + i]) << (8 * plane);
             }
-            *w = unzigzag(u);
+            *w = u;
         }
+        let listed = take(
+            block,
+            &mut at,
+            exceptions
+                .checked_mul(EXCEPTION)
+                .ok_or(BlockError::Malformed("a block cut short"))?,
+        )?;
+        let mut next = 0usize;
+        for e in listed.chunks_exact(EXCEPTION) {
+            let gap = u32::from_le_bytes(e[..4].try_into().expect("4 bytes")) as usize;
+            let i = next + gap;
+            let high = u64::from_le_bytes(e[4..].try_into().expect("8 bytes"));
+            if i >= n || width == 8 || (width > 0 && high >> (64 - 8 * width) != 0) {
+                return Err(BlockError::Malformed(
+                    "an exception past the rows or wider than a value",
+                ));
+            }
+            work[i] |= high << (8 * width);
+            next = i + 1;
+        }
+        let mut values: Vec<i64> = work.iter().map(|&u| unzigzag(u)).collect();
         for _ in 0..order {
-            integrate(&mut work);
+            integrate(&mut values);
         }
         col.clear();
-        col.extend(work.iter().map(|&v| f64::from_bits(v as u64)));
+        col.extend(values.iter().map(|&v| f64::from_bits(v as u64)));
+    }
+    if at != block.len() {
+        return Err(BlockError::Malformed("bytes after the last column"));
     }
     Ok(())
 }
@@ -301,21 +423,59 @@ mod tests {
     #[test]
     fn planes_split_eight_at_a_time_are_those_split_one_value_at_a_time() {
         for n in [0, 1, 7, 8, 9, 64, 100] {
-            let values: Vec<i64> = (0..n as u64)
-                .map(|i| (i.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (i << 40)) as i64)
+            let values: Vec<u64> = (0..n as u64)
+                .map(|i| i.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (i << 40))
                 .collect();
-            let mut planes = vec![0u8; 8 * n];
-            split_planes(&values, &mut planes);
-            for (i, &v) in values.iter().enumerate() {
-                for p in 0..8 {
-                    assert_eq!(
-                        planes[p * n + i],
-                        (v as u64 >> (8 * p)) as u8,
-                        "n {n} i {i} p {p}"
-                    );
+            for width in 0..=8 {
+                let mut planes = vec![0u8; width * n];
+                split_planes(&values, width, &mut planes);
+                for (i, &v) in values.iter().enumerate() {
+                    for p in 0..width {
+                        assert_eq!(planes[p * n + i], (v >> (8 * p)) as u8, "n {n} i {i} p {p}");
+                    }
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_bytes_a_value_needs_are_its_significant_bytes() {
+        assert_eq!(bytes_needed(0), 0);
+        assert_eq!(bytes_needed(1), 1);
+        assert_eq!(bytes_needed(255), 1);
+        assert_eq!(bytes_needed(256), 2);
+        assert_eq!(bytes_needed(u64::MAX >> 8), 7);
+        assert_eq!(bytes_needed(u64::MAX), 8);
+    }
+
+    #[test]
+    fn the_width_chosen_keeps_rare_large_values_as_exceptions_and_common_ones_in_planes() {
+        // 1000 values of one byte, 3 of eight: one plane and three exceptions.
+        let mut needed = [0u32; 9];
+        needed[1] = 1000;
+        needed[8] = 3;
+        assert_eq!(best_width(&needed, 1003), 1);
+        // Half of them needing two bytes: a second plane is cheaper than 500 exceptions.
+        needed[2] = 500;
+        assert_eq!(best_width(&needed, 1503), 2);
+        // All zero: no plane at all.
+        assert_eq!(best_width(&[7, 0, 0, 0, 0, 0, 0, 0, 0], 7), 0);
+    }
+
+    #[test]
+    fn a_version_1_block_still_decodes() {
+        // Version 1, 3 rows, 1 column, order 0: the bit patterns as 8 byte planes.
+        let values = [1.0f64, -2.5, f64::NAN];
+        let mut block = vec![1u8, 3, 0, 0, 0, 1, 0, 0];
+        for p in 0..8 {
+            for v in values {
+                block.push((zigzag(v.to_bits() as i64) >> (8 * p)) as u8);
+            }
+        }
+        let mut back = Vec::new();
+        decode(&block, &mut back).expect("decodes");
+        assert!(same_bits(&back, &[values.to_vec()]));
+        assert!(decode(&block[..block.len() - 1], &mut back).is_err());
     }
 
     #[test]
@@ -351,7 +511,7 @@ mod tests {
     }
 
     #[test]
-    fn a_smooth_signal_is_stored_as_high_order_differences_whose_high_bytes_are_zero() {
+    fn a_smooth_signal_is_stored_as_high_order_differences_in_one_or_two_bytes_each() {
         // Within one binade ([1, 2)): bit patterns are then linear in the value.
         let sig: Vec<f64> = (0..BLOCK_ROWS)
             .map(|k| 1.5 + 0.4 * (k as f64 * 1e-3).sin())
@@ -359,15 +519,34 @@ mod tests {
         let (mut work, mut out) = (Vec::new(), Vec::new());
         encode(&[sig], &mut work, &mut out);
         assert!(out[HEADER] >= 4, "order {} for a sine", out[HEADER]);
-        let planes = &out[HEADER + 1..];
-        let zero_planes = (0..8)
-            .filter(|p| {
-                planes[p * BLOCK_ROWS + 8..(p + 1) * BLOCK_ROWS]
-                    .iter()
-                    .all(|&b| b == 0)
+        let width = out[HEADER + 1];
+        assert!(width <= 2, "{width} bytes per value");
+        let exceptions = u32::from_le_bytes(out[HEADER + 2..HEADER + 6].try_into().unwrap());
+        assert!(exceptions <= 16, "{exceptions} exceptions");
+        assert!(
+            out.len() <= HEADER + 6 + 2 * BLOCK_ROWS + 16 * EXCEPTION,
+            "{} bytes",
+            out.len()
+        );
+    }
+
+    #[test]
+    fn a_block_with_exceptions_comes_back_bit_for_bit() {
+        // Small steps with rare huge jumps: narrow planes and exceptions at the jumps.
+        let col: Vec<f64> = (0..3000)
+            .map(|k| {
+                if k % 997 == 0 {
+                    1e300 * k as f64
+                } else {
+                    1.0 + k as f64 * 1e-12
+                }
             })
-            .count();
-        assert!(zero_planes >= 5, "{zero_planes} of 8 byte planes are zero");
+            .collect();
+        let (mut work, mut out) = (Vec::new(), Vec::new());
+        encode(std::slice::from_ref(&col), &mut work, &mut out);
+        let exceptions = u32::from_le_bytes(out[HEADER + 2..HEADER + 6].try_into().unwrap());
+        assert!(exceptions > 0 && out[HEADER + 1] < 8);
+        assert!(same_bits(&round_trip(std::slice::from_ref(&col)), &[col]));
     }
 
     #[test]
@@ -378,11 +557,20 @@ mod tests {
         let mut wrong_order = out.clone();
         wrong_order[HEADER] = 9;
         assert!(decode(&wrong_order, &mut back).is_err());
+        let mut wrong_width = out.clone();
+        wrong_width[HEADER + 1] = 9;
+        assert!(decode(&wrong_width, &mut back).is_err());
+        let mut longer = out.clone();
+        longer.push(0);
+        assert!(decode(&longer, &mut back).is_err());
         let mut wrong_version = out;
-        wrong_version[0] = 2;
+        wrong_version[0] = 3;
         assert!(decode(&wrong_version, &mut back).is_err());
         assert!(decode(&[], &mut back).is_err());
-        // n = u32::MAX rows of no columns: refused, not allocated.
-        assert!(decode(&[1, 255, 255, 255, 255, 0, 0], &mut back).is_err());
+        // n = u32::MAX rows of no columns, or of one column the block cannot hold:
+        // refused, not allocated.
+        assert!(decode(&[2, 255, 255, 255, 255, 0, 0], &mut back).is_err());
+        assert!(decode(&[2, 255, 255, 255, 255, 1, 0, 0, 8, 0, 0, 0, 0], &mut back).is_err());
+        assert!(decode(&[1, 255, 255, 255, 255, 1, 0, 0], &mut back).is_err());
     }
 }

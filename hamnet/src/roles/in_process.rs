@@ -50,10 +50,12 @@ pub fn run_in_process(s: &Scenario, sink: &mut dyn RowSink) -> Result<InProcessR
     let mut packets: Vec<PacketRecord> = Vec::new();
     let mut actuation_packets: Vec<PacketRecord> = Vec::new();
     let mut row = Vec::new();
+    let mut network_next = network.next_active_tick(0);
     for k in 0..=last {
         // What tick k emits depends on the states at k only.
         plant.begin(k, &mut samples)?;
         controller.begin(k, &mut outputs)?;
+        let offered = !samples.is_empty() || (networked_actuation && !outputs.is_empty());
         for sample in samples.drain(..) {
             network.accept(NetInput::Sensor(sample))?;
         }
@@ -63,7 +65,13 @@ pub fn run_in_process(s: &Scenario, sink: &mut dyn RowSink) -> Result<InProcessR
             }
         }
         debug_assert!(network.ready(k));
-        network.apply(k, &mut events)?;
+        // The network acts only at its active ticks (a sampling tick, a release, a loss to
+        // report), as the network process's lock-step loop does: between them its apply
+        // releases nothing, and skipping it saves a sixth of a tick's work.
+        if offered || k >= network_next {
+            network.apply(k, &mut events)?;
+            network_next = network.next_active_tick(k + 1);
+        }
         for e in events.drain(..) {
             if let NetEvent::Released(direction, p, fate) = e {
                 let record = PacketRecord::released(&p, fate, k as f64 * dt);
