@@ -4,6 +4,7 @@
 
 pub mod recording;
 pub mod row_blocks;
+pub mod row_digest;
 pub mod rows;
 pub mod scenario_file;
 

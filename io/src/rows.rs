@@ -4,6 +4,7 @@
 //! file cut short by a SIGKILL is still readable up to its last whole row. The launcher
 //! merges them into the run's recording and removes them.
 
+use crate::row_digest::RowDigest;
 use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
@@ -235,6 +236,63 @@ impl RowReader {
     }
 }
 
+impl RowReader {
+    /// Reads the rest of the file (following it until its writers are done) without
+    /// decoding it: the digest of its values ([`RowDigest`]); [`RowReader::truncated`]
+    /// then says whether it ends in a partial row. Why: a lock-step launch only needs to know that the file holds the
+    /// reference's values bit for bit, and hashing in bulk costs a tenth of reading row by row.
+    pub fn digest_to_end(&mut self) -> Result<RowDigest, RowFileError> {
+        let row_bytes = self.buf.len();
+        let mut digest = RowDigest::new();
+        let mut carry = [0u8; 8];
+        let mut carried = 0;
+        let mut read = 0u64;
+        loop {
+            // Read after looking at the flag: what was written before the writers were
+            // done is then visible to this read.
+            let done = self.end.reached();
+            let buffered = match self.input.fill_buf() {
+                Ok(b) => b,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(io_err(&self.path)(e)),
+            };
+            if buffered.is_empty() {
+                if done {
+                    break;
+                }
+                self.end.wait();
+                continue;
+            }
+            let n = buffered.len();
+            let mut at = 0;
+            if carried > 0 {
+                let take = (8 - carried).min(n);
+                carry[carried..carried + take].copy_from_slice(&buffered[..take]);
+                carried += take;
+                at = take;
+                if carried == 8 {
+                    digest.le_bytes(&carry);
+                    carried = 0;
+                }
+            }
+            let whole = (n - at) / 8 * 8;
+            digest.le_bytes(&buffered[at..at + whole]);
+            let rest = n - at - whole;
+            carry[..rest].copy_from_slice(&buffered[at + whole..]);
+            carried += rest;
+            read += n as u64;
+            self.input.consume(n);
+        }
+        // A partial last row (its writer was killed) is said ([`RowReader::truncated`]);
+        // its whole values are in the digest, which then matches no file of whole rows.
+        let partial = (read % row_bytes.max(1) as u64) as usize;
+        if partial > 0 || carried > 0 {
+            self.trailing = partial.max(carried);
+        }
+        Ok(digest)
+    }
+}
+
 /// Little-endian f64s of `bytes` into `row` (replacing its contents).
 fn decode(bytes: &[u8], row: &mut Vec<f64>) {
     row.clear();
@@ -358,6 +416,45 @@ mod tests {
         writer.join().unwrap();
         assert_eq!(ticks, (0..300).collect::<Vec<_>>());
         assert!(!r.truncated());
+        std::fs::remove_file(path).unwrap();
+    }
+
+    #[test]
+    fn the_digest_of_a_followed_file_is_that_of_the_values_written_and_a_cut_file_is_said() {
+        let path = scratch("digest");
+        let _ = std::fs::remove_file(&path);
+        let done = Arc::new(AtomicBool::new(false));
+        let cols = vec!["tick".to_string(), "x".to_string(), "y".to_string()];
+        let values: Vec<f64> = (0..30_000).map(|k| (k as f64 * 0.37).sin()).collect();
+        let writer = {
+            let (path, cols, done, values) =
+                (path.clone(), cols.clone(), done.clone(), values.clone());
+            std::thread::spawn(move || {
+                let mut w = RowWriter::create(&path, &cols).unwrap();
+                // Flushes at odd byte counts: the reader sees rows and values cut anywhere.
+                for chunk in values.chunks(3 * 701) {
+                    w.rows(chunk).unwrap();
+                    w.flush().unwrap();
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                done.store(true, Ordering::Release);
+            })
+        };
+        let mut r = RowReader::follow(&path, done).unwrap();
+        let digest = r.digest_to_end().unwrap();
+        writer.join().unwrap();
+        let mut expected = RowDigest::new();
+        expected.values(&values);
+        assert_eq!(digest, expected);
+        assert!(!r.truncated());
+        // Cut mid-row: said, and the digest is no longer that of the values.
+        let len = std::fs::metadata(&path).unwrap().len();
+        let f = std::fs::OpenOptions::new().write(true).open(&path).unwrap();
+        f.set_len(len - 12).unwrap();
+        let mut r = RowReader::open(&path).unwrap();
+        let cut = r.digest_to_end().unwrap();
+        assert!(r.truncated());
+        assert_ne!(cut.hex(), expected.hex());
         std::fs::remove_file(path).unwrap();
     }
 

@@ -9,6 +9,7 @@ use hamnet::metrics::Metrics;
 use hamnet::sim::{RowSink, TraceLayout};
 use hamnet::{Scenario, SimResult};
 use hamnet_io::recording::{PacketEntry, PacketFate, RecordingWriter, RECORDING_FILE};
+use hamnet_io::row_digest::RowDigest;
 use hamnet_io::rows::{RowReader, RowWriter};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -204,6 +205,262 @@ impl MergedRows {
     }
 }
 
+/// Starts the recording of a launch in `dir` (its metadata: kind, scenario, decimation,
+/// mode).
+fn launch_recording(
+    dir: &Path,
+    s: &Scenario,
+    layout: &TraceLayout,
+    mode: Mode,
+    every: u64,
+) -> Result<(RecordingWriter, std::path::PathBuf), CliError> {
+    let mut meta = BTreeMap::new();
+    meta.insert("kind".to_string(), "launch".to_string());
+    meta.insert("scenario".to_string(), s.to_canonical_toml());
+    meta.insert("every".to_string(), every.to_string());
+    meta.insert("mode".to_string(), mode.name().to_string());
+    let path = dir.join(RECORDING_FILE);
+    let rec = RecordingWriter::create(&path, &layout.merged(), meta).map_err(failed)?;
+    Ok((rec, path))
+}
+
+/// Lock-step: the reference's rows written into the run's recording as they are made,
+/// with the digests of the row files the plant (`tick, t, x1…, u1…, H1`) and the
+/// controller (`tick, t, x2…, u2…`) write when they reproduce the reference bit for bit.
+/// Why: the processes' rows then need no decoding, merging and comparing row by row —
+/// [`digest_row_files`] hashes the files in bulk and [`lockstep_rows`] compares; a run
+/// that is not bit-identical is merged from its files as before.
+pub struct RecordingSink<'a> {
+    rec: Option<RecordingWriter>,
+    path: std::path::PathBuf,
+    n1: usize,
+    n2: usize,
+    m: usize,
+    every: u64,
+    last: u64,
+    cancel: &'a AtomicBool,
+    error: Option<String>,
+    plant: RowDigest,
+    controller: RowDigest,
+    rows: u64,
+}
+
+/// What a [`RecordingSink`] made: the recording of the reference's rows (not finished)
+/// and the digests the processes' row files must have.
+pub struct ReferenceRecording {
+    rec: RecordingWriter,
+    path: std::path::PathBuf,
+    plant: RowDigest,
+    controller: RowDigest,
+    rows: u64,
+}
+
+impl ReferenceRecording {
+    /// The run did not complete: the recording is removed.
+    pub fn abandon(self) {
+        self.rec.abandon();
+    }
+}
+
+impl<'a> RecordingSink<'a> {
+    /// A sink recording into `dir`'s recording, keeping every `every`-th tick (and the
+    /// last) as the processes do.
+    pub fn create(
+        dir: &Path,
+        s: &Scenario,
+        layout: &TraceLayout,
+        mode: Mode,
+        every: u64,
+        cancel: &'a AtomicBool,
+    ) -> Result<Self, CliError> {
+        let (rec, path) = launch_recording(dir, s, layout, mode, every)?;
+        Ok(Self {
+            rec: Some(rec),
+            path,
+            n1: layout.n1(),
+            n2: layout.n2(),
+            m: layout.m(),
+            every: every.max(1),
+            last: s.ticks(),
+            cancel,
+            error: None,
+            plant: RowDigest::new(),
+            controller: RowDigest::new(),
+            rows: 0,
+        })
+    }
+
+    /// The recording and the digests; the first error, if any (the recording is then
+    /// removed).
+    pub fn finish(mut self) -> Result<ReferenceRecording, CliError> {
+        let rec = self.rec.take();
+        match (self.error.take(), rec) {
+            (None, Some(rec)) => Ok(ReferenceRecording {
+                rec,
+                path: self.path.clone(),
+                plant: self.plant,
+                controller: self.controller,
+                rows: self.rows,
+            }),
+            (e, rec) => {
+                if let Some(rec) = rec {
+                    rec.abandon();
+                }
+                Err(CliError::Failed(e.unwrap_or_else(|| {
+                    "the reference's recording failed".into()
+                })))
+            }
+        }
+    }
+}
+
+impl Drop for RecordingSink<'_> {
+    fn drop(&mut self) {
+        if let Some(rec) = self.rec.take() {
+            rec.abandon();
+        }
+    }
+}
+
+impl RowSink for RecordingSink<'_> {
+    fn wants(&self, tick: u64) -> bool {
+        tick % self.every == 0 || tick == self.last
+    }
+    fn row(&mut self, tick: u64, row: &[f64]) -> std::ops::ControlFlow<()> {
+        if self.cancel.load(Ordering::Relaxed) {
+            return std::ops::ControlFlow::Break(());
+        }
+        let (n1, n2, m) = (self.n1, self.n2, self.m);
+        // The merged row is t, x1, x2, u1, u2, H1.
+        let (t, x1, x2) = (row[0], &row[1..1 + n1], &row[1 + n1..1 + n1 + n2]);
+        let (u1, u2) = (
+            &row[1 + n1 + n2..1 + n1 + n2 + m],
+            &row[1 + n1 + n2 + m..1 + n1 + n2 + 2 * m],
+        );
+        let k = tick as f64;
+        self.plant.value(k);
+        self.plant.value(t);
+        self.plant.values(x1);
+        self.plant.values(u1);
+        self.plant.value(row[1 + n1 + n2 + 2 * m]);
+        self.controller.value(k);
+        self.controller.value(t);
+        self.controller.values(x2);
+        self.controller.values(u2);
+        self.rows += 1;
+        let Some(rec) = self.rec.as_mut() else {
+            return std::ops::ControlFlow::Break(());
+        };
+        if let Err(e) = rec.row(row) {
+            self.error = Some(e.to_string());
+            return std::ops::ControlFlow::Break(());
+        }
+        std::ops::ControlFlow::Continue(())
+    }
+}
+
+/// The digests of a lock-step run's row files.
+pub struct FileDigests {
+    plant: RowDigest,
+    controller: RowDigest,
+    /// Neither file ends in a partial row.
+    whole: bool,
+}
+
+/// Follows `plant.rows` and `controller.rows` until `writers_done` is set and their data
+/// ends, checking their columns against the layout, and digests their values in bulk.
+pub fn digest_row_files(
+    dir: &Path,
+    layout: &TraceLayout,
+    writers_done: std::sync::Arc<AtomicBool>,
+) -> Result<FileDigests, CliError> {
+    let digest = |name: &str, expected: Vec<String>| -> Result<(RowDigest, bool), CliError> {
+        let mut r = RowReader::follow(&dir.join(name), writers_done.clone()).map_err(failed)?;
+        if r.columns() != expected.as_slice() {
+            return Err(CliError::Failed(format!(
+                "{name} has the columns {:?}, this scenario's layout is {expected:?}",
+                r.columns()
+            )));
+        }
+        let d = r.digest_to_end().map_err(failed)?;
+        Ok((d, !r.truncated()))
+    };
+    let (plant, plant_whole) = digest("plant.rows", layout.plant_columns())?;
+    let (controller, controller_whole) = digest("controller.rows", layout.controller_columns())?;
+    Ok(FileDigests {
+        plant,
+        controller,
+        whole: plant_whole && controller_whole,
+    })
+}
+
+/// Lock-step, once the run has completed: the reference's recording is the run's when
+/// both row files hold the reference's values bit for bit (their digests and lengths are
+/// the reference's). Otherwise it is removed and the files are merged row by row against
+/// the reference, run again ([`merge_rows`]), so that the recording holds what the
+/// processes did and the comparison says how far off it is.
+pub fn lockstep_rows(
+    dir: &Path,
+    s: &Scenario,
+    layout: &TraceLayout,
+    every: u64,
+    reference: ReferenceRecording,
+    files: FileDigests,
+) -> Result<MergedRows, CliError> {
+    if files.whole && files.plant == reference.plant && files.controller == reference.controller {
+        let rows = reference.rows;
+        return Ok(MergedRows {
+            rec: reference.rec,
+            path: reference.path,
+            cmp: RowComparison {
+                rows,
+                reference_rows: rows,
+                identical: true,
+                max_abs_state: 0.0,
+            },
+        });
+    }
+    reference.abandon();
+    merge_with_reference_again(dir, s, layout, Mode::Lockstep, every)
+}
+
+/// Merges the (complete) row files of `dir` against a new run of the reference,
+/// streamed to the merge in memory.
+fn merge_with_reference_again(
+    dir: &Path,
+    s: &Scenario,
+    layout: &TraceLayout,
+    mode: Mode,
+    every: u64,
+) -> Result<MergedRows, CliError> {
+    let (out, inp) = super::reference_rows::in_memory(layout.merged().len());
+    let cancel = AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        let reference = scope.spawn(|| {
+            let mut sink = ReferenceSink::to(out, s, every, &cancel);
+            let r = hamnet::sim::run_grid_into(s, &mut sink)
+                .map_err(|e| CliError::Failed(format!("reference simulation: {e}")));
+            let finished = sink.finish();
+            r.and(finished)
+        });
+        let files_done = std::sync::Arc::new(AtomicBool::new(true));
+        let merged = merge_rows(dir, s, layout, mode, every, files_done, Some(inp));
+        if merged.is_err() {
+            cancel.store(true, Ordering::Relaxed);
+        }
+        let reference = reference
+            .join()
+            .unwrap_or_else(|_| Err(CliError::Failed("the reference simulation panicked".into())));
+        match (merged, reference) {
+            (Ok(m), Err(e)) => {
+                m.abandon();
+                Err(e)
+            }
+            (merged, _) => merged,
+        }
+    })
+}
+
 /// Joins `plant.rows` and `controller.rows` on the tick, compares each row with the
 /// reference's (`reference`, or `reference.rows` when it is None) and writes the rows
 /// into the recording — while the run goes on: the files are followed until
@@ -248,13 +505,7 @@ pub fn merge_rows(
             )));
         }
     }
-    let mut meta = BTreeMap::new();
-    meta.insert("kind".to_string(), "launch".to_string());
-    meta.insert("scenario".to_string(), s.to_canonical_toml());
-    meta.insert("every".to_string(), every.to_string());
-    meta.insert("mode".to_string(), mode.name().to_string());
-    let path = dir.join(RECORDING_FILE);
-    let mut rec = RecordingWriter::create(&path, &layout.merged(), meta).map_err(failed)?;
+    let (mut rec, path) = launch_recording(dir, s, layout, mode, every)?;
     let states = layout.merged_state_range();
     let mut cmp = RowComparison {
         identical: true,
@@ -637,6 +888,102 @@ fn cpu_latency_word(state: transport::cpu_latency::CpuLatencyState) -> &'static 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::Arc;
+
+    /// Writes the row files of a lock-step run of `s` into `dir` as the plant and the
+    /// controller write them, from the reference's rows, with `delta` added to x1[0] of
+    /// the plant's row `at` when given.
+    struct ProcessFiles {
+        plant: RowWriter,
+        controller: RowWriter,
+        n1: usize,
+        n2: usize,
+        m: usize,
+        rows: u64,
+        change: Option<(u64, f64)>,
+    }
+
+    impl RowSink for ProcessFiles {
+        fn row(&mut self, tick: u64, row: &[f64]) -> std::ops::ControlFlow<()> {
+            let (n1, n2, m) = (self.n1, self.n2, self.m);
+            let mut x1 = row[1..1 + n1].to_vec();
+            if let Some((_, delta)) = self.change.filter(|&(at, _)| at == self.rows) {
+                x1[0] += delta;
+            }
+            let k = tick as f64;
+            let mut p = vec![k, row[0]];
+            p.extend_from_slice(&x1);
+            p.extend_from_slice(&row[1 + n1 + n2..1 + n1 + n2 + m]);
+            p.push(row[row.len() - 1]);
+            let mut c = vec![k, row[0]];
+            c.extend_from_slice(&row[1 + n1..1 + n1 + n2]);
+            c.extend_from_slice(&row[1 + n1 + n2 + m..1 + n1 + n2 + 2 * m]);
+            self.plant.rows(&p).unwrap();
+            self.controller.rows(&c).unwrap();
+            self.rows += 1;
+            std::ops::ControlFlow::Continue(())
+        }
+    }
+
+    fn lockstep_rows_of_files_with(change: Option<(u64, f64)>) -> RowComparison {
+        let dir = std::env::temp_dir().join(format!(
+            "hamnet-lockstep-rows-{}-{}",
+            std::process::id(),
+            change.is_some()
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let s = Scenario::from_toml_str(hamnet::PAPER_SCENARIO, &["experiment.duration=2".into()])
+            .unwrap();
+        let layout = TraceLayout::new(&s.build_plant().unwrap(), &s.build_controller().unwrap());
+        let mut files = ProcessFiles {
+            plant: RowWriter::create(&dir.join("plant.rows"), &layout.plant_columns()).unwrap(),
+            controller: RowWriter::create(
+                &dir.join("controller.rows"),
+                &layout.controller_columns(),
+            )
+            .unwrap(),
+            n1: layout.n1(),
+            n2: layout.n2(),
+            m: layout.m(),
+            rows: 0,
+            change,
+        };
+        hamnet::sim::run_grid_into(&s, &mut files).unwrap();
+        files.plant.flush().unwrap();
+        files.controller.flush().unwrap();
+        let cancel = AtomicBool::new(false);
+        let mut sink =
+            RecordingSink::create(&dir, &s, &layout, Mode::Lockstep, 1, &cancel).unwrap();
+        hamnet::sim::run_grid_into(&s, &mut sink).unwrap();
+        let recording = sink.finish().unwrap();
+        let digests = digest_row_files(&dir, &layout, Arc::new(AtomicBool::new(true))).unwrap();
+        let merged = lockstep_rows(&dir, &s, &layout, 1, recording, digests).unwrap();
+        let MergedRows { rec, cmp, .. } = merged;
+        rec.abandon();
+        std::fs::remove_dir_all(&dir).unwrap();
+        cmp
+    }
+
+    #[test]
+    fn row_files_holding_the_references_values_are_taken_as_bit_identical_by_their_digests() {
+        let cmp = lockstep_rows_of_files_with(None);
+        assert!(cmp.identical);
+        assert_eq!((cmp.rows, cmp.reference_rows), (2001, 2001));
+        assert_eq!(cmp.max_abs_state, 0.0);
+    }
+
+    #[test]
+    fn row_files_one_value_off_are_merged_row_by_row_and_say_by_how_much() {
+        let cmp = lockstep_rows_of_files_with(Some((700, 1e-9)));
+        assert!(!cmp.identical);
+        assert_eq!((cmp.rows, cmp.reference_rows), (2001, 2001));
+        assert!(
+            (cmp.max_abs_state - 1e-9).abs() < 1e-15,
+            "max |Δstate| {}",
+            cmp.max_abs_state
+        );
+    }
 
     #[test]
     fn a_tolerance_prints_as_the_percentage_it_is_even_when_tiny() {

@@ -358,35 +358,48 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         },
         processes: None,
     };
-    // The reference streams its rows (never a whole run in memory) to the merge: in
-    // memory in lock-step, where both run beside the processes, through a row file of the
-    // run directory in realtime, where the merge comes after the run. It is cancelled
+    // Lock-step: the reference writes its rows into the recording as it makes them, with
+    // the digests of the row files the processes must write, while a follower digests
+    // those files; both beside the processes. Realtime: the reference streams its rows
+    // through a row file (never a whole run in memory) and the merge comes after the run,
+    // so that neither can disturb the processes' deadlines. The reference is cancelled
     // when the run ends without a result.
     let layout =
         hamnet::sim::TraceLayout::new(&scenario.build_plant()?, &scenario.build_controller()?);
     let cancel = std::sync::atomic::AtomicBool::new(false);
-    let (reference_out, reference_in) = match args.mode {
-        Mode::Lockstep => {
-            let (out, inp) = reference_rows::in_memory(layout.merged().len());
-            (Some(out), Some(inp))
-        }
-        Mode::Realtime => (None, None),
-    };
-    let reference_sim = || -> Result<hamnet::SimResult, CliError> {
-        let mut sink = match reference_out {
-            Some(out) => collect::ReferenceSink::to(out, &scenario, args.trace_every, &cancel),
-            None => collect::ReferenceSink::create(
-                &dir.join(collect::REFERENCE_ROWS),
-                &layout,
-                &scenario,
-                args.trace_every,
-                &cancel,
-            )?,
+    type ReferenceRun = (hamnet::SimResult, Option<collect::ReferenceRecording>);
+    let reference_sim = || -> Result<ReferenceRun, CliError> {
+        let run = |sink: &mut dyn hamnet::sim::RowSink| {
+            hamnet::sim::run_grid_into(&scenario, sink)
+                .map_err(|e| CliError::Failed(format!("reference simulation: {e}")))
         };
-        let r = hamnet::sim::run_grid_into(&scenario, &mut sink)
-            .map_err(|e| CliError::Failed(format!("reference simulation: {e}")));
-        sink.finish()?;
-        r
+        match args.mode {
+            Mode::Lockstep => {
+                let mut sink = collect::RecordingSink::create(
+                    &dir,
+                    &scenario,
+                    &layout,
+                    args.mode,
+                    args.trace_every,
+                    &cancel,
+                )?;
+                let r = run(&mut sink);
+                let recording = sink.finish();
+                Ok((r?, Some(recording?)))
+            }
+            Mode::Realtime => {
+                let mut sink = collect::ReferenceSink::create(
+                    &dir.join(collect::REFERENCE_ROWS),
+                    &layout,
+                    &scenario,
+                    args.trace_every,
+                    &cancel,
+                )?;
+                let r = run(&mut sink);
+                sink.finish()?;
+                Ok((r?, None))
+            }
+        }
     };
     let cancel_reference = || cancel.store(true, std::sync::atomic::Ordering::Relaxed);
     // Row files of an earlier run in the same directory would be followed as this one's.
@@ -394,25 +407,13 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         let _ = std::fs::remove_file(dir.join(f));
     }
     let writers_done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let merge = |reference| {
-        collect::merge_rows(
-            &dir,
-            &scenario,
-            &layout,
-            args.mode,
-            args.trace_every,
-            writers_done.clone(),
-            reference,
-        )
-    };
-    // Lock-step: the reference and the merge of the traces run on the other core while
-    // the processes run. Realtime: afterwards, so that they cannot disturb the
-    // processes' deadlines.
     let processes_started = std::time::Instant::now();
     phases.prepare_s = (processes_started - command_started).as_secs_f64() - phases.certify_s;
-    let (outcome, processes_wall, reference, merged) = std::thread::scope(|scope| {
-        let merging = (args.mode == Mode::Lockstep).then(|| scope.spawn(|| merge(reference_in)));
-        // Set also when supervision panics: the scope then joins the merge, which would
+    let (outcome, processes_wall, reference, digests) = std::thread::scope(|scope| {
+        let digesting = (args.mode == Mode::Lockstep).then(|| {
+            scope.spawn(|| collect::digest_row_files(&dir, &layout, writers_done.clone()))
+        });
+        // Set also when supervision panics: the scope then joins the follower, which would
         // otherwise follow the row files for ever.
         let done = SetOnDrop(&writers_done);
         let (outcome, wall, reference) = supervise::run_with_reference(
@@ -422,22 +423,22 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
             &cancel_reference,
         );
         drop(done);
-        let merged = match merging {
-            Some(m) => m.join(),
-            None if outcome.is_ok() => Ok(merge(None)),
-            None => Ok(Err(CliError::Failed("not merged".into()))),
-        };
-        (outcome, wall, reference, merged)
+        let digests = digesting.map(|d| {
+            d.join().unwrap_or_else(|_| {
+                Err(CliError::Failed("digesting the row files panicked".into()))
+            })
+        });
+        (outcome, wall, reference, digests)
     });
     phases.processes_s = processes_wall;
     phases.reference_wait_s = processes_started.elapsed().as_secs_f64() - processes_wall;
-    let reference = reference.unwrap_or_else(|| Ok(Err(CliError::Failed("not run".into()))));
-    let merged =
-        merged.unwrap_or_else(|_| Err(CliError::Failed("merging the traces panicked".into())));
+    let reference = reference
+        .unwrap_or_else(|| Ok(Err(CliError::Failed("not run".into()))))
+        .unwrap_or_else(|_| Err(CliError::Failed("the reference simulation panicked".into())));
     transport::cleanup::remove_run_files(&run_id);
     if let Err(e) = outcome {
-        if let Ok(m) = merged {
-            m.abandon();
+        if let Ok((_, Some(recording))) = reference {
+            recording.abandon();
         }
         let _ = std::fs::remove_file(dir.join(collect::REFERENCE_ROWS));
         // The manifest of a run that did not complete: why, and what each process said.
@@ -462,20 +463,31 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         );
         return Err(e);
     }
-    let reference = match reference
-        .map_err(|_| CliError::Failed("the reference simulation panicked".into()))
-        .and_then(|r| r)
-    {
-        Ok(r) => r,
-        // When both failed, the merge's error is the cause: a reference whose rows the
-        // merge stopped taking stops too.
-        Err(e) => match merged {
-            Ok(m) => {
-                m.abandon();
-                return Err(e);
+    let (reference, recording) = reference?;
+    let merged = match (recording, digests) {
+        (Some(recording), Some(digests)) => match digests {
+            Ok(digests) => collect::lockstep_rows(
+                &dir,
+                &scenario,
+                &layout,
+                args.trace_every,
+                recording,
+                digests,
+            ),
+            Err(e) => {
+                recording.abandon();
+                Err(e)
             }
-            Err(merge_error) => return Err(merge_error),
         },
+        _ => collect::merge_rows(
+            &dir,
+            &scenario,
+            &layout,
+            args.mode,
+            args.trace_every,
+            std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true)),
+            None,
+        ),
     };
     let collect_started = std::time::Instant::now();
     let collected = collect(
