@@ -224,15 +224,16 @@ fn launch_recording(
     Ok((rec, path))
 }
 
-/// Lock-step: the reference's rows written into the run's recording as they are made,
-/// with the digests of the row files the plant (`tick, t, x1…, u1…, H1`) and the
-/// controller (`tick, t, x2…, u2…`) write when they reproduce the reference bit for bit.
-/// Why: the processes' rows then need no decoding, merging and comparing row by row —
-/// [`digest_row_files`] hashes the files in bulk and [`lockstep_rows`] compares; a run
-/// that is not bit-identical is merged from its files as before.
-pub struct RecordingSink<'a> {
-    rec: Option<RecordingWriter>,
-    path: std::path::PathBuf,
+/// Lock-step: the reference's rows handed to the recorder ([`record_rows`], on a thread of
+/// its own) as they are made, with the digests of the row files the plant (`tick, t,
+/// x1…, u1…, H1`) and the controller (`tick, t, x2…, u2…`) write when they reproduce the
+/// reference bit for bit. Why: the processes' rows then need no decoding, merging and
+/// comparing row by row — [`digest_row_files`] hashes the files in bulk and
+/// [`lockstep_rows`] compares; a run that is not bit-identical is merged from its files
+/// as before. The recording is written on a thread of its own so that neither the
+/// reference nor the recording takes longer than the processes' run.
+pub struct DigestingSink<'a> {
+    out: RowsOut,
     n1: usize,
     n2: usize,
     m: usize,
@@ -240,43 +241,29 @@ pub struct RecordingSink<'a> {
     last: u64,
     cancel: &'a AtomicBool,
     error: Option<String>,
+    digests: ReferenceDigests,
+}
+
+/// The digests the processes' row files must have, and the rows the reference made.
+#[derive(Debug, Clone, Copy)]
+pub struct ReferenceDigests {
     plant: RowDigest,
     controller: RowDigest,
     rows: u64,
 }
 
-/// What a [`RecordingSink`] made: the recording of the reference's rows (not finished)
-/// and the digests the processes' row files must have.
-pub struct ReferenceRecording {
-    rec: RecordingWriter,
-    path: std::path::PathBuf,
-    plant: RowDigest,
-    controller: RowDigest,
-    rows: u64,
-}
-
-impl ReferenceRecording {
-    /// The run did not complete: the recording is removed.
-    pub fn abandon(self) {
-        self.rec.abandon();
-    }
-}
-
-impl<'a> RecordingSink<'a> {
-    /// A sink recording into `dir`'s recording, keeping every `every`-th tick (and the
-    /// last) as the processes do.
-    pub fn create(
-        dir: &Path,
-        s: &Scenario,
+impl<'a> DigestingSink<'a> {
+    /// A sink handing its rows to `out`, keeping every `every`-th tick (and the last) as
+    /// the processes do.
+    pub fn to(
+        out: RowsOut,
         layout: &TraceLayout,
-        mode: Mode,
+        s: &Scenario,
         every: u64,
         cancel: &'a AtomicBool,
-    ) -> Result<Self, CliError> {
-        let (rec, path) = launch_recording(dir, s, layout, mode, every)?;
-        Ok(Self {
-            rec: Some(rec),
-            path,
+    ) -> Self {
+        Self {
+            out,
             n1: layout.n1(),
             n2: layout.n2(),
             m: layout.m(),
@@ -284,45 +271,25 @@ impl<'a> RecordingSink<'a> {
             last: s.ticks(),
             cancel,
             error: None,
-            plant: RowDigest::new(),
-            controller: RowDigest::new(),
-            rows: 0,
-        })
+            digests: ReferenceDigests {
+                plant: RowDigest::new(),
+                controller: RowDigest::new(),
+                rows: 0,
+            },
+        }
     }
 
-    /// The recording and the digests; the first error, if any (the recording is then
-    /// removed).
-    pub fn finish(mut self) -> Result<ReferenceRecording, CliError> {
-        let rec = self.rec.take();
-        match (self.error.take(), rec) {
-            (None, Some(rec)) => Ok(ReferenceRecording {
-                rec,
-                path: self.path.clone(),
-                plant: self.plant,
-                controller: self.controller,
-                rows: self.rows,
-            }),
-            (e, rec) => {
-                if let Some(rec) = rec {
-                    rec.abandon();
-                }
-                Err(CliError::Failed(e.unwrap_or_else(|| {
-                    "the reference's recording failed".into()
-                })))
-            }
+    /// Hands on the rows still held; the digests, or the first error.
+    pub fn finish(mut self) -> Result<ReferenceDigests, CliError> {
+        if let Some(e) = self.error {
+            return Err(CliError::Failed(e));
         }
+        self.out.finish(self.cancel)?;
+        Ok(self.digests)
     }
 }
 
-impl Drop for RecordingSink<'_> {
-    fn drop(&mut self) {
-        if let Some(rec) = self.rec.take() {
-            rec.abandon();
-        }
-    }
-}
-
-impl RowSink for RecordingSink<'_> {
+impl RowSink for DigestingSink<'_> {
     fn wants(&self, tick: u64) -> bool {
         tick % self.every == 0 || tick == self.last
     }
@@ -338,24 +305,60 @@ impl RowSink for RecordingSink<'_> {
             &row[1 + n1 + n2 + m..1 + n1 + n2 + 2 * m],
         );
         let k = tick as f64;
-        self.plant.value(k);
-        self.plant.value(t);
-        self.plant.values(x1);
-        self.plant.values(u1);
-        self.plant.value(row[1 + n1 + n2 + 2 * m]);
-        self.controller.value(k);
-        self.controller.value(t);
-        self.controller.values(x2);
-        self.controller.values(u2);
-        self.rows += 1;
-        let Some(rec) = self.rec.as_mut() else {
-            return std::ops::ControlFlow::Break(());
-        };
-        if let Err(e) = rec.row(row) {
+        let d = &mut self.digests;
+        d.plant.value(k);
+        d.plant.value(t);
+        d.plant.values(x1);
+        d.plant.values(u1);
+        d.plant.value(row[1 + n1 + n2 + 2 * m]);
+        d.controller.value(k);
+        d.controller.value(t);
+        d.controller.values(x2);
+        d.controller.values(u2);
+        d.rows += 1;
+        if let Err(e) = self.out.row(row, self.cancel) {
             self.error = Some(e.to_string());
             return std::ops::ControlFlow::Break(());
         }
         std::ops::ControlFlow::Continue(())
+    }
+}
+
+/// The recording of the reference's rows (not finished: the packets come after the run).
+pub struct Recorded {
+    rec: RecordingWriter,
+    path: std::path::PathBuf,
+    rows: u64,
+}
+
+impl Recorded {
+    /// The run did not complete: the recording is removed.
+    pub fn abandon(self) {
+        self.rec.abandon();
+    }
+}
+
+/// Writes the rows of `rows` into `dir`'s recording until they end.
+pub fn record_rows(
+    dir: &Path,
+    s: &Scenario,
+    layout: &TraceLayout,
+    mode: Mode,
+    every: u64,
+    mut rows: RowsIn,
+) -> Result<Recorded, CliError> {
+    let (mut rec, path) = launch_recording(dir, s, layout, mode, every)?;
+    let mut n = 0;
+    let written = rows.each_row(|row| {
+        n += 1;
+        rec.row(row).map_err(failed)
+    });
+    match written {
+        Ok(()) => Ok(Recorded { rec, path, rows: n }),
+        Err(e) => {
+            rec.abandon();
+            Err(e)
+        }
     }
 }
 
@@ -404,14 +407,19 @@ pub fn lockstep_rows(
     s: &Scenario,
     layout: &TraceLayout,
     every: u64,
-    reference: ReferenceRecording,
+    reference: ReferenceDigests,
+    recorded: Recorded,
     files: FileDigests,
 ) -> Result<MergedRows, CliError> {
-    if files.whole && files.plant == reference.plant && files.controller == reference.controller {
+    if files.whole
+        && files.plant == reference.plant
+        && files.controller == reference.controller
+        && recorded.rows == reference.rows
+    {
         let rows = reference.rows;
         return Ok(MergedRows {
-            rec: reference.rec,
-            path: reference.path,
+            rec: recorded.rec,
+            path: recorded.path,
             cmp: RowComparison {
                 rows,
                 reference_rows: rows,
@@ -420,7 +428,7 @@ pub fn lockstep_rows(
             },
         });
     }
-    reference.abandon();
+    recorded.abandon();
     merge_with_reference_again(dir, s, layout, Mode::Lockstep, every)
 }
 
@@ -953,12 +961,16 @@ mod tests {
         files.plant.flush().unwrap();
         files.controller.flush().unwrap();
         let cancel = AtomicBool::new(false);
-        let mut sink =
-            RecordingSink::create(&dir, &s, &layout, Mode::Lockstep, 1, &cancel).unwrap();
-        hamnet::sim::run_grid_into(&s, &mut sink).unwrap();
-        let recording = sink.finish().unwrap();
+        let (out, inp) = super::super::reference_rows::in_memory(layout.merged().len());
+        let (reference, recorded) = std::thread::scope(|scope| {
+            let recorder =
+                scope.spawn(|| record_rows(&dir, &s, &layout, Mode::Lockstep, 1, inp).unwrap());
+            let mut sink = DigestingSink::to(out, &layout, &s, 1, &cancel);
+            hamnet::sim::run_grid_into(&s, &mut sink).unwrap();
+            (sink.finish().unwrap(), recorder.join().unwrap())
+        });
         let digests = digest_row_files(&dir, &layout, Arc::new(AtomicBool::new(true))).unwrap();
-        let merged = lockstep_rows(&dir, &s, &layout, 1, recording, digests).unwrap();
+        let merged = lockstep_rows(&dir, &s, &layout, 1, reference, recorded, digests).unwrap();
         let MergedRows { rec, cmp, .. } = merged;
         rec.abandon();
         std::fs::remove_dir_all(&dir).unwrap();

@@ -358,36 +358,37 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         },
         processes: None,
     };
-    // Lock-step: the reference writes its rows into the recording as it makes them, with
-    // the digests of the row files the processes must write, while a follower digests
-    // those files; both beside the processes. Realtime: the reference streams its rows
-    // through a row file (never a whole run in memory) and the merge comes after the run,
-    // so that neither can disturb the processes' deadlines. The reference is cancelled
-    // when the run ends without a result.
+    // Lock-step, beside the processes: the reference hands its rows to a recorder thread
+    // as it makes them, with the digests of the row files the processes must write, while
+    // a follower digests those files. Realtime: the reference streams its rows through a
+    // row file (never a whole run in memory) and the merge comes after the run, so that
+    // neither can disturb the processes' deadlines. The reference is cancelled when the
+    // run ends without a result.
     let layout =
         hamnet::sim::TraceLayout::new(&scenario.build_plant()?, &scenario.build_controller()?);
     let cancel = std::sync::atomic::AtomicBool::new(false);
-    type ReferenceRun = (hamnet::SimResult, Option<collect::ReferenceRecording>);
+    let (reference_out, reference_in) = match args.mode {
+        Mode::Lockstep => {
+            let (out, inp) = reference_rows::in_memory(layout.merged().len());
+            (Some(out), Some(inp))
+        }
+        Mode::Realtime => (None, None),
+    };
+    type ReferenceRun = (hamnet::SimResult, Option<collect::ReferenceDigests>);
     let reference_sim = || -> Result<ReferenceRun, CliError> {
         let run = |sink: &mut dyn hamnet::sim::RowSink| {
             hamnet::sim::run_grid_into(&scenario, sink)
                 .map_err(|e| CliError::Failed(format!("reference simulation: {e}")))
         };
-        match args.mode {
-            Mode::Lockstep => {
-                let mut sink = collect::RecordingSink::create(
-                    &dir,
-                    &scenario,
-                    &layout,
-                    args.mode,
-                    args.trace_every,
-                    &cancel,
-                )?;
+        match reference_out {
+            Some(out) => {
+                let mut sink =
+                    collect::DigestingSink::to(out, &layout, &scenario, args.trace_every, &cancel);
                 let r = run(&mut sink);
-                let recording = sink.finish();
-                Ok((r?, Some(recording?)))
+                let digests = sink.finish();
+                Ok((r?, Some(digests?)))
             }
-            Mode::Realtime => {
+            None => {
                 let mut sink = collect::ReferenceSink::create(
                     &dir.join(collect::REFERENCE_ROWS),
                     &layout,
@@ -409,9 +410,14 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
     let writers_done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let processes_started = std::time::Instant::now();
     phases.prepare_s = (processes_started - command_started).as_secs_f64() - phases.certify_s;
-    let (outcome, processes_wall, reference, digests) = std::thread::scope(|scope| {
+    let (outcome, processes_wall, reference, recorded, digests) = std::thread::scope(|scope| {
         let digesting = (args.mode == Mode::Lockstep).then(|| {
             scope.spawn(|| collect::digest_row_files(&dir, &layout, writers_done.clone()))
+        });
+        let recording = reference_in.map(|rows| {
+            scope.spawn(|| {
+                collect::record_rows(&dir, &scenario, &layout, args.mode, args.trace_every, rows)
+            })
         });
         // Set also when supervision panics: the scope then joins the follower, which would
         // otherwise follow the row files for ever.
@@ -423,12 +429,16 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
             &cancel_reference,
         );
         drop(done);
-        let digests = digesting.map(|d| {
-            d.join().unwrap_or_else(|_| {
-                Err(CliError::Failed("digesting the row files panicked".into()))
-            })
-        });
-        (outcome, wall, reference, digests)
+        fn joined<T>(
+            what: &str,
+            h: std::thread::ScopedJoinHandle<'_, Result<T, CliError>>,
+        ) -> Result<T, CliError> {
+            h.join()
+                .unwrap_or_else(|_| Err(CliError::Failed(format!("{what} panicked"))))
+        }
+        let recorded = recording.map(|h| joined("recording the reference's rows", h));
+        let digests = digesting.map(|h| joined("digesting the row files", h));
+        (outcome, wall, reference, recorded, digests)
     });
     phases.processes_s = processes_wall;
     phases.reference_wait_s = processes_started.elapsed().as_secs_f64() - processes_wall;
@@ -436,9 +446,14 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         .unwrap_or_else(|| Ok(Err(CliError::Failed("not run".into()))))
         .unwrap_or_else(|_| Err(CliError::Failed("the reference simulation panicked".into())));
     transport::cleanup::remove_run_files(&run_id);
+    let (recorded, recording_error) = match recorded {
+        Some(Ok(r)) => (Some(r), None),
+        Some(Err(e)) => (None, Some(e)),
+        None => (None, None),
+    };
     if let Err(e) = outcome {
-        if let Ok((_, Some(recording))) = reference {
-            recording.abandon();
+        if let Some(r) = recorded {
+            r.abandon();
         }
         let _ = std::fs::remove_file(dir.join(collect::REFERENCE_ROWS));
         // The manifest of a run that did not complete: why, and what each process said.
@@ -463,31 +478,50 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         );
         return Err(e);
     }
-    let (reference, recording) = reference?;
-    let merged = match (recording, digests) {
-        (Some(recording), Some(digests)) => match digests {
+    // A recorder that failed (e.g. the disk is full) stops the reference, whose rows it no
+    // longer takes: its error is then the cause.
+    let (reference, reference_digests) = match (reference, recording_error) {
+        (Ok(r), None) => r,
+        (Ok(_), Some(e)) => {
+            return Err(e);
+        }
+        (Err(e), recording_error) => {
+            if let Some(r) = recorded {
+                r.abandon();
+            }
+            return Err(recording_error.unwrap_or(e));
+        }
+    };
+    let merged = match (reference_digests, recorded, digests) {
+        (Some(reference_digests), Some(recorded), Some(digests)) => match digests {
             Ok(digests) => collect::lockstep_rows(
                 &dir,
                 &scenario,
                 &layout,
                 args.trace_every,
-                recording,
+                reference_digests,
+                recorded,
                 digests,
             ),
             Err(e) => {
-                recording.abandon();
+                recorded.abandon();
                 Err(e)
             }
         },
-        _ => collect::merge_rows(
-            &dir,
-            &scenario,
-            &layout,
-            args.mode,
-            args.trace_every,
-            std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true)),
-            None,
-        ),
+        (_, recorded, _) => {
+            if let Some(r) = recorded {
+                r.abandon();
+            }
+            collect::merge_rows(
+                &dir,
+                &scenario,
+                &layout,
+                args.mode,
+                args.trace_every,
+                std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true)),
+                None,
+            )
+        }
     };
     let collect_started = std::time::Instant::now();
     let collected = collect(

@@ -133,7 +133,8 @@ fn send(
             }
             Err(TrySendError::Disconnected(_)) => {
                 return Err(CliError::Failed(
-                    "the merge of the traces stopped taking the reference's rows".into(),
+                    "the reference's rows are no longer taken (their merge or recording stopped)"
+                        .into(),
                 ))
             }
         }
@@ -147,6 +148,44 @@ impl RowsIn {
         match self {
             RowsIn::File(r) => Some(r.columns()),
             RowsIn::Memory { .. } => None,
+        }
+    }
+
+    /// Hands every row to `f`, in order, until the rows end (as [`RowsIn::next_row`]) or
+    /// `f` fails; in memory without copying a row.
+    pub fn each_row(
+        &mut self,
+        mut f: impl FnMut(&[f64]) -> Result<(), CliError>,
+    ) -> Result<(), CliError> {
+        match self {
+            RowsIn::File(_) => {
+                let mut row = Vec::new();
+                while self.next_row(&mut row)? {
+                    f(&row)?;
+                }
+                Ok(())
+            }
+            RowsIn::Memory {
+                rx,
+                chunk,
+                at,
+                width,
+            } => {
+                let w = (*width).max(1);
+                loop {
+                    for row in chunk[*at..].chunks_exact(w) {
+                        f(row)?;
+                    }
+                    *at = chunk.len();
+                    match rx.recv() {
+                        Ok(next) => {
+                            *chunk = next;
+                            *at = 0;
+                        }
+                        Err(_) => return Ok(()),
+                    }
+                }
+            }
         }
     }
 
