@@ -6,7 +6,7 @@
 
 use crate::row_digest::RowDigest;
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Read, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -45,11 +45,18 @@ fn io_err(path: &Path) -> impl Fn(std::io::Error) -> RowFileError + '_ {
 /// Writes a row file.
 #[derive(Debug)]
 pub struct RowWriter {
-    out: BufWriter<File>,
+    out: File,
     width: usize,
     path: PathBuf,
-    bytes: Vec<u8>,
+    /// Bytes not yet handed to the OS. Why a buffer of its own and not a `BufWriter`:
+    /// the values are encoded straight into it (one copy per row instead of two, which
+    /// with the per-value pushes of before cost the plant and the controller ~100
+    /// instructions per tick).
+    buffer: Vec<u8>,
 }
+
+/// Bytes buffered before they are handed to the OS.
+const WRITE_BUFFER: usize = 1 << 16;
 
 impl RowWriter {
     /// Creates `path` (and its directory) with these columns.
@@ -57,8 +64,7 @@ impl RowWriter {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         }
-        let f = File::create(path).map_err(io_err(path))?;
-        let mut out = BufWriter::with_capacity(1 << 16, f);
+        let out = File::create(path).map_err(io_err(path))?;
         let names = format!(
             "[{}]",
             columns
@@ -67,12 +73,13 @@ impl RowWriter {
                 .collect::<Vec<_>>()
                 .join(",")
         );
-        writeln!(out, "{MAGIC}\n{names}").map_err(io_err(path))?;
+        let mut buffer = Vec::with_capacity(WRITE_BUFFER + 8 * columns.len());
+        writeln!(buffer, "{MAGIC}\n{names}").map_err(io_err(path))?;
         Ok(Self {
             out,
             width: columns.len(),
             path: path.to_path_buf(),
-            bytes: Vec::with_capacity(8 * columns.len()),
+            buffer,
         })
     }
 
@@ -84,16 +91,30 @@ impl RowWriter {
                 problem: format!("{} values for rows of {}", values.len(), self.width),
             });
         }
-        self.bytes.clear();
-        for v in values {
-            self.bytes.extend_from_slice(&v.to_le_bytes());
+        let at = self.buffer.len();
+        self.buffer.resize(at + 8 * values.len(), 0);
+        for (bytes, v) in self.buffer[at..].chunks_exact_mut(8).zip(values) {
+            bytes.copy_from_slice(&v.to_le_bytes());
         }
-        self.out.write_all(&self.bytes).map_err(io_err(&self.path))
+        if self.buffer.len() >= WRITE_BUFFER {
+            self.flush()?;
+        }
+        Ok(())
     }
 
     /// Hands what is buffered to the OS (a SIGKILL then loses nothing written so far).
     pub fn flush(&mut self) -> Result<(), RowFileError> {
-        self.out.flush().map_err(io_err(&self.path))
+        let r = self.out.write_all(&self.buffer);
+        self.buffer.clear();
+        r.map_err(io_err(&self.path))
+    }
+}
+
+impl Drop for RowWriter {
+    /// What is still buffered reaches the file, as a `BufWriter`'s would (errors are
+    /// lost here: call [`RowWriter::flush`] to see them).
+    fn drop(&mut self) {
+        let _ = self.out.write_all(&self.buffer);
     }
 }
 
