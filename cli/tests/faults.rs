@@ -465,8 +465,11 @@ fn a_full_disk_is_named_with_its_path_and_leaves_no_recording_that_looks_complet
     drop(guard);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
+    // Which writer meets the full disk first depends on timing (a process's rows, its
+    // summary or log, or the recording): each names the device's error and the path.
     assert!(
-        err.contains("no space left on device") && err.contains(run_dir.to_str().unwrap()),
+        err.to_lowercase().contains("no space left on device")
+            && err.contains(run_dir.to_str().unwrap()),
         "{err}"
     );
     assert!(

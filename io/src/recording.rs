@@ -7,7 +7,7 @@
 //! Channels (log time = simulated time):
 //! - `/rows`: every recorded row (t, x1…, x2…, u1…, u2…, H1; the column names in the
 //!   channel's `columns` metadata), lossless, in blocks of up to
-//!   [`row_blocks::BLOCK_ROWS`] rows, each block the bytes of a ROS 2 `uint8[] block`
+//!   [`row_blocks::BLOCK_ROWS`] rows (fewer for rows of more than 1024 values), each block the bytes of a ROS 2 `uint8[] block`
 //!   message in the codec of [`row_blocks`] (named in the channel's `codec` metadata):
 //!   about 6 bytes per row of 7 values instead of 38 as one message per row. This is what
 //!   `export`, `report` and `collect` read.
@@ -214,6 +214,18 @@ pub struct RecordingWriter {
     unviewed: Option<Vec<f64>>,
     tmp: PathBuf,
     path: PathBuf,
+    /// Complete: dropping the writer then leaves the file.
+    finished: bool,
+}
+
+impl Drop for RecordingWriter {
+    /// A recording dropped before [`RecordingWriter::finish`] completed (abandoned, failed,
+    /// or its writer panicked) leaves no `.partial` file behind.
+    fn drop(&mut self) {
+        if !self.finished {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
 }
 
 impl std::fmt::Debug for RecordingWriter {
@@ -328,14 +340,15 @@ impl RecordingWriter {
             buf: Vec::with_capacity(4 + 8 * columns.len()),
             encoded: Vec::new(),
             block: (0..columns.len())
-                .map(|_| Vec::with_capacity(row_blocks::BLOCK_ROWS))
+                .map(|_| Vec::with_capacity(row_blocks::block_rows(columns.len())))
                 .collect(),
             block_t0: 0.0,
-            work: Vec::with_capacity(row_blocks::BLOCK_ROWS),
+            work: Vec::with_capacity(row_blocks::block_rows(columns.len())),
             view_bucket: None,
             unviewed: None,
             tmp,
             path: path.to_path_buf(),
+            finished: false,
         })
     }
 
@@ -379,7 +392,7 @@ impl RecordingWriter {
         for (col, &v) in self.block.iter_mut().zip(row) {
             col.push(v);
         }
-        if self.block[0].len() == row_blocks::BLOCK_ROWS {
+        if self.block[0].len() == row_blocks::block_rows(self.width) {
             self.write_block()?;
         }
         // The viewers' copy: the first row of each VIEW_PERIOD (non-finite t: every row).
@@ -467,6 +480,8 @@ impl RecordingWriter {
         }
         let r = self.mcap.finish();
         r.map_err(|e| self.fmt_err(e))?;
+        // Complete: kept (under its temporary name) even if the rename fails.
+        self.finished = true;
         std::fs::rename(&self.tmp, &self.path).map_err(|source| RecordingError::Io {
             path: self.path.clone(),
             source,
@@ -475,9 +490,7 @@ impl RecordingWriter {
 
     /// Abandons the file (removes the partial one).
     pub fn abandon(self) {
-        let tmp = self.tmp.clone();
         drop(self);
-        let _ = std::fs::remove_file(tmp);
     }
 }
 
@@ -913,6 +926,50 @@ mod tests {
             assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()));
         }
         assert_eq!(packets, vec![p]);
+        std::fs::remove_file(path).unwrap();
+    }
+
+    #[test]
+    fn a_recording_dropped_unfinished_leaves_no_partial_file() {
+        let path =
+            std::env::temp_dir().join(format!("hamnet-rec-dropped-{}.mcap", std::process::id()));
+        let cols = vec!["t".to_string(), "q".to_string()];
+        let mut w = RecordingWriter::create(&path, &cols, BTreeMap::new()).unwrap();
+        w.row(&[0.0, 1.0]).unwrap();
+        let partial = path.with_extension("mcap.partial");
+        assert!(partial.exists());
+        drop(w);
+        assert!(!partial.exists() && !path.exists());
+    }
+
+    #[test]
+    fn rows_of_thousands_of_values_are_recorded_in_smaller_blocks_and_read_back() {
+        let path =
+            std::env::temp_dir().join(format!("hamnet-rec-wide-{}.mcap", std::process::id()));
+        let width = 3000;
+        assert!(row_blocks::block_rows(width) * width <= row_blocks::MAX_VALUES);
+        let cols: Vec<String> = (0..width).map(|i| format!("c{i}")).collect();
+        let meta = BTreeMap::from([("kind".to_string(), "sim".to_string())]);
+        let mut w = RecordingWriter::create(&path, &cols, meta).unwrap();
+        let rows = 2 * row_blocks::block_rows(width) + 5;
+        let value = |k: usize, i: usize| (k as f64 * 1e-3).sin() * i as f64;
+        for k in 0..rows {
+            let row: Vec<f64> = (0..width).map(|i| value(k, i)).collect();
+            w.row(&row).unwrap();
+        }
+        w.finish().unwrap();
+        let mut r = RecordingReader::open(&path).unwrap();
+        let mut k = 0;
+        while let Some(e) = r.next_entry().unwrap() {
+            if let Entry::Row(row) = e {
+                assert!(row
+                    .iter()
+                    .enumerate()
+                    .all(|(i, v)| v.to_bits() == value(k, i).to_bits()));
+                k += 1;
+            }
+        }
+        assert_eq!(k, rows);
         std::fs::remove_file(path).unwrap();
     }
 }

@@ -32,9 +32,18 @@ pub const CODECS_READ: [&str; 2] = ["hamnet-rows-v1", CODEC];
 pub const MAX_ORDER: u8 = 6;
 /// Rows per block: a block is one `/rows` message (about 4 s at dt = 1 ms).
 pub const BLOCK_ROWS: usize = 4096;
+
+/// Rows per block for rows of `width` values: [`BLOCK_ROWS`], fewer when the block would
+/// hold more than [`MAX_VALUES`] (rows of more than 1024 values).
+pub fn block_rows(width: usize) -> usize {
+    BLOCK_ROWS.min(MAX_VALUES / width.max(1)).max(1)
+}
 /// Most rows a block may hold: a decoder allocates for them before it reads the columns
 /// (a version-2 column of zeros takes 6 bytes whatever its length).
 pub const MAX_ROWS: usize = 1 << 20;
+/// Most values (rows × columns) a block may hold, for the same reason: a malformed block of
+/// a few hundred bytes must not make a reader allocate gigabytes (32 MiB at most).
+pub const MAX_VALUES: usize = 1 << 22;
 const VERSION: u8 = 2;
 const HEADER: usize = 1 + 4 + 2;
 /// Bytes of one exception: its row index and its value.
@@ -212,14 +221,15 @@ fn zigzag_differences<const K: usize>(col: &[f64], work: &mut [u64], needed: &mu
     }
 }
 
-/// Encodes the columns (each of the same length n ≤ [`MAX_ROWS`], at most u16::MAX columns)
+/// Encodes the columns (each of the same length n ≤ [`MAX_ROWS`], at most u16::MAX columns,
+/// n × columns ≤ [`MAX_VALUES`])
 /// into `out` (cleared first), in version 2. `work` is scratch space, kept by the caller so
 /// that a run does not allocate per block.
 pub fn encode(columns: &[Vec<f64>], work: &mut Vec<u64>, out: &mut Vec<u8>) {
     let n = columns.first().map_or(0, Vec::len);
     debug_assert!(columns.iter().all(|c| c.len() == n));
     debug_assert!(columns.len() <= usize::from(u16::MAX));
-    debug_assert!(n <= MAX_ROWS);
+    debug_assert!(n <= MAX_ROWS && n * columns.len() <= MAX_VALUES);
     out.clear();
     out.push(VERSION);
     out.extend_from_slice(&(n as u32).to_le_bytes());
@@ -283,8 +293,10 @@ pub fn decode(block: &[u8], columns: &mut Vec<Vec<f64>>) -> Result<(), BlockErro
     if c == 0 && n > 0 {
         return Err(BlockError::Malformed("rows without columns"));
     }
-    if n > MAX_ROWS {
-        return Err(BlockError::Malformed("more rows than a block holds"));
+    if n > MAX_ROWS || n * c > MAX_VALUES {
+        return Err(BlockError::Malformed(
+            "more rows or values than a block holds",
+        ));
     }
     // Every column holds at least its order byte and n bytes (version 1) or its 6 bytes
     // of column header (version 2): a row count the block cannot hold is refused before
@@ -339,7 +351,7 @@ pub fn decode(block: &[u8], columns: &mut Vec<Vec<f64>>) -> Result<(), BlockErro
         let mut next = 0usize;
         for e in listed.chunks_exact(EXCEPTION) {
             let gap = u32::from_le_bytes(e[..4].try_into().expect("4 bytes")) as usize;
-            let i = next + gap;
+            let i = next.saturating_add(gap);
             let high = u64::from_le_bytes(e[4..].try_into().expect("8 bytes"));
             if i >= n || width == 8 || (width > 0 && high >> (64 - 8 * width) != 0) {
                 return Err(BlockError::Malformed(
@@ -572,5 +584,16 @@ mod tests {
         assert!(decode(&[2, 255, 255, 255, 255, 0, 0], &mut back).is_err());
         assert!(decode(&[2, 255, 255, 255, 255, 1, 0, 0, 8, 0, 0, 0, 0], &mut back).is_err());
         assert!(decode(&[1, 255, 255, 255, 255, 1, 0, 0], &mut back).is_err());
+        // 2^20 rows of 100 zero columns in 607 bytes: refused before 800 MB are asked for.
+        let mut zeros = vec![2u8, 0, 0, 16, 0, 100, 0];
+        for _ in 0..100 {
+            zeros.extend_from_slice(&[0, 0, 0, 0, 0, 0]);
+        }
+        assert_eq!(
+            decode(&zeros, &mut back),
+            Err(BlockError::Malformed(
+                "more rows or values than a block holds"
+            ))
+        );
     }
 }

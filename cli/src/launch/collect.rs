@@ -1,7 +1,10 @@
-//! Collecting a finished run in one streaming pass: the plant's and the controller's row
-//! files joined on the grid tick, compared row by row with the reference's row file and
-//! written into the run's recording (`recording.mcap`) with the network's packet log;
-//! the metrics assembled from the summaries. Memory does not grow with the run's length.
+//! Collecting a run in one streaming pass into its recording (`recording.mcap`), with the
+//! network's packet log, and the metrics from the summaries. Lock-step: the reference's
+//! rows recorded while the run goes on and the processes' row files checked against them
+//! by digest ([`DigestingSink`], [`record_rows`], [`digest_row_files`], [`lockstep_rows`]).
+//! Realtime and multi-loop, and a lock-step run whose digests differ: the plant's and the
+//! controller's row files joined on the grid tick and compared row by row with the
+//! reference ([`merge_rows`]). Memory does not grow with the run's length.
 
 use super::reference_rows::{RowsIn, RowsOut};
 use crate::CliError;
@@ -233,14 +236,11 @@ fn launch_recording(
 /// as before. The recording is written on a thread of its own so that neither the
 /// reference nor the recording takes longer than the processes' run.
 pub struct DigestingSink<'a> {
-    out: RowsOut,
+    /// Hands the rows on (and keeps the decimation and the cancelling).
+    rows: ReferenceSink<'a>,
     n1: usize,
     n2: usize,
     m: usize,
-    every: u64,
-    last: u64,
-    cancel: &'a AtomicBool,
-    error: Option<String>,
     digests: ReferenceDigests,
 }
 
@@ -263,14 +263,10 @@ impl<'a> DigestingSink<'a> {
         cancel: &'a AtomicBool,
     ) -> Self {
         Self {
-            out,
+            rows: ReferenceSink::to(out, s, every, cancel),
             n1: layout.n1(),
             n2: layout.n2(),
             m: layout.m(),
-            every: every.max(1),
-            last: s.ticks(),
-            cancel,
-            error: None,
             digests: ReferenceDigests {
                 plant: RowDigest::new(),
                 controller: RowDigest::new(),
@@ -280,23 +276,17 @@ impl<'a> DigestingSink<'a> {
     }
 
     /// Hands on the rows still held; the digests, or the first error.
-    pub fn finish(mut self) -> Result<ReferenceDigests, CliError> {
-        if let Some(e) = self.error {
-            return Err(CliError::Failed(e));
-        }
-        self.out.finish(self.cancel)?;
+    pub fn finish(self) -> Result<ReferenceDigests, CliError> {
+        self.rows.finish()?;
         Ok(self.digests)
     }
 }
 
 impl RowSink for DigestingSink<'_> {
     fn wants(&self, tick: u64) -> bool {
-        tick % self.every == 0 || tick == self.last
+        self.rows.wants(tick)
     }
     fn row(&mut self, tick: u64, row: &[f64]) -> std::ops::ControlFlow<()> {
-        if self.cancel.load(Ordering::Relaxed) {
-            return std::ops::ControlFlow::Break(());
-        }
         let (n1, n2, m) = (self.n1, self.n2, self.m);
         // The merged row is t, x1, x2, u1, u2, H1.
         let (t, x1, x2) = (row[0], &row[1..1 + n1], &row[1 + n1..1 + n1 + n2]);
@@ -316,11 +306,7 @@ impl RowSink for DigestingSink<'_> {
         d.controller.values(x2);
         d.controller.values(u2);
         d.rows += 1;
-        if let Err(e) = self.out.row(row, self.cancel) {
-            self.error = Some(e.to_string());
-            return std::ops::ControlFlow::Break(());
-        }
-        std::ops::ControlFlow::Continue(())
+        self.rows.row(tick, row)
     }
 }
 
@@ -388,8 +374,17 @@ pub fn digest_row_files(
         let d = r.digest_to_end().map_err(failed)?;
         Ok((d, !r.truncated()))
     };
-    let (plant, plant_whole) = digest("plant.rows", layout.plant_columns())?;
-    let (controller, controller_whole) = digest("controller.rows", layout.controller_columns())?;
+    // Side by side: a file digested only after the other would be read after the run.
+    let ((plant, plant_whole), (controller, controller_whole)) = std::thread::scope(|scope| {
+        let controller = scope.spawn(|| digest("controller.rows", layout.controller_columns()));
+        let plant = digest("plant.rows", layout.plant_columns());
+        let controller = controller.join().unwrap_or_else(|_| {
+            Err(CliError::Failed(
+                "digesting controller.rows panicked".into(),
+            ))
+        });
+        Ok::<_, CliError>((plant?, controller?))
+    })?;
     Ok(FileDigests {
         plant,
         controller,
@@ -399,7 +394,7 @@ pub fn digest_row_files(
 
 /// Lock-step, once the run has completed: the reference's recording is the run's when
 /// both row files hold the reference's values bit for bit (their digests and lengths are
-/// the reference's). Otherwise it is removed and the files are merged row by row against
+/// the reference's). Otherwise (or when `files` could not be digested) it is removed and the files are merged row by row against
 /// the reference, run again ([`merge_rows`]), so that the recording holds what the
 /// processes did and the comparison says how far off it is.
 pub fn lockstep_rows(
@@ -409,12 +404,11 @@ pub fn lockstep_rows(
     every: u64,
     reference: ReferenceDigests,
     recorded: Recorded,
-    files: FileDigests,
+    files: Option<FileDigests>,
 ) -> Result<MergedRows, CliError> {
-    if files.whole
-        && files.plant == reference.plant
-        && files.controller == reference.controller
-        && recorded.rows == reference.rows
+    if files.is_some_and(|f| {
+        f.whole && f.plant == reference.plant && f.controller == reference.controller
+    }) && recorded.rows == reference.rows
     {
         let rows = reference.rows;
         return Ok(MergedRows {
@@ -471,10 +465,9 @@ fn merge_with_reference_again(
 
 /// Joins `plant.rows` and `controller.rows` on the tick, compares each row with the
 /// reference's (`reference`, or `reference.rows` when it is None) and writes the rows
-/// into the recording — while the run goes on: the files are followed until
-/// `writers_done` is set (the processes have exited and the reference has finished), so
-/// a lock-step launch merges its traces on the core the run leaves free instead of after
-/// it.
+/// into the recording. The files are followed until `writers_done` is set (the processes
+/// have exited), so a merge could run beside the run; the launches merge after it
+/// (realtime, multi-loop, and lock-step when the digests differ), with the flag set.
 #[allow(clippy::too_many_arguments)]
 pub fn merge_rows(
     dir: &Path,
@@ -970,7 +963,8 @@ mod tests {
             (sink.finish().unwrap(), recorder.join().unwrap())
         });
         let digests = digest_row_files(&dir, &layout, Arc::new(AtomicBool::new(true))).unwrap();
-        let merged = lockstep_rows(&dir, &s, &layout, 1, reference, recorded, digests).unwrap();
+        let merged =
+            lockstep_rows(&dir, &s, &layout, 1, reference, recorded, Some(digests)).unwrap();
         let MergedRows { rec, cmp, .. } = merged;
         rec.abandon();
         std::fs::remove_dir_all(&dir).unwrap();

@@ -385,8 +385,9 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
                 let mut sink =
                     collect::DigestingSink::to(out, &layout, &scenario, args.trace_every, &cancel);
                 let r = run(&mut sink);
-                let digests = sink.finish();
-                Ok((r?, Some(digests?)))
+                // The sink's error first: a sink that broke cancelled the simulation.
+                let digests = sink.finish()?;
+                Ok((r?, Some(digests)))
             }
             None => {
                 let mut sink = collect::ReferenceSink::create(
@@ -411,6 +412,9 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
     let processes_started = std::time::Instant::now();
     phases.prepare_s = (processes_started - command_started).as_secs_f64() - phases.certify_s;
     let (outcome, processes_wall, reference, recorded, digests) = std::thread::scope(|scope| {
+        // Set also when supervision (or spawning a thread below) panics: the scope then
+        // joins the follower, which would otherwise follow the row files for ever.
+        let done = SetOnDrop(&writers_done);
         let digesting = (args.mode == Mode::Lockstep).then(|| {
             scope.spawn(|| collect::digest_row_files(&dir, &layout, writers_done.clone()))
         });
@@ -419,9 +423,6 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
                 collect::record_rows(&dir, &scenario, &layout, args.mode, args.trace_every, rows)
             })
         });
-        // Set also when supervision panics: the scope then joins the follower, which would
-        // otherwise follow the row files for ever.
-        let done = SetOnDrop(&writers_done);
         let (outcome, wall, reference) = supervise::run_with_reference(
             &plan,
             processes_started,
@@ -493,21 +494,17 @@ pub fn run_launch(args: &LaunchArgs, out: &mut dyn Write) -> Result<(), CliError
         }
     };
     let merged = match (reference_digests, recorded, digests) {
-        (Some(reference_digests), Some(recorded), Some(digests)) => match digests {
-            Ok(digests) => collect::lockstep_rows(
-                &dir,
-                &scenario,
-                &layout,
-                args.trace_every,
-                reference_digests,
-                recorded,
-                digests,
-            ),
-            Err(e) => {
-                recorded.abandon();
-                Err(e)
-            }
-        },
+        // Files that could not be digested (the follower failed) are merged row by row,
+        // which names what is wrong with them if anything is.
+        (Some(reference_digests), Some(recorded), Some(digests)) => collect::lockstep_rows(
+            &dir,
+            &scenario,
+            &layout,
+            args.trace_every,
+            reference_digests,
+            recorded,
+            digests.ok(),
+        ),
         (_, recorded, _) => {
             if let Some(r) = recorded {
                 r.abandon();
