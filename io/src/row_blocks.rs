@@ -282,6 +282,19 @@ fn take<'b>(block: &'b [u8], at: &mut usize, len: usize) -> Result<&'b [u8], Blo
     Ok(bytes)
 }
 
+/// Reads `count` items of `size` bytes at `*at` of `block`, advancing `*at`.
+fn take_items<'b>(
+    block: &'b [u8],
+    at: &mut usize,
+    count: usize,
+    size: usize,
+) -> Result<&'b [u8], BlockError> {
+    let len = count
+        .checked_mul(size)
+        .ok_or(BlockError::Malformed("a block cut short"))?;
+    take(block, at, len)
+}
+
 /// Decodes a block (version 1 or 2) into its columns (`columns` is resized to the block's).
 pub fn decode(block: &[u8], columns: &mut Vec<Vec<f64>>) -> Result<(), BlockError> {
     if block.len() < HEADER || !(1..=VERSION).contains(&block[0]) {
@@ -327,13 +340,7 @@ pub fn decode(block: &[u8], columns: &mut Vec<Vec<f64>>) -> Result<(), BlockErro
             let e = u32::from_le_bytes(take(block, &mut at, 4)?.try_into().expect("4 bytes"));
             (w, e as usize)
         };
-        let planes = take(
-            block,
-            &mut at,
-            width
-                .checked_mul(n)
-                .ok_or(BlockError::Malformed("a block cut short"))?,
-        )?;
+        let planes = take_items(block, &mut at, n, width)?;
         for (i, w) in work.iter_mut().enumerate() {
             let mut u = 0u64;
             for plane in 0..width {
@@ -341,13 +348,7 @@ pub fn decode(block: &[u8], columns: &mut Vec<Vec<f64>>) -> Result<(), BlockErro
             }
             *w = u;
         }
-        let listed = take(
-            block,
-            &mut at,
-            exceptions
-                .checked_mul(EXCEPTION)
-                .ok_or(BlockError::Malformed("a block cut short"))?,
-        )?;
+        let listed = take_items(block, &mut at, exceptions, EXCEPTION)?;
         let mut next = 0usize;
         for e in listed.chunks_exact(EXCEPTION) {
             let gap = u32::from_le_bytes(e[..4].try_into().expect("4 bytes")) as usize;

@@ -141,6 +141,19 @@ fn send(
     }
 }
 
+/// Waits for the reference's next chunk of rows and reads it from its start; false when
+/// there is none (the reference finished, failed or was cancelled).
+fn next_chunk(rx: &Receiver<Vec<f64>>, chunk: &mut Vec<f64>, at: &mut usize) -> bool {
+    match rx.recv() {
+        Ok(next) => {
+            *chunk = next;
+            *at = 0;
+            true
+        }
+        Err(_) => false,
+    }
+}
+
 impl RowsIn {
     /// The row file's header; None in memory, where the rows are the layout's by
     /// construction.
@@ -177,12 +190,8 @@ impl RowsIn {
                         f(row)?;
                     }
                     *at = chunk.len();
-                    match rx.recv() {
-                        Ok(next) => {
-                            *chunk = next;
-                            *at = 0;
-                        }
-                        Err(_) => return Ok(()),
+                    if !next_chunk(rx, chunk, at) {
+                        return Ok(());
                     }
                 }
             }
@@ -201,12 +210,8 @@ impl RowsIn {
                 width,
             } => {
                 while *at + *width > chunk.len() {
-                    match rx.recv() {
-                        Ok(next) => {
-                            *chunk = next;
-                            *at = 0;
-                        }
-                        Err(_) => return Ok(false),
+                    if !next_chunk(rx, chunk, at) {
+                        return Ok(false);
                     }
                 }
                 // Element by element: a row is a handful of values, and a memcpy call
