@@ -15,7 +15,6 @@ use hamnet_io::recording::{PacketEntry, PacketFate, RecordingWriter, RECORDING_F
 use hamnet_io::row_digest::RowDigest;
 use hamnet_io::rows::{RowReader, RowWriter};
 use serde::Serialize;
-use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use transport::summary::ProcessSummary;
@@ -217,10 +216,7 @@ fn launch_recording(
     mode: Mode,
     every: u64,
 ) -> Result<(RecordingWriter, std::path::PathBuf), CliError> {
-    let mut meta = BTreeMap::new();
-    meta.insert("kind".to_string(), "launch".to_string());
-    meta.insert("scenario".to_string(), s.to_canonical_toml());
-    meta.insert("every".to_string(), every.to_string());
+    let mut meta = crate::recording_io::metadata("launch", s, every);
     meta.insert("mode".to_string(), mode.name().to_string());
     let path = dir.join(RECORDING_FILE);
     let rec = RecordingWriter::create(&path, &layout.merged(), meta).map_err(failed)?;
