@@ -6,7 +6,8 @@
 //! target: ≥ 500×) and the ISE of each (they must agree).
 //!
 //! Run: `cargo bench -p hamnet-cli --bench sim_vs_scipy` (needs python3 with scipy; says so
-//! and stops otherwise). `HAMNET_BENCH_RUNS` sets hamnet's repetitions (default 2000).
+//! and stops otherwise). `HAMNET_BENCH_RUNS` sets hamnet's repetitions (default 2000);
+//! `HAMNET_BENCH_ONLY=exact` leaves out the `dop853` runs (for callgrind).
 
 use hamnet::sim::{simulate, Integrator, SimOptions};
 use hamnet::Scenario;
@@ -32,17 +33,39 @@ fn main() {
     let r = simulate(&s, opts).expect("simulates");
     let batches = 20;
     let per_batch = (runs / batches).max(1);
-    let (mut best, mut total) = (f64::INFINITY, 0.0);
+    let only_exact = std::env::var("HAMNET_BENCH_ONLY").is_ok_and(|v| v == "exact");
+    // exact (Taylor steps on the pendulum) and dop853 (the same pieces in DOP853 steps),
+    // batch after batch, so that both see the same machine.
+    let (mut best, mut total) = ([f64::INFINITY; 2], [0.0; 2]);
     for _ in 0..batches {
-        let started = Instant::now();
-        for _ in 0..per_batch {
-            std::hint::black_box(simulate(&s, opts).expect("simulates"));
+        for (i, integ) in [Integrator::Exact, Integrator::Dop853]
+            .into_iter()
+            .enumerate()
+        {
+            if i == 1 && only_exact {
+                continue;
+            }
+            let o = SimOptions::with(integ);
+            let started = Instant::now();
+            for _ in 0..per_batch {
+                std::hint::black_box(simulate(&s, o).expect("simulates"));
+            }
+            let per_run = started.elapsed().as_secs_f64() / per_batch as f64;
+            best[i] = best[i].min(per_run);
+            total[i] += per_run;
         }
-        let per_run = started.elapsed().as_secs_f64() / per_batch as f64;
-        best = best.min(per_run);
-        total += per_run;
     }
-    let (ours, ours_mean) = (best, total / batches as f64);
+    let (ours, ours_mean) = (best[0], total[0] / batches as f64);
+    if !only_exact {
+        let d = simulate(&s, SimOptions::with(Integrator::Dop853)).expect("simulates");
+        println!(
+            "hamnet dop853 {:.1} µs per run (best of {batches}; mean {:.1} µs), exact {:.2}× faster; ISE exact − dop853 = {:.1e}",
+            best[1] * 1e6,
+            total[1] / batches as f64 * 1e6,
+            best[1] / ours,
+            r.metrics.ise - d.metrics.ise
+        );
+    }
     // scipy: the same pieces (hamnet's applications, in order).
     let mut apps: Vec<(f64, f64)> = r
         .packets

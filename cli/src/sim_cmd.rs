@@ -17,7 +17,9 @@ pub struct SimArgs {
     /// Override a scenario key: --set trigger.sigma=0.5 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// exact (piecewise DOP853, tol 1e-10), rk4 (piecewise RK4, step ≤ h/100) or
+    /// exact (piecewise, tol 1e-10: Taylor series on the built-in models, DOP853 on
+    /// expression models), dop853 (piecewise DOP853 on every model), rk4 (piecewise RK4,
+    /// step ≤ h/100) or
     /// grid (fixed dt, the distributed emulator's semantics). Default exact; a
     /// multi-loop scenario runs on the grid (its shared medium lives there).
     #[arg(long)]

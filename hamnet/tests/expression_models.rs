@@ -36,7 +36,10 @@ fn opts(integrator: Integrator) -> SimOptions {
 fn the_pendulum_as_an_expression_reproduces_the_built_in_pendulum() {
     let built_in = Scenario::from_toml_str(PAPER_SCENARIO, &[]).unwrap();
     let expr = Scenario::from_toml_str(PENDULUM_PH, &[]).unwrap();
-    for integrator in [Integrator::Exact, Integrator::Rk4, Integrator::Grid] {
+    // dop853, not exact: exact takes Taylor steps on the built-in pendulum and DOP853
+    // steps on an expression model, which agree to the tolerance, not to 1e-12 (the
+    // exact pair is checked below).
+    for integrator in [Integrator::Dop853, Integrator::Rk4, Integrator::Grid] {
         let a = simulate(&built_in, opts(integrator)).unwrap();
         let b = simulate(&expr, opts(integrator)).unwrap();
         let (ma, mb) = (&a.metrics, &b.metrics);
@@ -64,6 +67,14 @@ fn the_pendulum_as_an_expression_reproduces_the_built_in_pendulum() {
                 assert!(close(*x, *y), "{integrator:?}: trace {x} vs {y}");
             }
         }
+    }
+    let a = simulate(&built_in, opts(Integrator::Exact))
+        .unwrap()
+        .metrics;
+    let b = simulate(&expr, opts(Integrator::Exact)).unwrap().metrics;
+    assert_eq!(a.transmissions, b.transmissions);
+    for (x, y) in [(a.ise, b.ise), (a.iae, b.iae), (a.itae, b.itae)] {
+        assert!((x - y).abs() <= 1e-9 * (1.0 + y), "exact: {x} vs {y}");
     }
 }
 

@@ -426,7 +426,11 @@ mod tests {
         // σ2, δ2M → 0: the two-channel LMI approaches today's one, so a point today's
         // LMI certifies stays certified. (Not σ2 = 0 or δ2M ≤ 2 ms: there the optimum
         // needs Ω2 → ∞ or Q2 ~ 1/δ2M and Clarabel tends to stop at AlmostSolved, an
-        // honest "undecided", although the re-check of its point has a positive margin.)
+        // honest "undecided", although the re-check of its point has a positive margin.
+        // Where that edge lies depends on the machine's OpenBLAS kernels: σ2 = 1e-3,
+        // δ2M = 5 ms was certified on the Intel machines of earlier sessions and
+        // AlmostSolved on an AMD EPYC one, where σ2 = 3e-3 is certified with a margin of
+        // 3.4e-3, as are all of σ2 ∈ {3e-3, 1e-2}, δ2M ∈ {3, 5, 10, 20} ms.)
         let pb = paper_global();
         let today = crate::check(&pb, SENSOR, crate::Form::Xi).unwrap();
         assert_eq!(today.verdict, Verdict::Certified);
@@ -434,7 +438,7 @@ mod tests {
             &pb,
             SENSOR,
             Params {
-                sigma: 1e-3,
+                sigma: 3e-3,
                 delta_max: 5e-3,
             },
         )

@@ -2,8 +2,8 @@
 //! The paper's controller Σ2 is the scalar case J = 0, R = ζc, G = 1, M = K.
 
 use super::{
-    asymmetry, check_structure, min_eigenvalue, tol, ConstantStructure, HessianBounds,
-    PortHamiltonian, StructureError,
+    asymmetry, check_structure, min_eigenvalue, product_coefficient, square_coefficient, tol,
+    ConstantStructure, HessianBounds, Jets, PortHamiltonian, Series, StructureError,
 };
 use nalgebra::DMatrix;
 
@@ -208,6 +208,68 @@ impl PortHamiltonian for LinearPh {
         }
         for (k, yk) in y.iter_mut().enumerate() {
             *yk = dot(&self.out[k * n..][..n], x);
+        }
+    }
+    fn has_taylor_form(&self) -> bool {
+        true
+    }
+    /// ẋₖ = (J − R)M xₖ + G uₖ and Hₖ = ½ Σⱼ xⱼᵀ M x_{k−j} (own series: the components
+    /// of Mx).
+    #[inline(always)]
+    fn taylor_coefficient(
+        &self,
+        k: usize,
+        x: &[Series],
+        u: &[Series],
+        own: &mut Jets,
+        dx: &mut [f64],
+    ) -> f64 {
+        let (n, m) = (self.state_dim(), self.port_dim());
+        if let ([d], [g], [x0], [u0], [dx0]) = (&self.drift[..], &self.g_rows[..], x, u, &mut *dx) {
+            // One state and one port (the paper's controller): H = ½Mx², no own series.
+            *dx0 = d * x0[k] + g * u0[k];
+            return 0.5 * self.m[(0, 0)] * square_coefficient(x0, k);
+        }
+        if k == 0 {
+            own.ensure(n);
+        }
+        let mx = &mut own.as_mut_slice()[..n];
+        for (i, di) in dx.iter_mut().enumerate().take(n) {
+            let (d, g) = (&self.drift[i * n..][..n], &self.g_rows[i * m..][..m]);
+            let mut from_x = 0.0;
+            for (dj, xj) in d.iter().zip(x) {
+                from_x += dj * xj[k];
+            }
+            let mut from_u = 0.0;
+            for (gj, uj) in g.iter().zip(u) {
+                from_u += gj * uj[k];
+            }
+            *di = from_x + from_u;
+            let mut acc = 0.0;
+            for (j, xj) in x.iter().enumerate().take(n) {
+                acc += self.m[(i, j)] * xj[k];
+            }
+            mx[i][k] = acc;
+        }
+        let mut energy = 0.0;
+        for (xi, mxi) in x.iter().zip(mx.iter()) {
+            energy += product_coefficient(xi, mxi, k);
+        }
+        0.5 * energy
+    }
+    #[inline(always)]
+    fn taylor_output(&self, k: usize, x: &[Series], y: &mut [f64]) {
+        if let ([o], [x0], [y0]) = (&self.out[..], x, &mut *y) {
+            *y0 = o * x0[k];
+            return;
+        }
+        let n = self.state_dim();
+        for (r, yr) in y.iter_mut().enumerate() {
+            let mut acc = 0.0;
+            for (oj, xj) in self.out[r * n..][..n].iter().zip(x) {
+                acc += oj * xj[k];
+            }
+            *yr = acc;
         }
     }
 }

@@ -8,11 +8,16 @@ mod expression;
 mod linear;
 mod model;
 mod pendulum;
+mod taylor;
 
 pub use expression::{ExpressionPh, ExpressionPhError, ExpressionSpec};
 pub use linear::LinearPh;
 pub use model::Model;
 pub use pendulum::Pendulum;
+pub use taylor::{
+    horner, product_coefficient, sin_cos_coefficient, square_coefficient, Jets, Series,
+    COEFFICIENTS, MAX_DEGREE,
+};
 
 use nalgebra::DMatrix;
 
@@ -205,6 +210,41 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
         for (k, yk) in y.iter_mut().enumerate() {
             *yk = (0..n).map(|i| g[(i, k)] * grad[i]).sum();
         }
+    }
+
+    /// Whether the model gives the Taylor coefficients of its dynamics and output
+    /// ([`PortHamiltonian::taylor_coefficient`], [`PortHamiltonian::taylor_output`]).
+    /// Why it matters: the exact integrator then takes Taylor steps (one or two per
+    /// piece, of the degree the piece needs), and DOP853 steps otherwise.
+    fn has_taylor_form(&self) -> bool {
+        false
+    }
+
+    /// Coefficient `k` of the series of ẋ (into `dx`) and of H (returned) along a
+    /// trajectory whose state and input have the coefficients 0..=k in `x` and `u` (one
+    /// series per component).
+    /// Called for k = 0, 1, 2, … in turn within one step; `own` keeps the model's
+    /// intermediate series (sin q, Mx, …) between those calls, sized by the model at
+    /// k = 0. Only called when [`PortHamiltonian::has_taylor_form`] is true (the default
+    /// gives NaN, which the simulator reports as a non-finite state).
+    fn taylor_coefficient(
+        &self,
+        k: usize,
+        x: &[Series],
+        u: &[Series],
+        own: &mut Jets,
+        dx: &mut [f64],
+    ) -> f64 {
+        let _ = (k, x, u, own);
+        dx.fill(f64::NAN);
+        f64::NAN
+    }
+
+    /// Coefficient `k` of the series of y from coefficients 0..=k of x (see
+    /// [`PortHamiltonian::taylor_coefficient`]).
+    fn taylor_output(&self, k: usize, x: &[Series], y: &mut [f64]) {
+        let _ = (k, x);
+        y.fill(f64::NAN);
     }
 }
 

@@ -2,7 +2,8 @@
 //! x = (q, p), H = p²/2 + 1 − cos q, J = [[0,1],[−1,0]], R = diag(0, ζ), G = [0; 1].
 
 use super::{
-    ConstantStructure, HessianBounds, PortHamiltonian, StateBox, StateLabel, StructureError,
+    sin_cos_coefficient, square_coefficient, ConstantStructure, HessianBounds, Jets,
+    PortHamiltonian, Series, StateBox, StateLabel, StructureError,
 };
 use nalgebra::{dmatrix, DMatrix};
 
@@ -184,6 +185,49 @@ impl PortHamiltonian for Pendulum {
     }
     fn output(&self, x: &[f64], y: &mut [f64]) {
         y[0] = x[1];
+    }
+    fn has_taylor_form(&self) -> bool {
+        true
+    }
+    /// q̇ = p, ṗ = −sin q − ζp + u, H = p²/2 + 1 − cos q, with sin q and cos q by their
+    /// recurrence (own series: kqₖ, sin q, cos q).
+    #[inline(always)]
+    fn taylor_coefficient(
+        &self,
+        k: usize,
+        x: &[Series],
+        u: &[Series],
+        own: &mut Jets,
+        dx: &mut [f64],
+    ) -> f64 {
+        let ([q, p, ..], [u, ..], [dq, dp, ..]) = (x, u, dx) else {
+            panic!("the pendulum has two states and one input");
+        };
+        if k == 0 {
+            own.ensure(3);
+        }
+        let [w, sin, cos] = own.first_mut::<3>();
+        let (sin_k, cos_k) = if k == 0 {
+            w[0] = 0.0;
+            crate::trig::sin_cos(q[0])
+        } else {
+            w[k] = k as f64 * q[k];
+            sin_cos_coefficient(w, sin, cos, k)
+        };
+        sin[k] = sin_k;
+        cos[k] = cos_k;
+        *dq = p[k];
+        *dp = -sin_k - self.zeta * p[k] + u[k];
+        let kinetic = 0.5 * square_coefficient(p, k);
+        if k == 0 {
+            kinetic + (1.0 - cos_k)
+        } else {
+            kinetic - cos_k
+        }
+    }
+    #[inline(always)]
+    fn taylor_output(&self, k: usize, x: &[Series], y: &mut [f64]) {
+        y[0] = x[1][k];
     }
 }
 

@@ -367,6 +367,21 @@ impl<P: PortHamiltonian, C: PortHamiltonian> LoopRhs<'_, P, C> {
         (self.n1, self.n2, self.y2.len())
     }
 
+    /// The plant Σ1 (for the Taylor steps, which use its series instead of ẋ).
+    pub fn plant(&self) -> &P {
+        self.plant
+    }
+
+    /// The controller Σ2.
+    pub fn controller(&self) -> &C {
+        self.controller
+    }
+
+    /// The signal of the quadratures.
+    pub fn metric(&self) -> Metric {
+        self.metric
+    }
+
     /// [`LoopRhs::eval`] for the dimensions (N1, N2, M) = [`LoopRhs::dims`], known at
     /// compile time: every slice then has a constant length, so the models' branches on
     /// their lengths and the bounds checks fold away (measured: two thirds of an

@@ -3,10 +3,12 @@
 //! Two semantics of the same loop:
 //! - `exact` / `rk4`: the paper's continuous time. The coupled ODE is integrated
 //!   piecewise between breakpoints (every sampling instant ℓh and every arrival t_k + τ_k)
-//!   so the held input is constant on each piece; `exact` uses the Dormand–Prince
-//!   8(5,3) pair of DOP853 at tolerance 1e-10 (fast: one or two steps per piece), `rk4`
-//!   uses classical RK4 with step ≤ h/100 (what ERRATA shows reproduces the
-//!   tolerance-1e-10 event sequences): two independent methods that must agree.
+//!   so the held input is constant on each piece; `exact` sums the loop's Taylor series
+//!   at tolerance 1e-10 (one step per piece, of the degree the piece needs; [`taylor`])
+//!   when both models give theirs, and takes the Dormand–Prince 8(5,3) steps of DOP853
+//!   otherwise (`dop853` always does), `rk4` uses classical RK4 with step ≤ h/100 (what
+//!   ERRATA shows reproduces the tolerance-1e-10 event sequences): independent methods
+//!   that must agree.
 //! - `grid`: the co-simulation semantics of the distributed emulator. Plant and controller
 //!   each take fixed RK4 steps of dt holding the other's output from the step start;
 //!   samples at multiples of h; an arrival takes effect at the first grid time ≥ it.
@@ -16,6 +18,7 @@ pub mod dop853;
 mod multi;
 pub mod ode;
 mod piece;
+pub mod taylor;
 mod trace;
 
 pub use crate::link::arrival_tick;
@@ -40,10 +43,14 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {
-    /// Piecewise Dormand–Prince 8(5,3) (DOP853), tolerance 1e-10, breakpoints at samples
-    /// and arrivals.
+    /// Piecewise and adaptive, tolerance 1e-10, breakpoints at samples and arrivals:
+    /// Taylor series when both models give theirs (the built-in pendulum and linear
+    /// systems), Dormand–Prince 8(5,3) (DOP853) steps otherwise.
     #[default]
     Exact,
+    /// The same pieces, always in DOP853 steps (what `exact` does for a model without a
+    /// Taylor form; a second opinion on `exact`).
+    Dop853,
     /// Piecewise RK4 with step ≤ h/100 on the same breakpoints.
     Rk4,
     /// Fixed-step co-simulation on the dt grid (the distributed emulator's semantics).
@@ -55,6 +62,7 @@ impl Integrator {
     pub fn name(self) -> &'static str {
         match self {
             Integrator::Exact => "exact",
+            Integrator::Dop853 => "dop853",
             Integrator::Rk4 => "rk4",
             Integrator::Grid => "grid",
         }
@@ -66,9 +74,12 @@ impl std::str::FromStr for Integrator {
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "exact" => Ok(Self::Exact),
+            "dop853" => Ok(Self::Dop853),
             "rk4" => Ok(Self::Rk4),
             "grid" => Ok(Self::Grid),
-            _ => Err(format!("unknown integrator `{s}` (exact, rk4 or grid)")),
+            _ => Err(format!(
+                "unknown integrator `{s}` (exact, dop853, rk4 or grid)"
+            )),
         }
     }
 }
@@ -275,11 +286,17 @@ fn run_piecewise(
         y20
     });
     let mut act_packets: Vec<PacketRecord> = Vec::new();
-    let layout = TraceLayout::new(&cl.plant, &cl.controller);
+    // Built for a traced run only (its column names are most of a short run's set-up).
+    let layout = opts
+        .trace
+        .then(|| TraceLayout::new(&cl.plant, &cl.controller));
     let (last_sample, sample_time) = sample_schedule(s);
     let t_end = s.experiment.duration;
     let method = match opts.integrator {
-        Integrator::Exact => PieceMethod::Dop853 {
+        Integrator::Exact => PieceMethod::Exact {
+            tolerance: opts.tolerance,
+        },
+        Integrator::Dop853 => PieceMethod::Dop853 {
             tolerance: opts.tolerance,
         },
         _ => PieceMethod::Rk4 {
@@ -293,12 +310,13 @@ fn run_piecewise(
     } else {
         Dop853Work::new(cl.dim())
     };
-    let mut dense: Vec<(f64, f64, Vec<f64>)> = Vec::new();
+    let mut taylor = taylor::TaylorWork::new(n1, n2, m);
+    let mut dense: Vec<piece::Interpolant> = Vec::new();
     // Whether an input the ODE depends on (ŷ1, ŷ2) was applied at the current breakpoint.
     let mut rhs_changed = true;
     let mut packets: Vec<PacketRecord> = Vec::new();
     let mut trace = opts.trace.then(|| Trace {
-        columns: layout.merged(),
+        columns: layout.as_ref().expect("traced").merged(),
         rows: Vec::new(),
     });
     let mut row = Vec::new();
@@ -356,7 +374,7 @@ fn run_piecewise(
                     None => cl.controller.output(&y[n1..nx], &mut y2),
                 }
                 let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
-                layout.merged_row(
+                layout.as_ref().expect("traced").merged_row(
                     &mut row,
                     t,
                     &y[..n1],
@@ -400,6 +418,7 @@ fn run_piecewise(
                 method,
                 same_rhs: !rhs_changed,
                 dop: &mut dop,
+                taylor: &mut taylor,
                 rk4: &mut work,
                 steps: record_steps.then_some(&mut steps),
                 dense: record_steps.then_some(&mut dense),
@@ -407,8 +426,8 @@ fn run_piecewise(
             rhs_changed = false;
             closed_loop::flush_subnormals(&mut y[..nx]);
             if let Some(tr) = trace.as_mut() {
-                // Rows on the dt grid inside [t, t_next): from DOP853's 7th-order
-                // interpolant of each step, or by cubic Hermite interpolation between
+                // Rows on the dt grid inside [t, t_next): from each step's Taylor
+                // polynomial or DOP853's 7th-order interpolant, or by cubic Hermite interpolation between
                 // RK4's short steps (4th-order accurate; the metrics come from the
                 // quadrature states, not from these rows).
                 let mut fa = vec![0.0; y.len()];
@@ -426,9 +445,8 @@ fn run_piecewise(
                     while seg + 2 < steps.len() && steps[seg + 1].0 <= to {
                         seg += 1;
                     }
-                    if let Some((t0, h, c)) = dense.get(seg) {
-                        dop853::DenseStep::from_coefficients(*t0, *h, c).eval(to, &mut y_at);
-                        xi.copy_from_slice(&y_at[..nx]);
+                    if let Some(step) = dense.get(seg) {
+                        step.states_at(to, &mut y_at, &mut xi);
                     } else {
                         let (ta, ya) = (&steps[seg].0, &steps[seg].1);
                         let (tb, yb) = (&steps[seg + 1].0, &steps[seg + 1].1);
@@ -454,7 +472,7 @@ fn run_piecewise(
                         None => cl.controller.output(&xi[n1..], &mut y2),
                     }
                     let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
-                    layout.merged_row(
+                    layout.as_ref().expect("traced").merged_row(
                         &mut row,
                         to,
                         &xi[..n1],

@@ -4,12 +4,16 @@
 use super::closed_loop::{LoopRhs, LoopVisitor};
 use super::dop853::{dop853_piece_in, DenseStep, Dop853Work, Dynamic, Fixed, OdeError};
 use super::ode::{rk4_piece, OdeWork};
-use crate::metrics::QUADRATURE_STATES;
-use crate::ph::PortHamiltonian;
+use super::taylor::{taylor_piece, LoopDims, TaylorLoop, TaylorStep, TaylorWork};
+use crate::metrics::{Metric, QUADRATURE_STATES};
+use crate::ph::{horner, PortHamiltonian};
 
 /// How a piece is integrated.
 #[derive(Debug, Clone, Copy)]
 pub(super) enum PieceMethod {
+    /// Taylor steps at this tolerance when both models give their series, DOP853 steps
+    /// otherwise.
+    Exact { tolerance: f64 },
     /// DOP853 at this tolerance.
     Dop853 { tolerance: f64 },
     /// Equal RK4 steps no longer than this.
@@ -28,11 +32,54 @@ pub(super) struct Piece<'a> {
     /// Nothing the ODE depends on changed at t0 (see [`super::dop853::dop853_piece`]).
     pub same_rhs: bool,
     pub dop: &'a mut Dop853Work,
+    pub taylor: &'a mut TaylorWork,
     pub rk4: &'a mut OdeWork,
     pub steps: Option<&'a mut Vec<(f64, Vec<f64>)>>,
-    /// Where DOP853 writes each accepted step's interpolant (its steps are too long for
-    /// a cubic through the step ends to be accurate): (t0, h, coefficients).
-    pub dense: Option<&'a mut Vec<(f64, f64, Vec<f64>)>>,
+    /// Where DOP853 and the Taylor steps write each accepted step's interpolant (their
+    /// steps are too long for a cubic through the step ends to be accurate).
+    pub dense: Option<&'a mut Vec<Interpolant>>,
+}
+
+/// The states between the ends of one accepted step.
+#[derive(Debug, Clone)]
+pub(super) enum Interpolant {
+    /// DOP853's continuous extension: y(t0), then the seven coefficient vectors.
+    Dop853 {
+        t0: f64,
+        h: f64,
+        coefficients: Vec<f64>,
+    },
+    /// The step's Taylor polynomial, state after state, `degree + 1` coefficients each.
+    Taylor {
+        t0: f64,
+        degree: usize,
+        coefficients: Vec<f64>,
+    },
+}
+
+impl Interpolant {
+    /// ξ(t) into `xi` (`y` is room for the whole state, which DOP853's interpolant fills).
+    pub fn states_at(&self, t: f64, y: &mut [f64], xi: &mut [f64]) {
+        match self {
+            Interpolant::Dop853 {
+                t0,
+                h,
+                coefficients,
+            } => {
+                DenseStep::from_coefficients(*t0, *h, coefficients).eval(t, y);
+                xi.copy_from_slice(&y[..xi.len()]);
+            }
+            Interpolant::Taylor {
+                t0,
+                degree,
+                coefficients,
+            } => {
+                for (i, x) in xi.iter_mut().enumerate() {
+                    *x = horner(&coefficients[i * (degree + 1)..][..=*degree], t - t0);
+                }
+            }
+        }
+    }
 }
 
 impl LoopVisitor for Piece<'_> {
@@ -47,66 +94,124 @@ impl LoopVisitor for Piece<'_> {
         debug_assert_eq!(reads + QUADRATURE_STATES, self.y.len());
         let mut steps = self.steps;
         let mut dense_steps = self.dense;
-        let observe = |t: f64, y: &[f64], dense: Option<&DenseStep>| {
+        let recording = dense_steps.is_some();
+        let mut observe_any = |t: f64, y: &[f64], dense: Option<Interpolant>| {
             if let Some(s) = steps.as_mut() {
                 s.push((t, y.to_vec()));
             }
             if let (Some(s), Some(d)) = (dense_steps.as_mut(), dense) {
-                s.push((d.t0, d.h, d.coefficients().to_vec()));
+                s.push(d);
             }
         };
-        match self.method {
-            PieceMethod::Dop853 { tolerance } => {
-                // The loops of the scenarios people run most (a pendulum-like plant of two
-                // or four states, or one state, with a one-state controller and one port)
-                // with every dimension known at compile time.
-                macro_rules! by_dimensions {
-                    ($(($n1:literal, $n2:literal, $m:literal))*) => {
-                        match rhs.dims() {
-                            $(($n1, $n2, $m) => {
-                                let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
-                                    rhs.eval_fixed::<$n1, $n2, $m>(t, y, y_hat, y2_hat, dy)
-                                };
-                                return dop853_piece_in(
-                                    Fixed::<{ $n1 + $n2 + QUADRATURE_STATES }>, $n1 + $n2,
-                                    &mut f, self.t0, self.t1, self.y, tolerance,
-                                    self.same_rhs, self.dop, observe,
-                                );
-                            })*
-                            _ => {}
+        let tolerance = match self.method {
+            PieceMethod::Exact { tolerance } => {
+                if rhs.plant().has_taylor_form() && rhs.controller().has_taylor_form() {
+                    let metric = rhs.metric();
+                    let lower = |bound: Option<f64>| bound.is_some_and(|b| b >= 0.0);
+                    let signal_nonnegative = match metric {
+                        Metric::H1 => lower(rhs.plant().energy_lower_bound()),
+                        Metric::H => {
+                            lower(rhs.plant().energy_lower_bound())
+                                && lower(rhs.controller().energy_lower_bound())
+                        }
+                        Metric::State(_) => false,
+                    };
+                    let lp = TaylorLoop {
+                        plant: rhs.plant(),
+                        controller: rhs.controller(),
+                        metric,
+                        signal_nonnegative,
+                        y_hat,
+                        y2_hat,
+                    };
+                    let observe = |t: f64, y: &[f64], step: &TaylorStep<'_>| {
+                        let dense = recording.then(|| Interpolant::Taylor {
+                            t0: step.t0,
+                            degree: step.degree,
+                            coefficients: step.coefficients(),
+                        });
+                        observe_any(t, y, dense)
+                    };
+                    let (t0, t1, y, w) = (self.t0, self.t1, self.y, self.taylor);
+                    // The loops people run most with their dimensions known at compile
+                    // time (as for DOP853 below).
+                    return match rhs.dims() {
+                        (2, 1, 1) => {
+                            let dims = LoopDims(Fixed::<2>, Fixed::<1>, Fixed::<1>);
+                            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
+                        }
+                        (1, 1, 1) => {
+                            let dims = LoopDims(Fixed::<1>, Fixed::<1>, Fixed::<1>);
+                            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
+                        }
+                        (n1, n2, m) => {
+                            let dims = LoopDims(Dynamic(n1), Dynamic(n2), Dynamic(m));
+                            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
                         }
                     };
                 }
-                by_dimensions!((1, 1, 1)(2, 1, 1)(4, 1, 1));
-                let mut f = |t: f64, y: &[f64], dy: &mut [f64]| rhs.eval(t, y, y_hat, y2_hat, dy);
-                macro_rules! by_dimension {
-                    ($($n:literal)*) => {
-                        match self.y.len() {
-                            // The quadratures are the last components: a constant
-                            // number read, so that the stage loops unroll.
-                            $($n => dop853_piece_in(
-                                Fixed::<$n>, $n - QUADRATURE_STATES, &mut f, self.t0, self.t1, self.y, tolerance,
-                                self.same_rhs, self.dop, observe,
-                            ),)*
-                            n => dop853_piece_in(
-                                Dynamic(n), reads, &mut f, self.t0, self.t1, self.y, tolerance,
-                                self.same_rhs, self.dop, observe,
-                            ),
-                        }
-                    };
-                }
-                // Σ1 and Σ2 of one to four states each, and the three quadratures.
-                by_dimension!(5 6 7 8 9 10 11)
+                tolerance
             }
+            PieceMethod::Dop853 { tolerance } => tolerance,
             PieceMethod::Rk4 { max_step } => {
                 let mut f = |t: f64, y: &[f64], dy: &mut [f64]| rhs.eval(t, y, y_hat, y2_hat, dy);
-                let mut observe = observe;
-                let observe = |t: f64, y: &[f64]| observe(t, y, None);
+                let observe = |t: f64, y: &[f64]| observe_any(t, y, None);
                 rk4_piece(
                     &mut f, self.t0, self.t1, self.y, max_step, self.rk4, observe,
                 );
-                Ok(())
+                return Ok(());
             }
+        };
+        let observe = |t: f64, y: &[f64], dense: Option<&DenseStep>| {
+            observe_any(
+                t,
+                y,
+                dense.map(|d| Interpolant::Dop853 {
+                    t0: d.t0,
+                    h: d.h,
+                    coefficients: d.coefficients().to_vec(),
+                }),
+            )
+        };
+        // The loops of the scenarios people run most (a pendulum-like plant of two
+        // or four states, or one state, with a one-state controller and one port)
+        // with every dimension known at compile time.
+        macro_rules! by_dimensions {
+            ($(($n1:literal, $n2:literal, $m:literal))*) => {
+                match rhs.dims() {
+                    $(($n1, $n2, $m) => {
+                        let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
+                            rhs.eval_fixed::<$n1, $n2, $m>(t, y, y_hat, y2_hat, dy)
+                        };
+                        return dop853_piece_in(
+                            Fixed::<{ $n1 + $n2 + QUADRATURE_STATES }>, $n1 + $n2,
+                            &mut f, self.t0, self.t1, self.y, tolerance,
+                            self.same_rhs, self.dop, observe,
+                        );
+                    })*
+                    _ => {}
+                }
+            };
         }
+        by_dimensions!((1, 1, 1)(2, 1, 1)(4, 1, 1));
+        let mut f = |t: f64, y: &[f64], dy: &mut [f64]| rhs.eval(t, y, y_hat, y2_hat, dy);
+        macro_rules! by_dimension {
+            ($($n:literal)*) => {
+                match self.y.len() {
+                    // The quadratures are the last components: a constant
+                    // number read, so that the stage loops unroll.
+                    $($n => dop853_piece_in(
+                        Fixed::<$n>, $n - QUADRATURE_STATES, &mut f, self.t0, self.t1, self.y, tolerance,
+                        self.same_rhs, self.dop, observe,
+                    ),)*
+                    n => dop853_piece_in(
+                        Dynamic(n), reads, &mut f, self.t0, self.t1, self.y, tolerance,
+                        self.same_rhs, self.dop, observe,
+                    ),
+                }
+            };
+        }
+        // Σ1 and Σ2 of one to four states each, and the three quadratures.
+        by_dimension!(5 6 7 8 9 10 11)
     }
 }

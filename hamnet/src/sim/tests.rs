@@ -316,3 +316,64 @@ fn a_state_that_decays_below_the_smallest_normal_float_becomes_zero_not_subnorma
     assert_eq!(x[..5], [1e-300, -0.0, 0.0, -0.0, f64::MIN_POSITIVE]);
     assert!(x[1].is_sign_negative() && x[5].is_nan());
 }
+
+/// `exact` takes Taylor steps on the built-in models, `dop853` DOP853 steps on the same
+/// pieces: `exact` at its tolerance (1e-10) is within 1e-9 of `dop853` at 1e-13, for the
+/// paper's loop, a start far out, a state as the signal (|q| changes sign: the IAE's
+/// split at the roots; there `dop853` at 1e-10 is off by 2.4e-8 in the ITAE, `exact` by
+/// 1.7e-11), the total energy, and a networked actuation.
+#[test]
+fn taylor_and_dop853_steps_agree_on_the_metrics_and_the_final_state() {
+    let cases: [&[&str]; 5] = [
+        &[],
+        &["experiment.x0=[2.8,-1.0,0.5]"],
+        &["experiment.metric=\"q\""],
+        &["experiment.metric=\"H\""],
+        &["actuation={h=0.05,sigma=0.01,delay={kind=\"uniform\",max=0.02}}"],
+    ];
+    for overrides in cases {
+        let s = paper(overrides);
+        let a = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap();
+        let mut tight = SimOptions::with(Integrator::Dop853);
+        tight.tolerance = 1e-13;
+        let b = simulate(&s, tight).unwrap();
+        let (ma, mb) = (&a.metrics, &b.metrics);
+        assert_eq!(ma.integrator, "exact");
+        assert_eq!(mb.integrator, "dop853");
+        assert_eq!(ma.transmissions, mb.transmissions, "{overrides:?}");
+        for (x, y) in [(ma.ise, mb.ise), (ma.iae, mb.iae), (ma.itae, mb.itae)] {
+            assert!(
+                (x - y).abs() <= 1e-9 * (1.0 + y.abs()),
+                "{overrides:?}: {x} vs {y}"
+            );
+        }
+        for (x, y) in ma.final_state.iter().zip(&mb.final_state) {
+            assert!((x - y).abs() <= 1e-8, "{overrides:?}: {x} vs {y}");
+        }
+    }
+}
+
+/// A traced `exact` run's rows come from each Taylor step's polynomial: they match the
+/// rows DOP853's interpolant gives, and tracing changes no metric.
+#[test]
+fn the_rows_of_a_traced_taylor_run_match_dop853s_and_tracing_changes_no_metric() {
+    let s = paper(&[]);
+    let traced = |integrator| {
+        let mut o = SimOptions::with(integrator);
+        o.trace = true;
+        simulate(&s, o).unwrap()
+    };
+    let (a, b) = (traced(Integrator::Exact), traced(Integrator::Dop853));
+    let untraced = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap();
+    assert_eq!(a.metrics, untraced.metrics);
+    let (ta, tb) = (a.trace.unwrap(), b.trace.unwrap());
+    assert_eq!(ta.rows.len(), tb.rows.len());
+    assert_eq!(ta.rows.len() as u64, s.ticks() + 1);
+    let worst = ta
+        .rows
+        .iter()
+        .zip(&tb.rows)
+        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
+        .fold(0.0f64, f64::max);
+    assert!(worst < 1e-8, "largest difference between the rows: {worst}");
+}

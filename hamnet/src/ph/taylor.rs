@@ -1,0 +1,182 @@
+//! Truncated Taylor series along a trajectory, the data of the exact integrator's Taylor
+//! steps: a model that implements [`PortHamiltonian::taylor_coefficient`] computes
+//! coefficient k of ẋ and of H from coefficients 0..=k of x and u (automatic
+//! differentiation in Taylor mode, one order at a time). States and inputs are slices of
+//! [`Series`]; a model's own intermediate series (sin q, …) live in a [`Jets`].
+//!
+//! [`PortHamiltonian::taylor_coefficient`]: super::PortHamiltonian::taylor_coefficient
+
+/// Highest degree a series holds. Why 32: at tolerance 1e-10 a step needs degree ~13 (the
+/// integrator's choice is −ln(tol)/2 + 2), at 1e-15 ~20; the rest is room.
+pub const MAX_DEGREE: usize = 32;
+
+/// Coefficients per series (degrees 0..=[`MAX_DEGREE`]).
+pub const COEFFICIENTS: usize = MAX_DEGREE + 1;
+
+/// One truncated series: coefficient k of τᵏ at index k.
+pub type Series = [f64; COEFFICIENTS];
+
+/// `n` truncated Taylor series in one variable τ = t − t0: `series(i)[k]` is the
+/// coefficient of τᵏ of the i-th.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Jets {
+    data: Vec<Series>,
+}
+
+impl Jets {
+    /// `n` series, every coefficient 0.
+    pub fn zeros(n: usize) -> Self {
+        Self {
+            data: vec![[0.0; COEFFICIENTS]; n],
+        }
+    }
+
+    /// How many series.
+    pub fn len(&self) -> usize {
+        self.data.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
+    /// Series `i`.
+    #[inline(always)]
+    pub fn series(&self, i: usize) -> &Series {
+        &self.data[i]
+    }
+
+    /// Series `i`, to write.
+    #[inline(always)]
+    pub fn series_mut(&mut self, i: usize) -> &mut Series {
+        &mut self.data[i]
+    }
+
+    /// The first `K` series, to write (a model's own series, after [`Jets::ensure`]).
+    #[inline(always)]
+    pub fn first_mut<const K: usize>(&mut self) -> &mut [Series; K] {
+        (&mut self.data[..K]).try_into().expect("K series")
+    }
+
+    /// The series, to write.
+    #[inline(always)]
+    pub fn as_mut_slice(&mut self) -> &mut [Series] {
+        &mut self.data
+    }
+
+    /// Makes room for at least `n` series (a model's own intermediate series).
+    pub fn ensure(&mut self, n: usize) {
+        if self.data.len() < n {
+            self.data.resize(n, [0.0; COEFFICIENTS]);
+        }
+    }
+
+    /// Σ aⱼ τʲ at τ for degrees 0..=degree of series `i` (Horner).
+    #[inline]
+    pub fn eval(&self, i: usize, degree: usize, tau: f64) -> f64 {
+        horner(&self.data[i][..=degree], tau)
+    }
+}
+
+/// Σ cⱼ τʲ (Horner).
+#[inline]
+pub fn horner(c: &[f64], tau: f64) -> f64 {
+    let mut acc = 0.0;
+    for v in c.iter().rev() {
+        acc = acc * tau + v;
+    }
+    acc
+}
+
+/// Coefficient k of the product of two series: Σ_{j=0..=k} aⱼ b_{k−j}.
+#[inline(always)]
+pub fn product_coefficient(a: &Series, b: &Series, k: usize) -> f64 {
+    let (a, b) = (&a[..=k], &b[..=k]);
+    let mut acc = 0.0;
+    for (x, y) in a.iter().zip(b.iter().rev()) {
+        acc += x * y;
+    }
+    acc
+}
+
+/// Coefficient k of the square of a series: Σ_{j=0..=k} aⱼ a_{k−j}, as a half sum (each
+/// pair once, doubled).
+#[inline(always)]
+pub fn square_coefficient(a: &[f64], k: usize) -> f64 {
+    let (lo, hi) = (&a[..=k / 2], &a[k - k / 2..=k]);
+    let mut acc = 0.0;
+    for (x, y) in lo.iter().zip(hi.iter().rev()) {
+        acc += x * y;
+    }
+    if k % 2 == 0 {
+        2.0 * acc - a[k / 2] * a[k / 2]
+    } else {
+        2.0 * acc
+    }
+}
+
+/// Coefficient k ≥ 1 of (sin, cos) of a series q, from `w` (wⱼ = j qⱼ for 1 ≤ j ≤ k,
+/// written by the caller) and coefficients 0..k of sin and cos:
+/// sₖ = (1/k) Σ wⱼ c_{k−j}, cₖ = −(1/k) Σ wⱼ s_{k−j} (from s' = c q', c' = −s q').
+#[inline(always)]
+pub fn sin_cos_coefficient(w: &Series, sin: &Series, cos: &Series, k: usize) -> (f64, f64) {
+    debug_assert!(k >= 1);
+    let (w, s, c) = (&w[1..=k], &sin[..k], &cos[..k]);
+    let (mut ds, mut dc) = (0.0, 0.0);
+    for (wj, (sj, cj)) in w.iter().zip(s.iter().rev().zip(c.iter().rev())) {
+        ds += wj * cj;
+        dc += wj * sj;
+    }
+    let inv = 1.0 / k as f64;
+    (ds * inv, -dc * inv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn series(c: &[f64]) -> Series {
+        let mut s = [0.0; COEFFICIENTS];
+        s[..c.len()].copy_from_slice(c);
+        s
+    }
+
+    #[test]
+    fn the_product_coefficient_is_the_cauchy_product() {
+        // (1 + 2τ)(3 + τ + τ²) = 3 + 7τ + 3τ² + 2τ³
+        let (a, b) = (series(&[1.0, 2.0]), series(&[3.0, 1.0, 1.0]));
+        let c: Vec<f64> = (0..5).map(|k| product_coefficient(&a, &b, k)).collect();
+        assert_eq!(c, vec![3.0, 7.0, 3.0, 2.0, 0.0]);
+    }
+
+    proptest! {
+        /// The half sum is the full Cauchy product of a series with itself.
+        #[test]
+        fn the_square_coefficient_is_the_product_with_itself(c in proptest::collection::vec(-3.0..3.0f64, 1..20)) {
+            let a = series(&c);
+            for k in 0..c.len() {
+                let full = product_coefficient(&a, &a, k);
+                prop_assert!((square_coefficient(&a, k) - full).abs() <= 1e-12 * (1.0 + full.abs()));
+            }
+        }
+
+        /// sin and cos of q(τ) = q0 + q1 τ are sin(q0 + q1 τ), cos(q0 + q1 τ): their
+        /// series, summed at small τ, are those functions.
+        #[test]
+        fn the_sin_cos_recurrence_sums_to_sin_and_cos(q0 in -4.0..4.0f64, q1 in -2.0..2.0f64, tau in -0.3..0.3f64) {
+            let q = series(&[q0, q1]);
+            let mut w = [0.0; COEFFICIENTS];
+            let (mut s, mut c) = ([0.0; COEFFICIENTS], [0.0; COEFFICIENTS]);
+            (s[0], c[0]) = q0.sin_cos();
+            for k in 1..=24 {
+                w[k] = k as f64 * q[k];
+                (s[k], c[k]) = sin_cos_coefficient(&w, &s, &c, k);
+            }
+            let x = q0 + q1 * tau;
+            prop_assert!((horner(&s[..=24], tau) - x.sin()).abs() < 1e-13);
+            prop_assert!((horner(&c[..=24], tau) - x.cos()).abs() < 1e-13);
+        }
+    }
+}

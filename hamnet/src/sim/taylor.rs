@@ -1,0 +1,432 @@
+//! Taylor steps for one piece of the exact integration: when both models give their
+//! Taylor coefficients ([`PortHamiltonian::has_taylor_form`]), the closed loop's series is
+//! computed order by order (Taylor-mode automatic differentiation) and summed at the step's
+//! end.
+//!
+//! Why: a piece lies between two breakpoints (a sample, an arrival), at most h long, and
+//! the loop is analytic there. A series of degree ~8–14 spans a whole piece within the
+//! tolerance, where DOP853 needs a few steps of twelve evaluations each. The degree is
+//! chosen per step: the series grows one order at a time until its last two terms, at the
+//! piece's length, are below the tolerance (Jorba & Zou's estimate of the truncation
+//! error), or until the degree the tolerance calls for, −ln(tol)/2 + 2, after which the
+//! step is shortened to meet it. The quadratures (ISE, IAE, ITAE) are integrated exactly
+//! over the signal's polynomial, with |s| split at its sign changes.
+
+use super::dop853::{Dim, OdeError};
+use crate::metrics::{Metric, QUADRATURE_STATES};
+use crate::ph::{horner, Jets, PortHamiltonian, Series, COEFFICIENTS, MAX_DEGREE};
+
+/// The lowest degree a step takes (so that the error estimate has two terms to go by).
+const MIN_DEGREE: usize = 3;
+
+/// Sub-intervals searched for the signal's sign changes when it is not known to be ≥ 0.
+const SIGN_SAMPLES: usize = 16;
+
+/// The highest degree for `tolerance`: −ln(tol)/2 + 2 (Jorba & Zou's optimal degree,
+/// plus two), between 8 and [`MAX_DEGREE`].
+pub fn degree_for(tolerance: f64) -> usize {
+    let d = (-0.5 * tolerance.max(1e-300).ln()).ceil() + 2.0;
+    (d.max(8.0) as usize).min(MAX_DEGREE)
+}
+
+/// The series of one step and the buffers to compute them, kept across pieces.
+#[derive(Debug, Clone)]
+pub struct TaylorWork {
+    x1: Vec<Series>,
+    x2: Vec<Series>,
+    u1: Vec<Series>,
+    u2: Vec<Series>,
+    own1: Jets,
+    own2: Jets,
+    signal: Series,
+    dx1: Vec<f64>,
+    dx2: Vec<f64>,
+    y2: Vec<f64>,
+    /// Accepted steps.
+    pub steps: u64,
+}
+
+impl TaylorWork {
+    /// Buffers for a plant of `n1` states, a controller of `n2`, ports of `m`.
+    pub fn new(n1: usize, n2: usize, m: usize) -> Self {
+        let zeros = |n: usize| vec![[0.0; COEFFICIENTS]; n];
+        Self {
+            x1: zeros(n1),
+            x2: zeros(n2),
+            u1: zeros(m),
+            u2: zeros(m),
+            own1: Jets::zeros(0),
+            own2: Jets::zeros(0),
+            signal: [0.0; COEFFICIENTS],
+            dx1: vec![0.0; n1],
+            dx2: vec![0.0; n2],
+            y2: vec![0.0; m],
+            steps: 0,
+        }
+    }
+}
+
+/// One accepted step's polynomial for the states: ξᵢ(t0 + τ) = Σₖ cᵢₖ τᵏ.
+#[derive(Debug, Clone, Copy)]
+pub struct TaylorStep<'a> {
+    /// Start of the step.
+    pub t0: f64,
+    /// Degree of the polynomial.
+    pub degree: usize,
+    x1: &'a [Series],
+    x2: &'a [Series],
+}
+
+impl TaylorStep<'_> {
+    /// The coefficients, state after state (x1 then x2), `degree + 1` each.
+    pub fn coefficients(&self) -> Vec<f64> {
+        let d = self.degree;
+        self.x1
+            .iter()
+            .chain(self.x2)
+            .flat_map(|c| c[..=d].iter().copied())
+            .collect()
+    }
+}
+
+/// The models, the signal and the held inputs of one piece.
+pub struct TaylorLoop<'a, P, C> {
+    /// The plant Σ1.
+    pub plant: &'a P,
+    /// The controller Σ2.
+    pub controller: &'a C,
+    /// The signal of the quadratures.
+    pub metric: Metric,
+    /// Whether the signal is known to be ≥ 0 (an energy bounded below by 0), so that
+    /// |s| = s without a search for sign changes.
+    pub signal_nonnegative: bool,
+    /// ŷ1 held (the controller's input).
+    pub y_hat: &'a [f64],
+    /// ŷ2 held (the plant's input is −ŷ2), when the actuation is networked.
+    pub y2_hat: Option<&'a [f64]>,
+}
+
+/// The dimensions (n1, n2, m) of a loop, each known at compile time ([`Fixed`]) or not
+/// ([`super::dop853::Dynamic`]): with constants every per-component loop of an order is
+/// straight-line code and every slice's length is known (the same reason as DOP853's).
+///
+/// [`Fixed`]: super::dop853::Fixed
+#[derive(Debug, Clone, Copy)]
+pub struct LoopDims<D1, D2, DM>(pub D1, pub D2, pub DM);
+
+/// Integrates y = [x1, x2, ISE, IAE, ITAE] over [t0, t1] in Taylor steps of tolerance
+/// `tol` (mixed absolute/relative per state: each coefficient is measured against
+/// 1 + |ξᵢ(t)|), calling `observe` after every accepted step with its end and polynomial.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn taylor_piece<D1, D2, DM, P, C, O>(
+    dims: LoopDims<D1, D2, DM>,
+    lp: &TaylorLoop<'_, P, C>,
+    t0: f64,
+    t1: f64,
+    y: &mut [f64],
+    tol: f64,
+    w: &mut TaylorWork,
+    mut observe: O,
+) -> Result<(), OdeError>
+where
+    D1: Dim,
+    D2: Dim,
+    DM: Dim,
+    P: PortHamiltonian,
+    C: PortHamiltonian,
+    O: FnMut(f64, &[f64], &TaylorStep<'_>),
+{
+    let (n1, n2, m) = (dims.0.get(), dims.1.get(), dims.2.get());
+    let nx = n1 + n2;
+    let cap = degree_for(tol);
+    let (x1, x2) = (&mut w.x1[..n1], &mut w.x2[..n2]);
+    let (u1, u2) = (&mut w.u1[..m], &mut w.u2[..m]);
+    let (dx1, dx2, y2) = (&mut w.dx1[..n1], &mut w.dx2[..n2], &mut w.y2[..m]);
+    let y = &mut y[..nx + QUADRATURE_STATES];
+    let y_hat = &lp.y_hat[..m];
+    // The held inputs: constant series.
+    for j in 0..m {
+        u2[j][0] = y_hat[j];
+        u2[j][1..=cap].fill(0.0);
+        if let Some(held) = lp.y2_hat {
+            u1[j][0] = -held[j];
+            u1[j][1..=cap].fill(0.0);
+        }
+    }
+    let mut t = t0;
+    while t < t1 {
+        let h_max = t1 - t;
+        for i in 0..n1 {
+            x1[i][0] = y[i];
+        }
+        for i in 0..n2 {
+            x2[i][0] = y[n1 + i];
+        }
+        let mut chosen = None;
+        let mut last_norm = 0.0f64;
+        // h_max^p for the degree p reached.
+        let mut h_pow = 1.0;
+        for k in 0..cap {
+            if lp.y2_hat.is_none() {
+                lp.controller.taylor_output(k, x2, y2);
+                for j in 0..m {
+                    u1[j][k] = -y2[j];
+                }
+            }
+            let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
+            let h2 = lp
+                .controller
+                .taylor_coefficient(k, x2, u2, &mut w.own2, dx2);
+            w.signal[k] = match lp.metric {
+                Metric::H1 => h1,
+                Metric::H => h1 + h2,
+                Metric::State(i) => x1[i][k],
+            };
+            let inv = RECIPROCALS[k + 1];
+            let mut norm = 0.0f64;
+            for i in 0..n1 {
+                let c = dx1[i] * inv;
+                x1[i][k + 1] = c;
+                norm = norm.max(c.abs() / (1.0 + y[i].abs()));
+            }
+            for i in 0..n2 {
+                let c = dx2[i] * inv;
+                x2[i][k + 1] = c;
+                norm = norm.max(c.abs() / (1.0 + y[n1 + i].abs()));
+            }
+            if !norm.is_finite() {
+                return Err(OdeError::StepUnderflow { t });
+            }
+            let p = k + 1;
+            let h_before = h_pow;
+            h_pow *= h_max;
+            if p >= MIN_DEGREE && (last_norm * h_before).max(norm * h_pow) <= tol {
+                chosen = Some((p, h_max));
+                break;
+            }
+            if p == cap {
+                let h = (tol / last_norm)
+                    .powf(1.0 / (p - 1) as f64)
+                    .min((tol / norm).powf(1.0 / p as f64))
+                    .min(h_max);
+                chosen = Some((p, h));
+                break;
+            }
+            last_norm = norm;
+        }
+        let (degree, h) = chosen.expect("the loop ends at the cap");
+        // A piece may be round-off short (two breakpoints a few ulps apart); a step cut
+        // that short means the series does not converge there.
+        if h < h_max && h <= f64::EPSILON * t.abs().max(1.0) {
+            return Err(OdeError::StepUnderflow { t });
+        }
+        for i in 0..n1 {
+            y[i] = horner(&x1[i][..=degree], h);
+        }
+        for i in 0..n2 {
+            y[n1 + i] = horner(&x2[i][..=degree], h);
+        }
+        add_quadratures(
+            &w.signal[..degree],
+            t,
+            h,
+            lp.signal_nonnegative,
+            &mut y[nx..],
+        );
+        let step = TaylorStep {
+            t0: t,
+            degree,
+            x1,
+            x2,
+        };
+        t = if h == h_max { t1 } else { t + h };
+        w.steps += 1;
+        observe(t, y, &step);
+    }
+    Ok(())
+}
+
+/// 1/k for k < 2 [`COEFFICIENTS`] (1/0 unused): the antiderivatives divide by k + 1
+/// and k + 2 at every coefficient, that of S² up to degree 2·[`MAX_DEGREE`].
+const RECIPROCALS: [f64; 2 * COEFFICIENTS] = {
+    let mut r = [0.0; 2 * COEFFICIENTS];
+    let mut k = 1;
+    while k < r.len() {
+        r[k] = 1.0 / k as f64;
+        k += 1;
+    }
+    r
+};
+
+/// Adds ∫ S², ∫ |S| and ∫ (t + τ)|S| over τ ∈ [0, h] to `q`, for the signal's polynomial
+/// S(τ) = Σ sₖ τᵏ.
+#[inline]
+fn add_quadratures(s: &[f64], t: f64, h: f64, nonnegative: bool, q: &mut [f64]) {
+    // ∫₀ʰ S² = Σₖ (S·S)ₖ h^{k+1}/(k+1), truncated at the series' degree: Horner from
+    // the top coefficient, each (S·S)ₖ a half sum by symmetry.
+    // ∫₀ʰ S² over the whole square of the polynomial (degree 2d − 2), not the square's
+    // series cut at degree d − 1: the products sᵢsⱼ with i + j ≥ d are known and, when
+    // s is near 0 at the step's start (an energy near its minimum), far larger than the
+    // truncation error (2s₀s_d τᵈ). Measured on the paper's run at tolerance 1e-10: the
+    // ISE off by 8.8e-11 with the cut square, by 8.5e-12 with the whole one (DOP853:
+    // 5.6e-12; "off" against both at 1e-14).
+    let d = s.len();
+    let mut square = 0.0;
+    for k in (0..(2 * d).saturating_sub(1)).rev() {
+        let lo = (k + 1).saturating_sub(d);
+        let (a, b) = (&s[lo..=(k - lo)], &s[lo..=(k - lo)]);
+        let mut acc = 0.0;
+        for (x, y) in a.iter().zip(b.iter().rev()) {
+            acc += x * y;
+        }
+        square = square * h + acc * RECIPROCALS[k + 1];
+    }
+    q[0] += square * h;
+    if nonnegative {
+        let (first, second) = moments(s, h);
+        q[1] += first;
+        q[2] += t * first + second;
+        return;
+    }
+    // ∫ₐᵇ S and ∫ₐᵇ τS between consecutive sign changes.
+    let mut add = |a: f64, b: f64| {
+        let (fa, sa) = moments(s, a);
+        let (fb, sb) = moments(s, b);
+        let sign = if horner(s, 0.5 * (a + b)) < 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
+        q[1] += sign * (fb - fa);
+        q[2] += sign * (t * (fb - fa) + (sb - sa));
+    };
+    let mut from = 0.0;
+    let mut prev = (0.0, horner(s, 0.0));
+    for i in 1..=SIGN_SAMPLES {
+        let tau = h * i as f64 / SIGN_SAMPLES as f64;
+        let v = horner(s, tau);
+        if (prev.1 < 0.0) != (v < 0.0) && prev.1 != 0.0 && v != 0.0 {
+            let root = bisect(s, prev.0, tau);
+            add(from, root);
+            from = root;
+        }
+        prev = (tau, v);
+    }
+    add(from, h);
+}
+
+/// (∫₀^τ S, ∫₀^τ σ S(σ) dσ) = (Σₖ sₖ τ^{k+1}/(k+1), Σₖ sₖ τ^{k+2}/(k+2)), in one pass.
+#[inline]
+fn moments(s: &[f64], tau: f64) -> (f64, f64) {
+    let (mut first, mut second) = (0.0, 0.0);
+    for (k, c) in s.iter().enumerate().rev() {
+        first = first * tau + c * RECIPROCALS[k + 1];
+        second = second * tau + c * RECIPROCALS[k + 2];
+    }
+    (first * tau, second * tau * tau)
+}
+
+/// The root of S in [a, b], where S changes sign, to round-off.
+fn bisect(s: &[f64], mut a: f64, mut b: f64) -> f64 {
+    let below = horner(s, a) < 0.0;
+    for _ in 0..200 {
+        let mid = 0.5 * (a + b);
+        if mid <= a || mid >= b {
+            break;
+        }
+        if (horner(s, mid) < 0.0) == below {
+            a = mid;
+        } else {
+            b = mid;
+        }
+    }
+    0.5 * (a + b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::dop853::{Dynamic, Fixed};
+    use super::*;
+    use crate::ph::{LinearPh, Pendulum};
+
+    #[test]
+    fn the_degree_grows_with_the_digits_asked_for() {
+        assert_eq!(degree_for(1e-10), 14);
+        assert!(degree_for(1e-14) > degree_for(1e-10));
+        assert_eq!(degree_for(1e-2), 8);
+        assert_eq!(degree_for(0.0), MAX_DEGREE);
+    }
+
+    #[test]
+    fn the_absolute_integral_splits_at_the_sign_changes() {
+        // S(τ) = τ − 1 over [0, 3]: ∫|S| = 1/2 + 2 = 2.5, ∫(t + τ)|S| at t = 1:
+        // ∫₀¹ (1 + τ)(1 − τ) + ∫₁³ (1 + τ)(τ − 1) = 2/3 + 20/3 = 22/3; ∫S² = 3.
+        let mut q = [0.0; 3];
+        add_quadratures(&[-1.0, 1.0], 1.0, 3.0, false, &mut q);
+        assert!((q[1] - 2.5).abs() < 1e-14, "{q:?}");
+        assert!((q[2] - 22.0 / 3.0).abs() < 1e-13, "{q:?}");
+        // The whole square: ∫₀³ (τ − 1)² = 3.
+        assert!((q[0] - 3.0).abs() < 1e-13, "{q:?}");
+    }
+
+    /// The pendulum with the spring-damper, u1 = −y2 and u2 = ŷ1 held: the Taylor piece
+    /// against DOP853 at a far tighter tolerance.
+    #[test]
+    fn a_taylor_piece_of_the_paper_loop_agrees_with_a_tight_dop853() {
+        let plant = Pendulum::new(0.5).unwrap();
+        let controller = LinearPh::spring_damper(2.0, 0.7).unwrap();
+        let y_hat = [0.3];
+        let lp = TaylorLoop {
+            plant: &plant,
+            controller: &controller,
+            metric: Metric::H1,
+            signal_nonnegative: true,
+            y_hat: &y_hat,
+            y2_hat: None,
+        };
+        let mut y = vec![2.5, -0.4, 0.2, 0.0, 0.0, 0.0];
+        let mut w = TaylorWork::new(2, 1, 1);
+        let dims = LoopDims(Dynamic(2), Dynamic(1), Dynamic(1));
+        taylor_piece(dims, &lp, 1.0, 1.7, &mut y, 1e-10, &mut w, |_, _, _| {}).unwrap();
+        // Dimensions known at compile time: the same operations, the same bits.
+        let mut fixed = vec![2.5, -0.4, 0.2, 0.0, 0.0, 0.0];
+        let dims = LoopDims(Fixed::<2>, Fixed::<1>, Fixed::<1>);
+        taylor_piece(dims, &lp, 1.0, 1.7, &mut fixed, 1e-10, &mut w, |_, _, _| {}).unwrap();
+        assert_eq!(y, fixed);
+        let mut f = |t: f64, z: &[f64], dz: &mut [f64]| {
+            let u1 = [-controller.output_of(&z[2..3])];
+            let h1 = plant.dynamics_and_energy(&z[..2], &u1, &mut dz[..2]);
+            controller.dynamics(&z[2..3], &y_hat, &mut dz[2..3]);
+            crate::metrics::quadrature_rates(t, h1, &mut dz[3..]);
+        };
+        let mut z = vec![2.5, -0.4, 0.2, 0.0, 0.0, 0.0];
+        let mut dw = super::super::dop853::Dop853Work::new(6);
+        super::super::dop853::dop853_piece(
+            &mut f,
+            1.0,
+            1.7,
+            &mut z,
+            1e-14,
+            false,
+            &mut dw,
+            |_, _, _| {},
+        )
+        .unwrap();
+        for (a, b) in y.iter().zip(&z) {
+            assert!((a - b).abs() < 1e-9 * (1.0 + b.abs()), "{y:?} vs {z:?}");
+        }
+        assert!(w.steps >= 1);
+    }
+
+    trait OutputOf {
+        fn output_of(&self, x: &[f64]) -> f64;
+    }
+    impl OutputOf for LinearPh {
+        fn output_of(&self, x: &[f64]) -> f64 {
+            let mut y = [0.0];
+            self.output(x, &mut y);
+            y[0]
+        }
+    }
+}
