@@ -92,10 +92,10 @@ pub fn horner(c: &[f64], tau: f64) -> f64 {
 /// Coefficient k of the product of two series: Σ_{j=0..=k} aⱼ b_{k−j}.
 #[inline(always)]
 pub fn product_coefficient(a: &Series, b: &Series, k: usize) -> f64 {
-    let (a, b) = (&a[..=k], &b[..=k]);
+    assert!(k <= MAX_DEGREE, "degree {k} above {MAX_DEGREE}");
     let mut acc = 0.0;
-    for (x, y) in a.iter().zip(b.iter().rev()) {
-        acc += x * y;
+    for j in 0..=k {
+        acc += a[j] * b[k - j];
     }
     acc
 }
@@ -103,14 +103,14 @@ pub fn product_coefficient(a: &Series, b: &Series, k: usize) -> f64 {
 /// Coefficient k of the square of a series: Σ_{j=0..=k} aⱼ a_{k−j}, as a half sum (each
 /// pair once, doubled).
 #[inline(always)]
-pub fn square_coefficient(a: &[f64], k: usize) -> f64 {
-    let (lo, hi) = (&a[..=k / 2], &a[k - k / 2..=k]);
+pub fn square_coefficient(a: &Series, k: usize) -> f64 {
+    assert!(k <= MAX_DEGREE, "degree {k} above {MAX_DEGREE}");
     let mut acc = 0.0;
-    for (x, y) in lo.iter().zip(hi.iter().rev()) {
-        acc += x * y;
+    for j in 0..k.div_ceil(2) {
+        acc += a[j] * a[k - j];
     }
     if k % 2 == 0 {
-        2.0 * acc - a[k / 2] * a[k / 2]
+        2.0 * acc + a[k / 2] * a[k / 2]
     } else {
         2.0 * acc
     }
@@ -119,14 +119,16 @@ pub fn square_coefficient(a: &[f64], k: usize) -> f64 {
 /// Coefficient k ≥ 1 of (sin, cos) of a series q, from `w` (wⱼ = j qⱼ for 1 ≤ j ≤ k,
 /// written by the caller) and coefficients 0..k of sin and cos:
 /// sₖ = (1/k) Σ wⱼ c_{k−j}, cₖ = −(1/k) Σ wⱼ s_{k−j} (from s' = c q', c' = −s q').
+/// (Index loops over the fixed-size series: their bounds checks fold away, where the
+/// reversed zips of slices cost more than the products.)
 #[inline(always)]
 pub fn sin_cos_coefficient(w: &Series, sin: &Series, cos: &Series, k: usize) -> (f64, f64) {
     debug_assert!(k >= 1);
-    let (w, s, c) = (&w[1..=k], &sin[..k], &cos[..k]);
+    assert!(k <= MAX_DEGREE, "degree {k} above {MAX_DEGREE}");
     let (mut ds, mut dc) = (0.0, 0.0);
-    for (wj, (sj, cj)) in w.iter().zip(s.iter().rev().zip(c.iter().rev())) {
-        ds += wj * cj;
-        dc += wj * sj;
+    for j in 1..=k {
+        ds += w[j] * cos[k - j];
+        dc += w[j] * sin[k - j];
     }
     let inv = 1.0 / k as f64;
     (ds * inv, -dc * inv)

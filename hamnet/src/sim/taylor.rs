@@ -42,6 +42,8 @@ pub struct TaylorWork {
     dx1: Vec<f64>,
     dx2: Vec<f64>,
     y2: Vec<f64>,
+    /// The last tolerance and its [`degree_for`] (a logarithm per piece otherwise).
+    cap: (f64, usize),
     /// Accepted steps.
     pub steps: u64,
 }
@@ -61,8 +63,16 @@ impl TaylorWork {
             dx1: vec![0.0; n1],
             dx2: vec![0.0; n2],
             y2: vec![0.0; m],
+            cap: (f64::NAN, 0),
             steps: 0,
         }
+    }
+
+    fn degree_for(&mut self, tol: f64) -> usize {
+        if self.cap.0 != tol {
+            self.cap = (tol, degree_for(tol));
+        }
+        self.cap.1
     }
 }
 
@@ -139,7 +149,7 @@ where
 {
     let (n1, n2, m) = (dims.0.get(), dims.1.get(), dims.2.get());
     let nx = n1 + n2;
-    let cap = degree_for(tol);
+    let cap = w.degree_for(tol);
     let (x1, x2) = (&mut w.x1[..n1], &mut w.x2[..n2]);
     let (u1, u2) = (&mut w.u1[..m], &mut w.u2[..m]);
     let (dx1, dx2, y2) = (&mut w.dx1[..n1], &mut w.dx2[..n2], &mut w.y2[..m]);
@@ -247,10 +257,10 @@ where
     Ok(())
 }
 
-/// 1/k for k < 2 [`COEFFICIENTS`] (1/0 unused): the antiderivatives divide by k + 1
-/// and k + 2 at every coefficient, that of S² up to degree 2·[`MAX_DEGREE`].
-const RECIPROCALS: [f64; 2 * COEFFICIENTS] = {
-    let mut r = [0.0; 2 * COEFFICIENTS];
+/// 1/k for k < [`COEFFICIENTS`] + 2 (1/0 unused): the antiderivatives divide by k + 1
+/// and k + 2 at every coefficient.
+const RECIPROCALS: [f64; COEFFICIENTS + 2] = {
+    let mut r = [0.0; COEFFICIENTS + 2];
     let mut k = 1;
     while k < r.len() {
         r[k] = 1.0 / k as f64;
@@ -259,32 +269,62 @@ const RECIPROCALS: [f64; 2 * COEFFICIENTS] = {
     r
 };
 
+/// 1/(i + j + 1) for degrees i, j ≤ [`MAX_DEGREE`] (the Hilbert matrix): ∫₀¹ σ(u)² du =
+/// Σᵢⱼ σᵢσⱼ/(i + j + 1) for σ(u) = Σ σᵢuⁱ.
+const HILBERT: [[f64; COEFFICIENTS]; COEFFICIENTS] = {
+    let mut m = [[0.0; COEFFICIENTS]; COEFFICIENTS];
+    let mut i = 0;
+    while i < COEFFICIENTS {
+        let mut j = 0;
+        while j < COEFFICIENTS {
+            m[i][j] = 1.0 / (i + j + 1) as f64;
+            j += 1;
+        }
+        i += 1;
+    }
+    m
+};
+
 /// Adds ∫ S², ∫ |S| and ∫ (t + τ)|S| over τ ∈ [0, h] to `q`, for the signal's polynomial
 /// S(τ) = Σ sₖ τᵏ.
 #[inline]
 fn add_quadratures(s: &[f64], t: f64, h: f64, nonnegative: bool, q: &mut [f64]) {
-    // ∫₀ʰ S² = Σₖ (S·S)ₖ h^{k+1}/(k+1), truncated at the series' degree: Horner from
-    // the top coefficient, each (S·S)ₖ a half sum by symmetry.
-    // ∫₀ʰ S² over the whole square of the polynomial (degree 2d − 2), not the square's
-    // series cut at degree d − 1: the products sᵢsⱼ with i + j ≥ d are known and, when
-    // s is near 0 at the step's start (an energy near its minimum), far larger than the
-    // truncation error (2s₀s_d τᵈ). Measured on the paper's run at tolerance 1e-10: the
-    // ISE off by 8.8e-11 with the cut square, by 8.5e-12 with the whole one (DOP853:
-    // 5.6e-12; "off" against both at 1e-14).
     let d = s.len();
-    let mut square = 0.0;
-    for k in (0..(2 * d).saturating_sub(1)).rev() {
-        let lo = (k + 1).saturating_sub(d);
-        let (a, b) = (&s[lo..=(k - lo)], &s[lo..=(k - lo)]);
-        let mut acc = 0.0;
-        for (x, y) in a.iter().zip(b.iter().rev()) {
-            acc += x * y;
-        }
-        square = square * h + acc * RECIPROCALS[k + 1];
+    // S on [0, h] as σ(u) = S(hu) on [0, 1]: σᵢ = sᵢhⁱ.
+    assert!(
+        d <= COEFFICIENTS,
+        "a signal of degree {d} above {MAX_DEGREE}"
+    );
+    let mut sigma = [0.0; COEFFICIENTS];
+    let mut h_pow = 1.0;
+    for i in 0..d {
+        sigma[i] = s[i] * h_pow;
+        h_pow *= h;
     }
-    q[0] += square * h;
+    // ∫₀ʰ S² = h σᵀHσ (H the Hilbert matrix), the whole square of the polynomial (degree
+    // 2d − 2), not the square's series cut at degree d − 1: the products sᵢsⱼ with
+    // i + j ≥ d are known and, when s is near 0 at the step's start (an energy near its
+    // minimum), far larger than the truncation error (2s₀s_d τᵈ). Measured on the
+    // paper's run at tolerance 1e-10: the ISE off by 8.8e-11 with the cut square, by
+    // 8.5e-12 with the whole one (DOP853: 5.6e-12; "off" against both at 1e-14).
+    // (Index loops over the fixed-size arrays: their bounds checks fold away.)
+    let mut square = 0.0;
+    for i in 0..d {
+        let row = &HILBERT[i];
+        let mut acc = 0.5 * row[i] * sigma[i];
+        for j in i + 1..d {
+            acc += row[j] * sigma[j];
+        }
+        square += sigma[i] * acc;
+    }
+    q[0] += 2.0 * h * square;
     if nonnegative {
-        let (first, second) = moments(s, h);
+        let (mut first, mut second) = (0.0, 0.0);
+        for k in 0..d {
+            first += sigma[k] * RECIPROCALS[k + 1];
+            second += sigma[k] * RECIPROCALS[k + 2];
+        }
+        let (first, second) = (h * first, h * h * second);
         q[1] += first;
         q[2] += t * first + second;
         return;
