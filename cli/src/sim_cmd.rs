@@ -17,9 +17,8 @@ pub struct SimArgs {
     /// Override a scenario key: --set trigger.sigma=0.5 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// exact (piecewise, tol 1e-10: Taylor series on the built-in models, DOP853 on
-    /// expression models), dop853 (piecewise DOP853 on every model), rk4 (piecewise RK4,
-    /// step ≤ h/100) or
+    /// exact (piecewise Taylor series, tol 1e-10), dop853 (piecewise DOP853, the same
+    /// tolerance), rk4 (piecewise RK4, step ≤ h/100) or
     /// grid (fixed dt, the distributed emulator's semantics). Default exact; a
     /// multi-loop scenario runs on the grid (its shared medium lives there).
     #[arg(long)]

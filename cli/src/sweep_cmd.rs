@@ -32,9 +32,8 @@ pub struct SweepArgs {
     /// Seeds per grid point (network.seed = 1..=N); 1 keeps the scenario's seed.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub seeds: u64,
-    /// exact (piecewise, tol 1e-10: Taylor series on the built-in models, DOP853 on
-    /// expression models), dop853 (piecewise DOP853 on every model), rk4 (piecewise RK4,
-    /// step ≤ h/100) or
+    /// exact (piecewise Taylor series, tol 1e-10), dop853 (piecewise DOP853, the same
+    /// tolerance), rk4 (piecewise RK4, step ≤ h/100) or
     /// grid (fixed dt, the distributed emulator's semantics).
     #[arg(long, default_value = "exact")]
     pub integrator: Integrator,

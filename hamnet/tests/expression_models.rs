@@ -36,9 +36,9 @@ fn opts(integrator: Integrator) -> SimOptions {
 fn the_pendulum_as_an_expression_reproduces_the_built_in_pendulum() {
     let built_in = Scenario::from_toml_str(PAPER_SCENARIO, &[]).unwrap();
     let expr = Scenario::from_toml_str(PENDULUM_PH, &[]).unwrap();
-    // dop853, not exact: exact takes Taylor steps on the built-in pendulum and DOP853
-    // steps on an expression model, which agree to the tolerance, not to 1e-12 (the
-    // exact pair is checked below).
+    // dop853, not exact: exact sums the built-in pendulum's hand-written series and the
+    // expression's tape in Taylor mode, the same terms in another order, which can end a
+    // step at another degree: they agree to the tolerance, not to 1e-12 (checked below).
     for integrator in [Integrator::Dop853, Integrator::Rk4, Integrator::Grid] {
         let a = simulate(&built_in, opts(integrator)).unwrap();
         let b = simulate(&expr, opts(integrator)).unwrap();

@@ -15,11 +15,13 @@ mod graph;
 mod interval;
 mod parse;
 mod tape;
+mod taylor;
 
 pub use graph::{Func, Graph, Node, NodeId};
 pub use interval::Interval;
 pub use parse::{parse, ExprError, Scope, Symbol};
 pub use tape::{Tape, Value};
+pub use taylor::TaylorTape;
 
 #[cfg(test)]
 mod tests {

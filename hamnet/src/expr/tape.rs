@@ -8,7 +8,7 @@ use super::interval::Interval;
 
 /// One operation; operands are register indices.
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Op {
+pub(super) enum Op {
     Add(u32, u32),
     Sub(u32, u32),
     Mul(u32, u32),
@@ -280,6 +280,11 @@ impl Tape {
         for (o, &r) in out.iter_mut().zip(&self.outputs) {
             *o = regs[r as usize];
         }
+    }
+
+    /// (variables, constants, operations, output registers), for the tape's Taylor form.
+    pub(super) fn parts(&self) -> (usize, &[f64], &[Op], &[u32]) {
+        (self.vars, &self.constants, &self.ops, &self.outputs)
     }
 
     /// Evaluates into a fresh vector (analysis, not the hot loop).

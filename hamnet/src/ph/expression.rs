@@ -4,10 +4,10 @@
 //! certify needs (Assumption 4) are interval enclosures over the state space or a box.
 
 use super::{
-    check_structure, min_eigenvalue, ConstantStructure, EnergyShape, HessianBounds,
-    PortHamiltonian, StateBox, StateLabel, StructureError,
+    check_structure, min_eigenvalue, ConstantStructure, EnergyShape, HessianBounds, Jets,
+    PortHamiltonian, Series, StateBox, StateLabel, StructureError,
 };
-use crate::expr::{self, Graph, Interval, NodeId, Scope, Symbol, Tape};
+use crate::expr::{self, Graph, Interval, NodeId, Scope, Symbol, Tape, TaylorTape};
 use nalgebra::DMatrix;
 use std::cell::RefCell;
 use std::collections::{BTreeMap, BinaryHeap, HashMap};
@@ -69,6 +69,8 @@ pub struct ExpressionPh {
     energy: Tape,
     /// Outputs ∂²H/∂x_i∂x_k for i ≤ k, row by row.
     hessian: Tape,
+    /// The energy tape in Taylor mode (the exact integrator's series).
+    taylor: TaylorTape,
     /// The states the Hessian depends on (the axes worth subdividing).
     hessian_vars: Vec<usize>,
     /// Non-zero (J − R)_{ik} as (i, k, value), row by row.
@@ -241,6 +243,7 @@ impl ExpressionPh {
             j: spec.j.clone(),
             r: spec.r.clone(),
             g: spec.g.clone(),
+            taylor: TaylorTape::new(&energy),
             energy,
             hessian,
             hessian_vars,
@@ -796,6 +799,49 @@ impl PortHamiltonian for ExpressionPh {
                 y[k] += g * grad[i];
             }
         })
+    }
+    fn has_taylor_form(&self) -> bool {
+        true
+    }
+    /// The energy tape in Taylor mode (own series: its registers), then
+    /// ẋₖ = (J − R)(∇H)ₖ + G uₖ.
+    fn taylor_coefficient(
+        &self,
+        k: usize,
+        x: &[Series],
+        u: &[Series],
+        own: &mut Jets,
+        dx: &mut [f64],
+    ) -> f64 {
+        let s = self.taylor_registers(k, x, own);
+        let grad = |i: usize| s[self.taylor.output(1 + i)][k];
+        dx.fill(0.0);
+        for &(i, j, a) in &self.drift {
+            dx[i] += a * grad(j);
+        }
+        for &(i, j, g) in &self.input {
+            dx[i] += g * u[j][k];
+        }
+        s[self.taylor.output(0)][k]
+    }
+    fn taylor_output(&self, k: usize, x: &[Series], own: &mut Jets, y: &mut [f64]) {
+        let s = self.taylor_registers(k, x, own);
+        y.fill(0.0);
+        for &(i, j, g) in &self.input {
+            y[j] += g * s[self.taylor.output(1 + i)][k];
+        }
+    }
+}
+
+impl ExpressionPh {
+    /// Coefficient k of every register of the energy tape in `own` (sized at k = 0).
+    fn taylor_registers<'a>(&self, k: usize, x: &[Series], own: &'a mut Jets) -> &'a [Series] {
+        if k == 0 {
+            own.ensure(self.taylor.series());
+        }
+        let s = own.as_mut_slice();
+        self.taylor.coefficient(k, x, s);
+        s
     }
 }
 

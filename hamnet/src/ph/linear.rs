@@ -258,7 +258,7 @@ impl PortHamiltonian for LinearPh {
         0.5 * energy
     }
     #[inline(always)]
-    fn taylor_output(&self, k: usize, x: &[Series], y: &mut [f64]) {
+    fn taylor_output(&self, k: usize, x: &[Series], _own: &mut Jets, y: &mut [f64]) {
         if let ([o], [x0], [y0]) = (&self.out[..], x, &mut *y) {
             *y0 = o * x0[k];
             return;

@@ -241,9 +241,10 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
     }
 
     /// Coefficient `k` of the series of y from coefficients 0..=k of x (see
-    /// [`PortHamiltonian::taylor_coefficient`]).
-    fn taylor_output(&self, k: usize, x: &[Series], y: &mut [f64]) {
-        let _ = (k, x);
+    /// [`PortHamiltonian::taylor_coefficient`]; `own` is the same, and this is called
+    /// before `taylor_coefficient` at each order).
+    fn taylor_output(&self, k: usize, x: &[Series], own: &mut Jets, y: &mut [f64]) {
+        let _ = (k, x, own);
         y.fill(f64::NAN);
     }
 }

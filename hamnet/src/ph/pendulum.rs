@@ -226,7 +226,7 @@ impl PortHamiltonian for Pendulum {
         }
     }
     #[inline(always)]
-    fn taylor_output(&self, k: usize, x: &[Series], y: &mut [f64]) {
+    fn taylor_output(&self, k: usize, x: &[Series], _own: &mut Jets, y: &mut [f64]) {
         y[0] = x[1][k];
     }
 }

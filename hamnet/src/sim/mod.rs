@@ -4,9 +4,9 @@
 //! - `exact` / `rk4`: the paper's continuous time. The coupled ODE is integrated
 //!   piecewise between breakpoints (every sampling instant ℓh and every arrival t_k + τ_k)
 //!   so the held input is constant on each piece; `exact` sums the loop's Taylor series
-//!   at tolerance 1e-10 (one step per piece, of the degree the piece needs; [`taylor`])
-//!   when both models give theirs, and takes the Dormand–Prince 8(5,3) steps of DOP853
-//!   otherwise (`dop853` always does), `rk4` uses classical RK4 with step ≤ h/100 (what
+//!   at tolerance 1e-10 (one step per piece, of the degree the piece needs; [`taylor`]),
+//!   and takes the Dormand–Prince 8(5,3) steps of DOP853 where a series does not converge
+//!   (`dop853` always does), `rk4` uses classical RK4 with step ≤ h/100 (what
 //!   ERRATA shows reproduces the tolerance-1e-10 event sequences): independent methods
 //!   that must agree.
 //! - `grid`: the co-simulation semantics of the distributed emulator. Plant and controller
@@ -44,12 +44,11 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {
     /// Piecewise and adaptive, tolerance 1e-10, breakpoints at samples and arrivals:
-    /// Taylor series when both models give theirs (the built-in pendulum and linear
-    /// systems), Dormand–Prince 8(5,3) (DOP853) steps otherwise.
+    /// Taylor series (every model gives its own), Dormand–Prince 8(5,3) (DOP853) steps on
+    /// a piece whose series does not converge.
     #[default]
     Exact,
-    /// The same pieces, always in DOP853 steps (what `exact` does for a model without a
-    /// Taylor form; a second opinion on `exact`).
+    /// The same pieces, always in DOP853 steps (a second opinion on `exact`).
     Dop853,
     /// Piecewise RK4 with step ≤ h/100 on the same breakpoints.
     Rk4,

@@ -95,35 +95,16 @@ impl LoopVisitor for Piece<'_> {
         let mut steps = self.steps;
         let mut dense_steps = self.dense;
         let recording = dense_steps.is_some();
-        let mut observe_any = |t: f64, y: &[f64], dense: Option<Interpolant>| {
-            if let Some(s) = steps.as_mut() {
-                s.push((t, y.to_vec()));
-            }
-            if let (Some(s), Some(d)) = (dense_steps.as_mut(), dense) {
-                s.push(d);
-            }
-        };
-        let tolerance = match self.method {
-            PieceMethod::Exact { tolerance } => {
-                if rhs.plant().has_taylor_form() && rhs.controller().has_taylor_form() {
-                    let metric = rhs.metric();
-                    let lower = |bound: Option<f64>| bound.is_some_and(|b| b >= 0.0);
-                    let signal_nonnegative = match metric {
-                        Metric::H1 => lower(rhs.plant().energy_lower_bound()),
-                        Metric::H => {
-                            lower(rhs.plant().energy_lower_bound())
-                                && lower(rhs.controller().energy_lower_bound())
-                        }
-                        Metric::State(_) => false,
-                    };
-                    let lp = TaylorLoop {
-                        plant: rhs.plant(),
-                        controller: rhs.controller(),
-                        metric,
-                        signal_nonnegative,
-                        y_hat,
-                        y2_hat,
-                    };
+        let y = self.y;
+        if let PieceMethod::Exact { tolerance } = self.method {
+            if rhs.plant().has_taylor_form() && rhs.controller().has_taylor_form() {
+                let (kept_steps, kept_dense) = (
+                    steps.as_ref().map_or(0, |s| s.len()),
+                    dense_steps.as_ref().map_or(0, |s| s.len()),
+                );
+                self.taylor.remember(y);
+                let attempt = {
+                    let mut observe_any = recorder(&mut steps, &mut dense_steps);
                     let observe = |t: f64, y: &[f64], step: &TaylorStep<'_>| {
                         let dense = recording.then(|| Interpolant::Taylor {
                             t0: step.t0,
@@ -132,33 +113,33 @@ impl LoopVisitor for Piece<'_> {
                         });
                         observe_any(t, y, dense)
                     };
-                    let (t0, t1, y, w) = (self.t0, self.t1, self.y, self.taylor);
-                    // The loops people run most with their dimensions known at compile
-                    // time (as for DOP853 below).
-                    return match rhs.dims() {
-                        (2, 1, 1) => {
-                            let dims = LoopDims(Fixed::<2>, Fixed::<1>, Fixed::<1>);
-                            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
-                        }
-                        (1, 1, 1) => {
-                            let dims = LoopDims(Fixed::<1>, Fixed::<1>, Fixed::<1>);
-                            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
-                        }
-                        (n1, n2, m) => {
-                            let dims = LoopDims(Dynamic(n1), Dynamic(n2), Dynamic(m));
-                            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
-                        }
-                    };
+                    let (t0, t1, w) = (self.t0, self.t1, &mut *self.taylor);
+                    taylor_for(&rhs, t0, t1, y, y_hat, y2_hat, tolerance, w, observe)
+                };
+                if attempt.is_ok() {
+                    return Ok(());
                 }
-                tolerance
+                // A series that does not converge (a √ or log at 0 on an expression
+                // model, or a blow-up): the piece again in DOP853 steps, which say
+                // which.
+                self.taylor.restore(y);
+                if let Some(s) = steps.as_mut() {
+                    s.truncate(kept_steps);
+                }
+                if let Some(s) = dense_steps.as_mut() {
+                    s.truncate(kept_dense);
+                }
+                self.taylor.fallbacks += 1;
             }
+        }
+        let mut observe_any = recorder(&mut steps, &mut dense_steps);
+        let tolerance = match self.method {
+            PieceMethod::Exact { tolerance } => tolerance,
             PieceMethod::Dop853 { tolerance } => tolerance,
             PieceMethod::Rk4 { max_step } => {
                 let mut f = |t: f64, y: &[f64], dy: &mut [f64]| rhs.eval(t, y, y_hat, y2_hat, dy);
                 let observe = |t: f64, y: &[f64]| observe_any(t, y, None);
-                rk4_piece(
-                    &mut f, self.t0, self.t1, self.y, max_step, self.rk4, observe,
-                );
+                rk4_piece(&mut f, self.t0, self.t1, y, max_step, self.rk4, observe);
                 return Ok(());
             }
         };
@@ -185,7 +166,7 @@ impl LoopVisitor for Piece<'_> {
                         };
                         return dop853_piece_in(
                             Fixed::<{ $n1 + $n2 + QUADRATURE_STATES }>, $n1 + $n2,
-                            &mut f, self.t0, self.t1, self.y, tolerance,
+                            &mut f, self.t0, self.t1, y, tolerance,
                             self.same_rhs, self.dop, observe,
                         );
                     })*
@@ -197,15 +178,15 @@ impl LoopVisitor for Piece<'_> {
         let mut f = |t: f64, y: &[f64], dy: &mut [f64]| rhs.eval(t, y, y_hat, y2_hat, dy);
         macro_rules! by_dimension {
             ($($n:literal)*) => {
-                match self.y.len() {
+                match y.len() {
                     // The quadratures are the last components: a constant
                     // number read, so that the stage loops unroll.
                     $($n => dop853_piece_in(
-                        Fixed::<$n>, $n - QUADRATURE_STATES, &mut f, self.t0, self.t1, self.y, tolerance,
+                        Fixed::<$n>, $n - QUADRATURE_STATES, &mut f, self.t0, self.t1, y, tolerance,
                         self.same_rhs, self.dop, observe,
                     ),)*
                     n => dop853_piece_in(
-                        Dynamic(n), reads, &mut f, self.t0, self.t1, self.y, tolerance,
+                        Dynamic(n), reads, &mut f, self.t0, self.t1, y, tolerance,
                         self.same_rhs, self.dop, observe,
                     ),
                 }
@@ -213,5 +194,67 @@ impl LoopVisitor for Piece<'_> {
         }
         // Σ1 and Σ2 of one to four states each, and the three quadratures.
         by_dimension!(5 6 7 8 9 10 11)
+    }
+}
+
+/// Records each accepted step's end (and interpolant) where the caller asked for them.
+fn recorder<'b, 'v>(
+    steps: &'b mut Option<&'v mut Vec<(f64, Vec<f64>)>>,
+    dense: &'b mut Option<&'v mut Vec<Interpolant>>,
+) -> impl FnMut(f64, &[f64], Option<Interpolant>) + use<'b, 'v> {
+    move |t: f64, y: &[f64], d: Option<Interpolant>| {
+        if let Some(s) = steps.as_mut() {
+            s.push((t, y.to_vec()));
+        }
+        if let (Some(s), Some(d)) = (dense.as_mut(), d) {
+            s.push(d);
+        }
+    }
+}
+
+/// The Taylor steps of a piece of the loop `rhs`, with the dimensions people run most
+/// known at compile time (as for DOP853).
+#[allow(clippy::too_many_arguments)]
+fn taylor_for<P: PortHamiltonian, C: PortHamiltonian>(
+    rhs: &LoopRhs<'_, P, C>,
+    t0: f64,
+    t1: f64,
+    y: &mut [f64],
+    y_hat: &[f64],
+    y2_hat: Option<&[f64]>,
+    tolerance: f64,
+    w: &mut TaylorWork,
+    observe: impl FnMut(f64, &[f64], &TaylorStep<'_>),
+) -> Result<(), OdeError> {
+    let metric = rhs.metric();
+    let lower = |bound: Option<f64>| bound.is_some_and(|b| b >= 0.0);
+    let signal_nonnegative = match metric {
+        Metric::H1 => lower(rhs.plant().energy_lower_bound()),
+        Metric::H => {
+            lower(rhs.plant().energy_lower_bound()) && lower(rhs.controller().energy_lower_bound())
+        }
+        Metric::State(_) => false,
+    };
+    let lp = TaylorLoop {
+        plant: rhs.plant(),
+        controller: rhs.controller(),
+        metric,
+        signal_nonnegative,
+        y_hat,
+        y2_hat,
+    };
+    match rhs.dims() {
+        (2, 1, 1) => {
+            let dims = LoopDims(Fixed::<2>, Fixed::<1>, Fixed::<1>);
+            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
+        }
+        (1, 1, 1) => {
+            let dims = LoopDims(Fixed::<1>, Fixed::<1>, Fixed::<1>);
+            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
+        }
+        (n1, n2, m) => {
+            let dims = LoopDims(Dynamic(n1), Dynamic(n2), Dynamic(m));
+            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
+        }
     }
 }

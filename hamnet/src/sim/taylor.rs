@@ -44,8 +44,12 @@ pub struct TaylorWork {
     y2: Vec<f64>,
     /// The last tolerance and its [`degree_for`] (a logarithm per piece otherwise).
     cap: (f64, usize),
+    /// The state at the start of the piece, for a piece taken again in DOP853 steps.
+    start: Vec<f64>,
     /// Accepted steps.
     pub steps: u64,
+    /// Pieces whose series did not converge and that were taken in DOP853 steps.
+    pub fallbacks: u64,
 }
 
 impl TaylorWork {
@@ -64,8 +68,21 @@ impl TaylorWork {
             dx2: vec![0.0; n2],
             y2: vec![0.0; m],
             cap: (f64::NAN, 0),
+            start: Vec::with_capacity(n1 + n2 + QUADRATURE_STATES),
             steps: 0,
+            fallbacks: 0,
         }
+    }
+
+    /// Keeps `y` (the state at a piece's start).
+    pub fn remember(&mut self, y: &[f64]) {
+        self.start.clear();
+        self.start.extend_from_slice(y);
+    }
+
+    /// Puts back the state [`TaylorWork::remember`] kept.
+    pub fn restore(&self, y: &mut [f64]) {
+        y.copy_from_slice(&self.start);
     }
 
     fn degree_for(&mut self, tol: f64) -> usize {
@@ -179,7 +196,7 @@ where
         let mut h_pow = 1.0;
         for k in 0..cap {
             if lp.y2_hat.is_none() {
-                lp.controller.taylor_output(k, x2, y2);
+                lp.controller.taylor_output(k, x2, &mut w.own2, y2);
                 for j in 0..m {
                     u1[j][k] = -y2[j];
                 }
@@ -195,17 +212,21 @@ where
             };
             let inv = RECIPROCALS[k + 1];
             let mut norm = 0.0f64;
+            // f64::max drops a NaN: a sum keeps it (and an infinity).
+            let mut finite = 0.0;
             for i in 0..n1 {
                 let c = dx1[i] * inv;
                 x1[i][k + 1] = c;
                 norm = norm.max(c.abs() / (1.0 + y[i].abs()));
+                finite += c.abs();
             }
             for i in 0..n2 {
                 let c = dx2[i] * inv;
                 x2[i][k + 1] = c;
                 norm = norm.max(c.abs() / (1.0 + y[n1 + i].abs()));
+                finite += c.abs();
             }
-            if !norm.is_finite() {
+            if !(norm + finite + w.signal[k]).is_finite() {
                 return Err(OdeError::StepUnderflow { t });
             }
             let p = k + 1;
@@ -457,6 +478,28 @@ mod tests {
             assert!((a - b).abs() < 1e-9 * (1.0 + b.abs()), "{y:?} vs {z:?}");
         }
         assert!(w.steps >= 1);
+    }
+
+    #[test]
+    fn a_series_that_is_not_finite_is_an_error_for_the_caller_to_take_again() {
+        let plant = Pendulum::new(0.5).unwrap();
+        let controller = LinearPh::spring_damper(2.0, 0.7).unwrap();
+        let lp = TaylorLoop {
+            plant: &plant,
+            controller: &controller,
+            metric: Metric::H1,
+            signal_nonnegative: true,
+            y_hat: &[0.0],
+            y2_hat: None,
+        };
+        let mut y = vec![f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let mut w = TaylorWork::new(2, 1, 1);
+        let dims = LoopDims(Dynamic(2), Dynamic(1), Dynamic(1));
+        let r = taylor_piece(dims, &lp, 0.0, 0.2, &mut y, 1e-10, &mut w, |_, _, _| {});
+        assert!(
+            matches!(r, Err(OdeError::StepUnderflow { t }) if t == 0.0),
+            "{r:?}"
+        );
     }
 
     trait OutputOf {
