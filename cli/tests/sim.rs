@@ -24,7 +24,7 @@ fn json(o: &Output) -> serde_json::Value {
 
 #[test]
 fn sim_prints_the_documented_json_keys() {
-    for integ in ["exact", "rk4", "grid"] {
+    for integ in ["exact", "dop853", "rk4", "grid"] {
         let o = hamnet(&[
             "sim",
             "--scenario",

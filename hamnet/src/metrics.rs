@@ -106,7 +106,7 @@ pub fn quadrature_rates(t: f64, s: f64, out: &mut [f64]) {
 pub struct Metrics {
     /// The signal s(t) the indices are computed of.
     pub metric: MetricSignal,
-    /// Name of the integrator of the run ("exact", "rk4" or "grid").
+    /// Name of the integrator of the run ("exact", "dop853", "rk4" or "grid").
     pub integrator: String,
     /// Horizon T of the run (s).
     pub duration: f64,

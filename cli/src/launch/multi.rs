@@ -238,6 +238,7 @@ fn outcome_of(
         packets: r.packets.clone(),
         actuation_packets: Vec::new(),
         trace: None,
+        steps: hamnet::sim::StepCounts::default(),
     };
     // The loop's files are complete: writers done.
     let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));

@@ -405,8 +405,14 @@ mod tests {
         }
     }
 
-    /// The series of f(x0 + x1 τ) summed at τ against f evaluated there.
-    fn series_sum_matches(text: &str, x0: f64, x1: f64, tau: f64) -> Result<(), TestCaseError> {
+    /// The series of f(x0 + x1 τ + x2 τ²) summed at τ against f evaluated there.
+    fn series_sum_matches(
+        text: &str,
+        x0: f64,
+        x1: f64,
+        x2: f64,
+        tau: f64,
+    ) -> Result<(), TestCaseError> {
         let mut graph = Graph::new();
         let (f, _) = parse(text, &OneVar, &mut graph).unwrap();
         let tape = Tape::compile(&graph, 1, &[f]);
@@ -414,16 +420,17 @@ mod tests {
         let mut x = [[0.0; COEFFICIENTS]];
         x[0][0] = x0;
         x[0][1] = x1;
+        x[0][2] = x2;
         let mut s = vec![[0.0; COEFFICIENTS]; tt.series()];
         let degree = 24;
         for k in 0..=degree {
             tt.coefficient(k, &x, &mut s);
         }
         let summed = horner(&s[tt.output(0)][..=degree], tau);
-        let direct = tape.eval_vec(&[x0 + x1 * tau])[0];
+        let direct = tape.eval_vec(&[x0 + x1 * tau + x2 * tau * tau])[0];
         prop_assert!(
             (summed - direct).abs() <= 1e-9 * (1.0 + direct.abs()),
-            "{text} at {x0} + {x1}·{tau}: series {summed}, direct {direct}"
+            "{text} at {x0} + {x1}τ + {x2}τ², τ = {tau}: series {summed}, direct {direct}"
         );
         Ok(())
     }
@@ -432,15 +439,42 @@ mod tests {
         /// Every operation's recurrence: the series sums to the function near x0.
         #[test]
         fn every_operation_in_taylor_mode_sums_to_its_value(
-            x0 in 0.5..2.0f64, x1 in -1.0..1.0f64, tau in -0.1..0.1f64
+            x0 in 0.5..2.0f64, x1 in -1.0..1.0f64, x2 in -1.0..1.0f64, tau in -0.1..0.1f64
         ) {
             for text in [
-                "x + 3*x - x/2", "x^2", "x^3", "x^5", "x^6", "x^-2", "x^0", "x^1", "x^2.5",
+                "x + 3*x - x/2", "x^2", "x^3", "x^5", "x^6", "x^-2", "x^-1", "x^-3", "x^2.5",
                 "2/(1 + x^2)", "sin(x)", "cos(x)", "sin(x)*cos(x)", "1 - cos(x)", "exp(-x)",
                 "log(x)", "sqrt(x)", "tanh(x)", "sinh(x)", "cosh(x)", "atan(x)", "-x",
+                "log(1 + x^2)", "sqrt(1 + x^2)", "tanh(x^2)", "atan(x^2)", "exp(x^2)", "x^x",
             ] {
-                series_sum_matches(text, x0, x1, tau)?;
+                series_sum_matches(text, x0, x1, x2, tau)?;
+            }
+            // Integer powers of a negative base (by squaring, no logarithm).
+            for text in ["x^2", "x^3", "x^5", "x^-2", "x^-3"] {
+                series_sum_matches(text, -x0, x1, x2, tau)?;
             }
         }
+    }
+
+    /// The primitives no parsed expression reaches (x^0 and x^1 fold in the graph).
+    #[test]
+    fn the_zeroth_and_first_powers_are_one_and_a_copy() {
+        let mut steps = Vec::new();
+        let mut next = 2u32;
+        let mut helper = || {
+            next += 1;
+            next - 1
+        };
+        power(0, 0, 1, &mut steps, &mut helper);
+        assert_eq!(steps, vec![Step::One { to: 1 }]);
+        steps.clear();
+        power(0, 1, 1, &mut steps, &mut helper);
+        assert_eq!(steps, vec![Step::Copy { a: 0, to: 1 }]);
+        steps.clear();
+        power(0, 4, 1, &mut steps, &mut helper);
+        assert_eq!(
+            steps,
+            vec![Step::Square { a: 0, to: 2 }, Step::Square { a: 2, to: 1 }]
+        );
     }
 }

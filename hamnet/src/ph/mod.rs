@@ -226,7 +226,8 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
     /// Called for k = 0, 1, 2, … in turn within one step; `own` keeps the model's
     /// intermediate series (sin q, Mx, …) between those calls, sized by the model at
     /// k = 0. Only called when [`PortHamiltonian::has_taylor_form`] is true (the default
-    /// gives NaN, which the simulator reports as a non-finite state).
+    /// gives NaN: the Taylor step then fails and the simulator takes the piece in DOP853
+    /// steps, counted in `SimResult::steps`).
     fn taylor_coefficient(
         &self,
         k: usize,

@@ -2,7 +2,8 @@
 //! through a `match` that the compiler inlines, instead of a virtual call per stage.
 
 use super::{
-    ConstantStructure, ExpressionPh, HessianBounds, LinearPh, Pendulum, PortHamiltonian, StateLabel,
+    ConstantStructure, ExpressionPh, HessianBounds, Jets, LinearPh, Pendulum, PortHamiltonian,
+    Series, StateLabel,
 };
 use nalgebra::DMatrix;
 
@@ -103,5 +104,21 @@ impl PortHamiltonian for Model {
     #[inline]
     fn output(&self, x: &[f64], y: &mut [f64]) {
         each!(self, s => s.output(x, y))
+    }
+    fn has_taylor_form(&self) -> bool {
+        each!(self, s => s.has_taylor_form())
+    }
+    fn taylor_coefficient(
+        &self,
+        k: usize,
+        x: &[Series],
+        u: &[Series],
+        own: &mut Jets,
+        dx: &mut [f64],
+    ) -> f64 {
+        each!(self, s => s.taylor_coefficient(k, x, u, own, dx))
+    }
+    fn taylor_output(&self, k: usize, x: &[Series], own: &mut Jets, y: &mut [f64]) {
+        each!(self, s => s.taylor_output(k, x, own, y))
     }
 }

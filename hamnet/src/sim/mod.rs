@@ -4,7 +4,8 @@
 //! - `exact` / `rk4`: the paper's continuous time. The coupled ODE is integrated
 //!   piecewise between breakpoints (every sampling instant ℓh and every arrival t_k + τ_k)
 //!   so the held input is constant on each piece; `exact` sums the loop's Taylor series
-//!   at tolerance 1e-10 (one step per piece, of the degree the piece needs; [`taylor`]),
+//!   at tolerance 1e-10 (usually one step per piece, of the degree the piece needs;
+//!   [`taylor`]),
 //!   and takes the Dormand–Prince 8(5,3) steps of DOP853 where a series does not converge
 //!   (`dop853` always does), `rk4` uses classical RK4 with step ≤ h/100 (what
 //!   ERRATA shows reproduces the tolerance-1e-10 event sequences): independent methods
@@ -57,7 +58,8 @@ pub enum Integrator {
 }
 
 impl Integrator {
-    /// The name the CLI, scenarios and [`Metrics::integrator`] use ("exact", "rk4", "grid").
+    /// The name the CLI, scenarios and [`Metrics::integrator`] use ("exact", "dop853",
+    /// "rk4", "grid").
     pub fn name(self) -> &'static str {
         match self {
             Integrator::Exact => "exact",
@@ -128,6 +130,20 @@ pub struct SimResult {
     pub actuation_packets: Vec<PacketRecord>,
     /// The time series on the dt grid, when [`SimOptions::trace`] asked for it.
     pub trace: Option<Trace>,
+    /// How the pieces were integrated (`exact`, `dop853`; zeros for `rk4` and `grid`).
+    pub steps: StepCounts,
+}
+
+/// The steps of a piecewise run, by method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StepCounts {
+    /// Accepted Taylor steps.
+    pub taylor: u64,
+    /// Pieces whose Taylor series did not converge (not finite, or too many steps), taken
+    /// again in DOP853 steps.
+    pub taylor_fallbacks: u64,
+    /// Accepted DOP853 steps.
+    pub dop853: u64,
 }
 
 /// Why a run failed.
@@ -502,6 +518,11 @@ fn run_piecewise(
         packets,
         actuation_packets: act_packets,
         trace,
+        steps: StepCounts {
+            taylor: taylor.steps,
+            taylor_fallbacks: taylor.fallbacks,
+            dop853: dop.steps,
+        },
     })
 }
 
@@ -547,6 +568,7 @@ pub fn run_grid_into(s: &Scenario, sink: &mut dyn RowSink) -> Result<SimResult, 
         packets: run.packets,
         actuation_packets: run.actuation_packets,
         trace: None,
+        steps: StepCounts::default(),
     })
 }
 

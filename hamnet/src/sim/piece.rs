@@ -119,9 +119,9 @@ impl LoopVisitor for Piece<'_> {
                 if attempt.is_ok() {
                     return Ok(());
                 }
-                // A series that does not converge (a √ or log at 0 on an expression
-                // model, or a blow-up): the piece again in DOP853 steps, which say
-                // which.
+                // A series that is not finite (a √, log or aᵇ at 0 on an expression
+                // model, or a blow-up) or needs too many steps: the piece again in
+                // DOP853 steps, which either manage or say where they failed.
                 self.taylor.restore(y);
                 if let Some(s) = steps.as_mut() {
                     s.truncate(kept_steps);
@@ -228,13 +228,13 @@ fn taylor_for<P: PortHamiltonian, C: PortHamiltonian>(
 ) -> Result<(), OdeError> {
     let metric = rhs.metric();
     let lower = |bound: Option<f64>| bound.is_some_and(|b| b >= 0.0);
-    let signal_nonnegative = match metric {
+    let signal_nonnegative = *w.signal_nonnegative.get_or_insert_with(|| match metric {
         Metric::H1 => lower(rhs.plant().energy_lower_bound()),
         Metric::H => {
             lower(rhs.plant().energy_lower_bound()) && lower(rhs.controller().energy_lower_bound())
         }
         Metric::State(_) => false,
-    };
+    });
     let lp = TaylorLoop {
         plant: rhs.plant(),
         controller: rhs.controller(),

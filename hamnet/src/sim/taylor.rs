@@ -10,7 +10,8 @@
 //! piece's length, are below the tolerance (Jorba & Zou's estimate of the truncation
 //! error), or until the degree the tolerance calls for, −ln(tol)/2 + 2, after which the
 //! step is shortened to meet it. The quadratures (ISE, IAE, ITAE) are integrated exactly
-//! over the signal's polynomial, with |s| split at its sign changes.
+//! over the signal's polynomial (of the step's degree), with |s| split at the sign changes
+//! a sampling of it finds.
 
 use super::dop853::{Dim, OdeError};
 use crate::metrics::{Metric, QUADRATURE_STATES};
@@ -21,6 +22,11 @@ const MIN_DEGREE: usize = 3;
 
 /// Sub-intervals searched for the signal's sign changes when it is not known to be ≥ 0.
 const SIGN_SAMPLES: usize = 16;
+
+/// Steps one piece may take before its series is deemed too slow to converge (the
+/// piece is then the caller's to take in DOP853 steps). A piece of the paper's loop
+/// takes one.
+pub const MAX_STEPS_PER_PIECE: usize = 1000;
 
 /// The highest degree for `tolerance`: −ln(tol)/2 + 2 (Jorba & Zou's optimal degree,
 /// plus two), between 8 and [`MAX_DEGREE`].
@@ -46,10 +52,13 @@ pub struct TaylorWork {
     cap: (f64, usize),
     /// The state at the start of the piece, for a piece taken again in DOP853 steps.
     start: Vec<f64>,
-    /// Accepted steps.
+    /// Accepted steps (of the pieces that succeeded).
     pub steps: u64,
     /// Pieces whose series did not converge and that were taken in DOP853 steps.
     pub fallbacks: u64,
+    /// Whether the run's signal is known to be ≥ 0 (asked once: for an expression model
+    /// it is an interval evaluation).
+    pub signal_nonnegative: Option<bool>,
 }
 
 impl TaylorWork {
@@ -71,6 +80,7 @@ impl TaylorWork {
             start: Vec::with_capacity(n1 + n2 + QUADRATURE_STATES),
             steps: 0,
             fallbacks: 0,
+            signal_nonnegative: None,
         }
     }
 
@@ -182,7 +192,12 @@ where
         }
     }
     let mut t = t0;
+    let mut taken = 0;
     while t < t1 {
+        if taken == MAX_STEPS_PER_PIECE {
+            return Err(OdeError::StepUnderflow { t });
+        }
+        taken += 1;
         let h_max = t1 - t;
         for i in 0..n1 {
             x1[i][0] = y[i];
@@ -272,9 +287,9 @@ where
             x2,
         };
         t = if h == h_max { t1 } else { t + h };
-        w.steps += 1;
         observe(t, y, &step);
     }
+    w.steps += taken as u64;
     Ok(())
 }
 
@@ -350,31 +365,38 @@ fn add_quadratures(s: &[f64], t: f64, h: f64, nonnegative: bool, q: &mut [f64]) 
         q[2] += t * first + second;
         return;
     }
-    // ∫ₐᵇ S and ∫ₐᵇ τS between consecutive sign changes.
-    let mut add = |a: f64, b: f64| {
+    // ∫ₐᵇ S and ∫ₐᵇ τS between consecutive sign changes, each segment with the sign of
+    // S inside it. The roots are those seen on SIGN_SAMPLES equal sub-intervals, a
+    // sample where S is exactly 0 included (the sign is that of the last non-zero
+    // sample): two roots within one sub-interval (|S| there below the truncation
+    // error's order) are not split.
+    let mut add = |a: f64, b: f64, sign: f64| {
         let (fa, sa) = moments(s, a);
         let (fb, sb) = moments(s, b);
-        let sign = if horner(s, 0.5 * (a + b)) < 0.0 {
-            -1.0
-        } else {
-            1.0
-        };
         q[1] += sign * (fb - fa);
         q[2] += sign * (t * (fb - fa) + (sb - sa));
     };
+    let sign_of = |v: f64| if v < 0.0 { -1.0 } else { 1.0 };
     let mut from = 0.0;
-    let mut prev = (0.0, horner(s, 0.0));
-    for i in 1..=SIGN_SAMPLES {
+    // The last sample where S ≠ 0, and its sign.
+    let mut last: Option<(f64, f64)> = None;
+    for i in 0..=SIGN_SAMPLES {
         let tau = h * i as f64 / SIGN_SAMPLES as f64;
         let v = horner(s, tau);
-        if (prev.1 < 0.0) != (v < 0.0) && prev.1 != 0.0 && v != 0.0 {
-            let root = bisect(s, prev.0, tau);
-            add(from, root);
-            from = root;
+        if v == 0.0 {
+            continue;
         }
-        prev = (tau, v);
+        match last {
+            Some((at, sign)) if sign != sign_of(v) => {
+                let root = bisect(s, at, tau);
+                add(from, root, sign);
+                from = root;
+            }
+            _ => {}
+        }
+        last = Some((tau, sign_of(v)));
     }
-    add(from, h);
+    add(from, h, last.map_or(1.0, |(_, sign)| sign));
 }
 
 /// (∫₀^τ S, ∫₀^τ σ S(σ) dσ) = (Σₖ sₖ τ^{k+1}/(k+1), Σₖ sₖ τ^{k+2}/(k+2)), in one pass.
@@ -417,6 +439,19 @@ mod tests {
         assert!(degree_for(1e-14) > degree_for(1e-10));
         assert_eq!(degree_for(1e-2), 8);
         assert_eq!(degree_for(0.0), MAX_DEGREE);
+    }
+
+    #[test]
+    fn a_sign_change_through_an_exact_zero_at_a_sample_is_split() {
+        // S(τ) = τ − 1 over [0, 2]: S(1) = 0 is the 8th of 16 samples. ∫|S| = 1.
+        let mut q = [0.0; 3];
+        add_quadratures(&[-1.0, 1.0], 0.0, 2.0, false, &mut q);
+        assert!((q[1] - 1.0).abs() < 1e-14, "{q:?}");
+        // And S starting at exactly 0: S(τ) = −τ + τ²... over [0, 2], root at 1:
+        // ∫|S| = 1/6 + 5/6 = 1.
+        let mut q = [0.0; 3];
+        add_quadratures(&[0.0, -1.0, 1.0], 0.0, 2.0, false, &mut q);
+        assert!((q[1] - 1.0).abs() < 1e-14, "{q:?}");
     }
 
     #[test]

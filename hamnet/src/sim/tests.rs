@@ -338,6 +338,13 @@ fn taylor_and_dop853_steps_agree_on_the_metrics_and_the_final_state() {
         tight.tolerance = 1e-13;
         let b = simulate(&s, tight).unwrap();
         let (ma, mb) = (&a.metrics, &b.metrics);
+        assert!(a.steps.taylor > 0, "{overrides:?}: {:?}", a.steps);
+        assert_eq!(
+            (a.steps.taylor_fallbacks, a.steps.dop853),
+            (0, 0),
+            "{overrides:?}"
+        );
+        assert!(b.steps.dop853 > 0 && b.steps.taylor == 0, "{:?}", b.steps);
         assert_eq!(ma.integrator, "exact");
         assert_eq!(mb.integrator, "dop853");
         assert_eq!(ma.transmissions, mb.transmissions, "{overrides:?}");
@@ -364,6 +371,7 @@ fn the_rows_of_a_traced_taylor_run_match_dop853s_and_tracing_changes_no_metric()
         simulate(&s, o).unwrap()
     };
     let (a, b) = (traced(Integrator::Exact), traced(Integrator::Dop853));
+    assert!(a.steps.taylor > 0 && a.steps.taylor_fallbacks == 0 && a.steps.dop853 == 0);
     let untraced = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap();
     assert_eq!(a.metrics, untraced.metrics);
     let (ta, tb) = (a.trace.unwrap(), b.trace.unwrap());
