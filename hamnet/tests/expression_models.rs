@@ -145,3 +145,36 @@ fn every_example_keeps_the_power_balance_along_its_trajectory() {
         );
     }
 }
+
+/// Every example's `exact` run is Taylor steps throughout (the expression tapes in Taylor
+/// mode, an expression controller's output and dynamics from one tape run per order) and
+/// agrees with DOP853 at a far tighter tolerance.
+#[test]
+fn every_example_runs_in_taylor_steps_and_agrees_with_a_tight_dop853() {
+    for (name, text) in EXAMPLES {
+        let s = Scenario::from_toml_str(text, &["experiment.duration=5.0".into()]).unwrap();
+        let a = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap();
+        let mut tight = SimOptions::with(Integrator::Dop853);
+        tight.tolerance = 1e-13;
+        let b = simulate(&s, tight).unwrap();
+        assert!(
+            a.steps.taylor > 0 && a.steps.taylor_fallbacks == 0 && a.steps.dop853 == 0,
+            "{name}: {:?}",
+            a.steps
+        );
+        assert_eq!(a.metrics.transmissions, b.metrics.transmissions, "{name}");
+        for (x, y) in [
+            (a.metrics.ise, b.metrics.ise),
+            (a.metrics.iae, b.metrics.iae),
+            (a.metrics.itae, b.metrics.itae),
+        ] {
+            assert!(
+                (x - y).abs() <= 1e-9 * (1.0 + y.abs()),
+                "{name}: {x} vs {y}"
+            );
+        }
+        for (x, y) in a.metrics.final_state.iter().zip(&b.metrics.final_state) {
+            assert!((x - y).abs() <= 1e-8, "{name}: {x} vs {y}");
+        }
+    }
+}

@@ -9,7 +9,9 @@
 
 use super::graph::Func;
 use super::tape::{Op, Tape};
-use crate::ph::{square_coefficient, Series, MAX_DEGREE};
+use crate::ph::{
+    sin_cos_coefficient, sinh_cosh_coefficient, square_coefficient, Series, MAX_DEGREE,
+};
 
 /// One primitive: operands and results are series indices (the tape's registers, then
 /// helper series).
@@ -293,14 +295,7 @@ impl TaylorTape {
                     let (sk, ck) = if k == 0 {
                         crate::trig::sin_cos(s[g(a)][0])
                     } else {
-                        let (a, sn, cs) = (&s[g(a)], &s[g(sin)], &s[g(cos)]);
-                        let (mut ds, mut dc) = (0.0, 0.0);
-                        for j in 1..=k {
-                            let w = j as f64 * a[j];
-                            ds += w * cs[k - j];
-                            dc += w * sn[k - j];
-                        }
-                        (ds * inv_k, -dc * inv_k)
+                        sin_cos_coefficient(&s[g(a)], &s[g(sin)], &s[g(cos)], k)
                     };
                     s[g(sin)][k] = sk;
                     s[g(cos)][k] = ck;
@@ -310,14 +305,7 @@ impl TaylorTape {
                         let v = s[g(a)][0];
                         (v.sinh(), v.cosh())
                     } else {
-                        let (a, sn, cs) = (&s[g(a)], &s[g(sinh)], &s[g(cosh)]);
-                        let (mut ds, mut dc) = (0.0, 0.0);
-                        for j in 1..=k {
-                            let w = j as f64 * a[j];
-                            ds += w * cs[k - j];
-                            dc += w * sn[k - j];
-                        }
-                        (ds * inv_k, dc * inv_k)
+                        sinh_cosh_coefficient(&s[g(a)], &s[g(sinh)], &s[g(cosh)], k)
                     };
                     s[g(sinh)][k] = sk;
                     s[g(cosh)][k] = ck;

@@ -813,7 +813,12 @@ impl PortHamiltonian for ExpressionPh {
         own: &mut Jets,
         dx: &mut [f64],
     ) -> f64 {
-        let s = self.taylor_registers(k, x, own);
+        // A controller's output computed this order's registers just before.
+        let s = if own.take_ahead(k) {
+            &*own.as_mut_slice()
+        } else {
+            self.taylor_registers(k, x, own)
+        };
         let grad = |i: usize| s[self.taylor.output(1 + i)][k];
         dx.fill(0.0);
         for &(i, j, a) in &self.drift {
@@ -825,11 +830,13 @@ impl PortHamiltonian for ExpressionPh {
         s[self.taylor.output(0)][k]
     }
     fn taylor_output(&self, k: usize, x: &[Series], own: &mut Jets, y: &mut [f64]) {
-        let s = self.taylor_registers(k, x, own);
+        self.taylor_registers(k, x, own);
+        let s = own.as_mut_slice();
         y.fill(0.0);
         for &(i, j, g) in &self.input {
             y[j] += g * s[self.taylor.output(1 + i)][k];
         }
+        own.set_ahead(k);
     }
 }
 

@@ -15,8 +15,8 @@ pub use linear::LinearPh;
 pub use model::Model;
 pub use pendulum::Pendulum;
 pub use taylor::{
-    horner, product_coefficient, sin_cos_coefficient, square_coefficient, Jets, Series,
-    COEFFICIENTS, MAX_DEGREE,
+    horner, product_coefficient, sin_cos_coefficient, sinh_cosh_coefficient, square_coefficient,
+    Jets, Series, COEFFICIENTS, MAX_DEGREE,
 };
 
 use nalgebra::DMatrix;
@@ -243,7 +243,8 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
 
     /// Coefficient `k` of the series of y from coefficients 0..=k of x (see
     /// [`PortHamiltonian::taylor_coefficient`]; `own` is the same, and this is called
-    /// before `taylor_coefficient` at each order).
+    /// just before `taylor_coefficient` at the same order with the same `x`, so a model
+    /// may compute the order once for both).
     fn taylor_output(&self, k: usize, x: &[Series], own: &mut Jets, y: &mut [f64]) {
         let _ = (k, x, own);
         y.fill(f64::NAN);

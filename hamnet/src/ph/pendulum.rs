@@ -190,7 +190,7 @@ impl PortHamiltonian for Pendulum {
         true
     }
     /// q̇ = p, ṗ = −sin q − ζp + u, H = p²/2 + 1 − cos q, with sin q and cos q by their
-    /// recurrence (own series: kqₖ, sin q, cos q).
+    /// recurrence (own series: sin q, cos q).
     #[inline(always)]
     fn taylor_coefficient(
         &self,
@@ -204,15 +204,13 @@ impl PortHamiltonian for Pendulum {
             panic!("the pendulum has two states and one input");
         };
         if k == 0 {
-            own.ensure(3);
+            own.ensure(2);
         }
-        let [w, sin, cos] = own.first_mut::<3>();
+        let [sin, cos] = own.first_mut::<2>();
         let (sin_k, cos_k) = if k == 0 {
-            w[0] = 0.0;
             crate::trig::sin_cos(q[0])
         } else {
-            w[k] = k as f64 * q[k];
-            sin_cos_coefficient(w, sin, cos, k)
+            sin_cos_coefficient(q, sin, cos, k)
         };
         sin[k] = sin_k;
         cos[k] = cos_k;

@@ -21,6 +21,12 @@ pub type Series = [f64; COEFFICIENTS];
 #[derive(Debug, Clone, PartialEq)]
 pub struct Jets {
     data: Vec<Series>,
+    /// An order the model computed in [`PortHamiltonian::taylor_output`] for the
+    /// [`PortHamiltonian::taylor_coefficient`] call of the same order that follows it.
+    ///
+    /// [`PortHamiltonian::taylor_output`]: super::PortHamiltonian::taylor_output
+    /// [`PortHamiltonian::taylor_coefficient`]: super::PortHamiltonian::taylor_coefficient
+    ahead: Option<usize>,
 }
 
 impl Jets {
@@ -28,6 +34,7 @@ impl Jets {
     pub fn zeros(n: usize) -> Self {
         Self {
             data: vec![[0.0; COEFFICIENTS]; n],
+            ahead: None,
         }
     }
 
@@ -63,6 +70,17 @@ impl Jets {
     #[inline(always)]
     pub fn as_mut_slice(&mut self) -> &mut [Series] {
         &mut self.data
+    }
+
+    /// Notes that order `k` of the series is computed ahead (by a model's output, for its
+    /// dynamics at the same order).
+    pub(super) fn set_ahead(&mut self, k: usize) {
+        self.ahead = Some(k);
+    }
+
+    /// Whether order `k` was computed ahead, forgetting it.
+    pub(super) fn take_ahead(&mut self, k: usize) -> bool {
+        self.ahead.take() == Some(k)
     }
 
     /// Makes room for at least `n` series (a model's own intermediate series).
@@ -116,22 +134,36 @@ pub fn square_coefficient(a: &Series, k: usize) -> f64 {
     }
 }
 
-/// Coefficient k ≥ 1 of (sin, cos) of a series q, from `w` (wⱼ = j qⱼ for 1 ≤ j ≤ k,
-/// written by the caller) and coefficients 0..k of sin and cos:
-/// sₖ = (1/k) Σ wⱼ c_{k−j}, cₖ = −(1/k) Σ wⱼ s_{k−j} (from s' = c q', c' = −s q').
+/// (Σ_{j=1..=k} j aⱼ g_{k−j}, Σ_{j=1..=k} j aⱼ f_{k−j}) / k: the recurrence of a pair with
+/// f' = g a', g' = ±f a' (sin/cos, sinh/cosh).
+#[inline(always)]
+fn pair_sums(a: &Series, f: &Series, g: &Series, k: usize) -> (f64, f64) {
+    debug_assert!(k >= 1);
+    assert!(k <= MAX_DEGREE, "degree {k} above {MAX_DEGREE}");
+    let (mut to_f, mut to_g) = (0.0, 0.0);
+    for j in 1..=k {
+        let w = j as f64 * a[j];
+        to_f += w * g[k - j];
+        to_g += w * f[k - j];
+    }
+    let inv = 1.0 / k as f64;
+    (to_f * inv, to_g * inv)
+}
+
+/// Coefficient k ≥ 1 of (sin q, cos q) from coefficients 1..=k of q and 0..k of sin and
+/// cos: sₖ = (1/k) Σ j qⱼ c_{k−j}, cₖ = −(1/k) Σ j qⱼ s_{k−j} (s' = c q', c' = −s q').
 /// (Index loops over the fixed-size series: their bounds checks fold away, where the
 /// reversed zips of slices cost more than the products.)
 #[inline(always)]
-pub fn sin_cos_coefficient(w: &Series, sin: &Series, cos: &Series, k: usize) -> (f64, f64) {
-    debug_assert!(k >= 1);
-    assert!(k <= MAX_DEGREE, "degree {k} above {MAX_DEGREE}");
-    let (mut ds, mut dc) = (0.0, 0.0);
-    for j in 1..=k {
-        ds += w[j] * cos[k - j];
-        dc += w[j] * sin[k - j];
-    }
-    let inv = 1.0 / k as f64;
-    (ds * inv, -dc * inv)
+pub fn sin_cos_coefficient(q: &Series, sin: &Series, cos: &Series, k: usize) -> (f64, f64) {
+    let (s, c) = pair_sums(q, sin, cos, k);
+    (s, -c)
+}
+
+/// Coefficient k ≥ 1 of (sinh a, cosh a): the same sums with cosh' = sinh a'.
+#[inline(always)]
+pub fn sinh_cosh_coefficient(a: &Series, sinh: &Series, cosh: &Series, k: usize) -> (f64, f64) {
+    pair_sums(a, sinh, cosh, k)
 }
 
 #[cfg(test)]
@@ -169,12 +201,10 @@ mod tests {
         #[test]
         fn the_sin_cos_recurrence_sums_to_sin_and_cos(q0 in -4.0..4.0f64, q1 in -2.0..2.0f64, tau in -0.3..0.3f64) {
             let q = series(&[q0, q1]);
-            let mut w = [0.0; COEFFICIENTS];
             let (mut s, mut c) = ([0.0; COEFFICIENTS], [0.0; COEFFICIENTS]);
             (s[0], c[0]) = q0.sin_cos();
             for k in 1..=24 {
-                w[k] = k as f64 * q[k];
-                (s[k], c[k]) = sin_cos_coefficient(&w, &s, &c, k);
+                (s[k], c[k]) = sin_cos_coefficient(&q, &s, &c, k);
             }
             let x = q0 + q1 * tau;
             prop_assert!((horner(&s[..=24], tau) - x.sin()).abs() < 1e-13);
