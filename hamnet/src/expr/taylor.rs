@@ -10,7 +10,8 @@
 use super::graph::Func;
 use super::tape::{Op, Tape};
 use crate::ph::{
-    sin_cos_coefficient, sinh_cosh_coefficient, square_coefficient, Series, MAX_DEGREE,
+    product_coefficient, sin_cos_coefficient, sinh_cosh_coefficient, square_coefficient, Series,
+    MAX_DEGREE,
 };
 
 /// One primitive: operands and results are series indices (the tape's registers, then
@@ -227,12 +228,7 @@ impl TaylorTape {
                 Step::Sub { a, b, to } => s[g(to)][k] = s[g(a)][k] - s[g(b)][k],
                 Step::Neg { a, to } => s[g(to)][k] = -s[g(a)][k],
                 Step::Mul { a, b, to } => {
-                    let (a, b) = (&s[g(a)], &s[g(b)]);
-                    let mut acc = 0.0;
-                    for j in 0..=k {
-                        acc += a[j] * b[k - j];
-                    }
-                    s[g(to)][k] = acc;
+                    s[g(to)][k] = product_coefficient(&s[g(a)], &s[g(b)], k);
                 }
                 Step::Square { a, to } => s[g(to)][k] = square_coefficient(&s[g(a)], k),
                 Step::Div { a, b, to } => {

@@ -16,8 +16,8 @@ pub const COEFFICIENTS: usize = MAX_DEGREE + 1;
 /// One truncated series: coefficient k of τᵏ at index k.
 pub type Series = [f64; COEFFICIENTS];
 
-/// `n` truncated Taylor series in one variable τ = t − t0: `series(i)[k]` is the
-/// coefficient of τᵏ of the i-th.
+/// A model's own truncated Taylor series in τ = t − t0 (sin q, an energy tape's
+/// registers, …): element k of a [`Series`] is the coefficient of τᵏ.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Jets {
     data: Vec<Series>,
@@ -36,28 +36,6 @@ impl Jets {
             data: vec![[0.0; COEFFICIENTS]; n],
             ahead: None,
         }
-    }
-
-    /// How many series.
-    pub fn len(&self) -> usize {
-        self.data.len()
-    }
-
-    /// Whether there are none.
-    pub fn is_empty(&self) -> bool {
-        self.data.is_empty()
-    }
-
-    /// Series `i`.
-    #[inline(always)]
-    pub fn series(&self, i: usize) -> &Series {
-        &self.data[i]
-    }
-
-    /// Series `i`, to write.
-    #[inline(always)]
-    pub fn series_mut(&mut self, i: usize) -> &mut Series {
-        &mut self.data[i]
     }
 
     /// The first `K` series, to write (a model's own series, after [`Jets::ensure`]).
@@ -88,12 +66,6 @@ impl Jets {
         if self.data.len() < n {
             self.data.resize(n, [0.0; COEFFICIENTS]);
         }
-    }
-
-    /// Σ aⱼ τʲ at τ for degrees 0..=degree of series `i` (Horner).
-    #[inline]
-    pub fn eval(&self, i: usize, degree: usize, tau: f64) -> f64 {
-        horner(&self.data[i][..=degree], tau)
     }
 }
 
