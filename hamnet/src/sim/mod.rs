@@ -301,10 +301,6 @@ fn run_piecewise(
         y20
     });
     let mut act_packets: Vec<PacketRecord> = Vec::new();
-    // Built for a traced run only (its column names are most of a short run's set-up).
-    let layout = opts
-        .trace
-        .then(|| TraceLayout::new(&cl.plant, &cl.controller));
     let (last_sample, sample_time) = sample_schedule(s);
     let t_end = s.experiment.duration;
     let method = match opts.integrator {
@@ -330,9 +326,15 @@ fn run_piecewise(
     // Whether an input the ODE depends on (ŷ1, ŷ2) was applied at the current breakpoint.
     let mut rhs_changed = true;
     let mut packets: Vec<PacketRecord> = Vec::new();
-    let mut trace = opts.trace.then(|| Trace {
-        columns: layout.as_ref().expect("traced").merged(),
-        rows: Vec::new(),
+    // The layout is built for a traced run only (its column names are most of a short
+    // run's set-up), and travels with the trace.
+    let mut traced = opts.trace.then(|| {
+        let layout = TraceLayout::new(&cl.plant, &cl.controller);
+        let trace = Trace {
+            columns: layout.merged(),
+            rows: Vec::new(),
+        };
+        (layout, trace)
     });
     let mut row = Vec::new();
     let mut y2 = vec![0.0; m];
@@ -383,13 +385,13 @@ fn run_piecewise(
             });
         }
         if t >= t_end {
-            if let Some(tr) = trace.as_mut() {
+            if let Some((layout, tr)) = traced.as_mut() {
                 match &y2_hat {
                     Some(held) => y2.copy_from_slice(held),
                     None => cl.controller.output(&y[n1..nx], &mut y2),
                 }
                 let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
-                layout.as_ref().expect("traced").merged_row(
+                layout.merged_row(
                     &mut row,
                     t,
                     &y[..n1],
@@ -418,7 +420,7 @@ fn run_piecewise(
             }
         }
         if t_next > t {
-            let record_steps = trace.is_some();
+            let record_steps = traced.is_some();
             let mut steps: Vec<(f64, Vec<f64>)> = Vec::new();
             if record_steps {
                 steps.push((t, y.clone()));
@@ -440,7 +442,7 @@ fn run_piecewise(
             })?;
             rhs_changed = false;
             closed_loop::flush_subnormals(&mut y[..nx]);
-            if let Some(tr) = trace.as_mut() {
+            if let Some((layout, tr)) = traced.as_mut() {
                 // Rows on the dt grid inside [t, t_next): from each step's Taylor
                 // polynomial or DOP853's 7th-order interpolant, or by cubic Hermite interpolation between
                 // RK4's short steps (4th-order accurate; the metrics come from the
@@ -487,7 +489,7 @@ fn run_piecewise(
                         None => cl.controller.output(&xi[n1..], &mut y2),
                     }
                     let u1: Vec<f64> = y2.iter().map(|v| -v).collect();
-                    layout.as_ref().expect("traced").merged_row(
+                    layout.merged_row(
                         &mut row,
                         to,
                         &xi[..n1],
@@ -517,7 +519,7 @@ fn run_piecewise(
         metrics,
         packets,
         actuation_packets: act_packets,
-        trace,
+        trace: traced.map(|(_, trace)| trace),
         steps: StepCounts {
             taylor: taylor.steps,
             taylor_fallbacks: taylor.fallbacks,

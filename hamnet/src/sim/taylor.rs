@@ -355,12 +355,7 @@ fn add_quadratures(s: &[f64], t: f64, h: f64, nonnegative: bool, q: &mut [f64]) 
     }
     q[0] += 2.0 * h * square;
     if nonnegative {
-        let (mut first, mut second) = (0.0, 0.0);
-        for k in 0..d {
-            first += sigma[k] * RECIPROCALS[k + 1];
-            second += sigma[k] * RECIPROCALS[k + 2];
-        }
-        let (first, second) = (h * first, h * h * second);
+        let (first, second) = moments(s, h);
         q[1] += first;
         q[2] += t * first + second;
         return;
