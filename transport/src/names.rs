@@ -62,6 +62,15 @@ pub fn run_config(run: &RunId) -> Config {
     config.global.set_root_path(
         &Path::new(root.as_bytes()).expect("a validated run id makes a path under /dev/shm"),
     );
+    // A run's resources live under its own prefix and root, and a session cleans the dead
+    // nodes of its run itself, once, when it opens and when it leaves
+    // (`cleanup::clean_stale_resources`). iceoryx2's own sweeps would repeat that on
+    // every node creation, every service opened and every node dropped — reading and
+    // parsing every node's files each time: two thirds of a process's start-up
+    // instructions (measured, callgrind), for nothing found.
+    config.global.node.cleanup_dead_nodes_on_creation = false;
+    config.global.node.cleanup_dead_nodes_on_destruction = false;
+    config.global.service.cleanup_dead_nodes_on_open = false;
     config
 }
 
