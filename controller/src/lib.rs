@@ -57,8 +57,10 @@ impl ControllerPorts {
             self.outputs
                 .send_copy(self.batch)
                 .map_err(ipc("cannot publish outputs"))?;
-            let next = self.batch.first_tick + u64::from(self.batch.count);
-            self.batch = OutputBatch::empty(next, self.batch.m as usize);
+            // Reset in place: entries past `count` are never read, and zeroing the whole
+            // batch (4.6 kB) again was a tenth of a lock-step controller's instructions.
+            self.batch.first_tick += u64::from(self.batch.count);
+            self.batch.count = 0;
             self.plant_unwoken = true;
             if std::mem::take(&mut self.wake_network) {
                 session.notify(Role::Network)?;

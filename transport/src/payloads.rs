@@ -135,7 +135,8 @@ pub fn outputs_buffer(steps_per_sample: u64) -> usize {
 pub struct OutputBatch {
     /// Grid tick of the first entry.
     pub first_tick: u64,
-    /// Entries in use (at most [`BATCH`]).
+    /// Entries in use (at most [`BATCH`]); the entries after them are not read (they may
+    /// hold an earlier batch's values).
     pub count: u32,
     /// Port dimension: how many entries of each `y2` are in use.
     pub m: u32,
