@@ -9,14 +9,23 @@ use std::time::Duration;
 
 type Ipc = ipc::Service;
 
+/// How long a sweep waits for another process (or thread) that is removing the same
+/// dead node: a joining process must not create its ports beside a half-removed node.
+const STALE_CLEANUP_PATIENCE: Duration = Duration::from_millis(500);
+
 /// Removes the iceoryx2 resources of dead nodes of this run (a previous run that was
-/// killed). Returns how many nodes were cleaned.
+/// killed), waiting up to [`STALE_CLEANUP_PATIENCE`] for one that someone else is
+/// removing. Returns how many dead nodes are gone afterwards. (iceoryx2's own sweeps on
+/// node creation, service open and node drop are off: `names::run_config`.)
 pub fn clean_stale_resources(run: &RunId) -> usize {
     let config = run_config(run);
     let mut cleaned = 0;
     let _ = Node::<Ipc>::list(&config, |state| {
         if let NodeState::Dead(view) = state {
-            if view.try_remove_stale_resources().is_ok() {
+            if view
+                .blocking_remove_stale_resources(STALE_CLEANUP_PATIENCE)
+                .is_ok()
+            {
                 cleaned += 1;
             }
         }
