@@ -257,6 +257,34 @@ impl PortHamiltonian for LinearPh {
         }
         0.5 * energy
     }
+    /// ẋₖ alone: the energy's own series (Mx) and its products are not needed.
+    #[inline(always)]
+    fn taylor_dynamics(
+        &self,
+        k: usize,
+        x: &[Series],
+        u: &[Series],
+        _own: &mut Jets,
+        dx: &mut [f64],
+    ) {
+        if let ([d], [g], [x0], [u0], [dx0]) = (&self.drift[..], &self.g_rows[..], x, u, &mut *dx) {
+            *dx0 = d * x0[k] + g * u0[k];
+            return;
+        }
+        let (n, m) = (self.state_dim(), self.port_dim());
+        for (i, di) in dx.iter_mut().enumerate().take(n) {
+            let (d, g) = (&self.drift[i * n..][..n], &self.g_rows[i * m..][..m]);
+            let mut from_x = 0.0;
+            for (dj, xj) in d.iter().zip(x) {
+                from_x += dj * xj[k];
+            }
+            let mut from_u = 0.0;
+            for (gj, uj) in g.iter().zip(u) {
+                from_u += gj * uj[k];
+            }
+            *di = from_x + from_u;
+        }
+    }
     #[inline(always)]
     fn taylor_output(&self, k: usize, x: &[Series], _own: &mut Jets, y: &mut [f64]) {
         if let ([o], [x0], [y0]) = (&self.out[..], x, &mut *y) {
@@ -373,6 +401,38 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn the_dynamics_alone_are_the_dynamics_of_the_full_coefficient(
+            seed in proptest::collection::vec(-2.0..2.0f64, 40),
+            coefficients in proptest::collection::vec(-3.0..3.0f64, 48),
+            n in 1usize..=4,
+            p in 1usize..=2,
+        ) {
+            // The 1×1 fast path and the general one: ẋₖ bit for bit at every order,
+            // whether or not the energy's series is computed beside it.
+            let sys = random_linear(n, p, &seed);
+            let series = |i: usize| {
+                let mut s = [0.0; crate::ph::taylor::COEFFICIENTS];
+                for (k, c) in s.iter_mut().take(6).enumerate() {
+                    *c = coefficients[(6 * i + k) % coefficients.len()];
+                }
+                s
+            };
+            let x: Vec<Series> = (0..n).map(series).collect();
+            let u: Vec<Series> = (n..n + p).map(series).collect();
+            let (mut own_full, mut own_alone) = (Jets::zeros(0), Jets::zeros(0));
+            for k in 0..6 {
+                let (mut full, mut alone) = (vec![0.0; n], vec![f64::NAN; n]);
+                let _ = sys.taylor_coefficient(k, &x, &u, &mut own_full, &mut full);
+                sys.taylor_dynamics(k, &x, &u, &mut own_alone, &mut alone);
+                prop_assert_eq!(
+                    full.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    alone.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    "order {}", k
+                );
+            }
+        }
+
         #[test]
         fn power_balance_holds_for_random_linear_systems(
             seed in proptest::collection::vec(-2.0..2.0f64, 40),

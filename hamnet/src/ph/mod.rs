@@ -241,6 +241,21 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
         f64::NAN
     }
 
+    /// [`PortHamiltonian::taylor_coefficient`] without H, for a loop whose metric does not
+    /// read this model's energy (the paper's metric H1 does not read the controller's). A
+    /// model whose energy costs work beyond its dynamics skips that work here; within one
+    /// step either this or `taylor_coefficient` is called at every order, never a mix.
+    fn taylor_dynamics(
+        &self,
+        k: usize,
+        x: &[Series],
+        u: &[Series],
+        own: &mut Jets,
+        dx: &mut [f64],
+    ) {
+        let _ = self.taylor_coefficient(k, x, u, own, dx);
+    }
+
     /// Coefficient `k` of the series of y from coefficients 0..=k of x (see
     /// [`PortHamiltonian::taylor_coefficient`]; `own` is the same, and this is called
     /// just before `taylor_coefficient` at the same order with the same `x`, so a model

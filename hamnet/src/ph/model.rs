@@ -118,6 +118,16 @@ impl PortHamiltonian for Model {
     ) -> f64 {
         each!(self, s => s.taylor_coefficient(k, x, u, own, dx))
     }
+    fn taylor_dynamics(
+        &self,
+        k: usize,
+        x: &[Series],
+        u: &[Series],
+        own: &mut Jets,
+        dx: &mut [f64],
+    ) {
+        each!(self, s => s.taylor_dynamics(k, x, u, own, dx))
+    }
     fn taylor_output(&self, k: usize, x: &[Series], own: &mut Jets, y: &mut [f64]) {
         each!(self, s => s.taylor_output(k, x, own, y))
     }

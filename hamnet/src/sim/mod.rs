@@ -349,7 +349,7 @@ fn run_piecewise(
             cl.plant.output(&y[..n1], &mut y1);
             // The continuous-time link has no grid: its apply ticks are all 0.
             if let Some(p) = link.on_sample(next_sample, 0, t, &y1) {
-                packets.push(PacketRecord::in_flight(&p));
+                packets.push(PacketRecord::from(p));
             }
             next_sample += 1;
         }
@@ -357,7 +357,7 @@ fn run_piecewise(
             if next_act <= *last && at(next_act) <= t {
                 cl.controller.output(&y[n1..nx], &mut y2);
                 if let Some(p) = a.on_sample(next_act, 0, t, &y2) {
-                    act_packets.push(PacketRecord::in_flight(&p));
+                    act_packets.push(PacketRecord::from(p));
                 }
                 next_act += 1;
             }

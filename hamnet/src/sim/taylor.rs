@@ -48,6 +48,9 @@ pub struct TaylorWork {
     dx1: Vec<f64>,
     dx2: Vec<f64>,
     y2: Vec<f64>,
+    /// 1 / (1 + |ξᵢ|) at the step's start: what each state's coefficients are measured
+    /// against (a division per state and order otherwise).
+    scale: Vec<f64>,
     /// The last tolerance and its [`degree_for`] (a logarithm per piece otherwise).
     cap: (f64, usize),
     /// The state at the start of the piece, for a piece taken again in DOP853 steps.
@@ -76,6 +79,7 @@ impl TaylorWork {
             dx1: vec![0.0; n1],
             dx2: vec![0.0; n2],
             y2: vec![0.0; m],
+            scale: vec![0.0; n1 + n2],
             cap: (f64::NAN, 0),
             start: Vec::with_capacity(n1 + n2 + QUADRATURE_STATES),
             steps: 0,
@@ -180,6 +184,7 @@ where
     let (x1, x2) = (&mut w.x1[..n1], &mut w.x2[..n2]);
     let (u1, u2) = (&mut w.u1[..m], &mut w.u2[..m]);
     let (dx1, dx2, y2) = (&mut w.dx1[..n1], &mut w.dx2[..n2], &mut w.y2[..m]);
+    let scale = &mut w.scale[..nx];
     let y = &mut y[..nx + QUADRATURE_STATES];
     let y_hat = &lp.y_hat[..m];
     // The held inputs: constant series.
@@ -205,6 +210,9 @@ where
         for i in 0..n2 {
             x2[i][0] = y[n1 + i];
         }
+        for i in 0..nx {
+            scale[i] = 1.0 / (1.0 + y[i].abs());
+        }
         let mut chosen = None;
         let mut last_norm = 0.0f64;
         // h_max^p for the degree p reached.
@@ -216,33 +224,38 @@ where
                     u1[j][k] = -y2[j];
                 }
             }
-            let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
-            let h2 = lp
-                .controller
-                .taylor_coefficient(k, x2, u2, &mut w.own2, dx2);
+            // Each model's energy only where the metric reads it.
             w.signal[k] = match lp.metric {
-                Metric::H1 => h1,
-                Metric::H => h1 + h2,
-                Metric::State(i) => x1[i][k],
+                Metric::H1 => {
+                    let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
+                    lp.controller.taylor_dynamics(k, x2, u2, &mut w.own2, dx2);
+                    h1
+                }
+                Metric::H => {
+                    let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
+                    h1 + lp
+                        .controller
+                        .taylor_coefficient(k, x2, u2, &mut w.own2, dx2)
+                }
+                Metric::State(i) => {
+                    lp.plant.taylor_dynamics(k, x1, u1, &mut w.own1, dx1);
+                    lp.controller.taylor_dynamics(k, x2, u2, &mut w.own2, dx2);
+                    x1[i][k]
+                }
             };
             let inv = RECIPROCALS[k + 1];
+            // (f64::max drops a NaN: a coefficient that is not finite is caught in the
+            // step's end state and integrals instead, which every coefficient reaches.)
             let mut norm = 0.0f64;
-            // f64::max drops a NaN: a sum keeps it (and an infinity).
-            let mut finite = 0.0;
             for i in 0..n1 {
                 let c = dx1[i] * inv;
                 x1[i][k + 1] = c;
-                norm = norm.max(c.abs() / (1.0 + y[i].abs()));
-                finite += c.abs();
+                norm = norm.max(c.abs() * scale[i]);
             }
             for i in 0..n2 {
                 let c = dx2[i] * inv;
                 x2[i][k + 1] = c;
-                norm = norm.max(c.abs() / (1.0 + y[n1 + i].abs()));
-                finite += c.abs();
-            }
-            if !(norm + finite + w.signal[k]).is_finite() {
-                return Err(OdeError::StepUnderflow { t });
+                norm = norm.max(c.abs() * scale[n1 + i]);
             }
             let p = k + 1;
             let h_before = h_pow;
@@ -280,6 +293,12 @@ where
             lp.signal_nonnegative,
             &mut y[nx..],
         );
+        // A coefficient that is not finite (a blow-up, a √ or log at 0) makes the end
+        // state or an integral NaN or infinite: the caller takes the piece again in
+        // DOP853 steps from its start.
+        if !y.iter().all(|v| v.is_finite()) {
+            return Err(OdeError::StepUnderflow { t });
+        }
         let step = TaylorStep {
             t0: t,
             degree,

@@ -101,8 +101,16 @@ impl PacketRecord {
         }
     }
 
-    /// A packet never released: still in flight at the end of the run, or lost.
+    /// A packet never released: still in flight at the end of the run, or lost (see also
+    /// the `From<Packet>`, which keeps the packet's y instead of copying it).
     pub fn in_flight(p: &Packet) -> Self {
+        Self::from(p.clone())
+    }
+}
+
+impl From<Packet> for PacketRecord {
+    /// [`PacketRecord::in_flight`] of a packet the caller no longer needs.
+    fn from(p: Packet) -> Self {
         Self {
             seq: p.seq,
             sample_index: p.sample_index,
@@ -110,7 +118,7 @@ impl PacketRecord {
             delay: p.delay,
             t_arrival: p.t_arrival,
             t_applied: None,
-            y: p.y.clone(),
+            y: p.y,
             lost: p.lost,
         }
     }
