@@ -16,7 +16,7 @@ pub use model::Model;
 pub use pendulum::Pendulum;
 pub use taylor::{
     horner, product_coefficient, sin_cos_coefficient, sinh_cosh_coefficient, square_coefficient,
-    Jets, Series, COEFFICIENTS, MAX_DEGREE,
+    Jets, Series, COEFFICIENTS, MAX_DEGREE, RECIPROCALS,
 };
 
 use nalgebra::DMatrix;

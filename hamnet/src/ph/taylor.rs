@@ -69,6 +69,19 @@ impl Jets {
     }
 }
 
+/// 1/k for k < [`COEFFICIENTS`] + 2 (1/0 unused): the recurrences divide by k at every
+/// order, the antiderivatives by k + 1 and k + 2 — a table instead of a division (whose
+/// latency is on every order's critical path).
+pub const RECIPROCALS: [f64; COEFFICIENTS + 2] = {
+    let mut r = [0.0; COEFFICIENTS + 2];
+    let mut k = 1;
+    while k < r.len() {
+        r[k] = 1.0 / k as f64;
+        k += 1;
+    }
+    r
+};
+
 /// Σ cⱼ τʲ (Horner).
 #[inline]
 pub fn horner(c: &[f64], tau: f64) -> f64 {
@@ -118,7 +131,7 @@ fn pair_sums(a: &Series, f: &Series, g: &Series, k: usize) -> (f64, f64) {
         to_f += w * g[k - j];
         to_g += w * f[k - j];
     }
-    let inv = 1.0 / k as f64;
+    let inv = RECIPROCALS[k];
     (to_f * inv, to_g * inv)
 }
 

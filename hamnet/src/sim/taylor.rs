@@ -15,7 +15,7 @@
 
 use super::dop853::{Dim, OdeError};
 use crate::metrics::{Metric, QUADRATURE_STATES};
-use crate::ph::{horner, Jets, PortHamiltonian, Series, COEFFICIENTS, MAX_DEGREE};
+use crate::ph::{horner, Jets, PortHamiltonian, Series, COEFFICIENTS, MAX_DEGREE, RECIPROCALS};
 
 /// The lowest degree a step takes (so that the error estimate has two terms to go by).
 const MIN_DEGREE: usize = 3;
@@ -311,18 +311,6 @@ where
     w.steps += taken as u64;
     Ok(())
 }
-
-/// 1/k for k < [`COEFFICIENTS`] + 2 (1/0 unused): the antiderivatives divide by k + 1
-/// and k + 2 at every coefficient.
-const RECIPROCALS: [f64; COEFFICIENTS + 2] = {
-    let mut r = [0.0; COEFFICIENTS + 2];
-    let mut k = 1;
-    while k < r.len() {
-        r[k] = 1.0 / k as f64;
-        k += 1;
-    }
-    r
-};
 
 /// 1/(i + j + 1) for degrees i, j ≤ [`MAX_DEGREE`] (the Hilbert matrix): ∫₀¹ σ(u)² du =
 /// Σᵢⱼ σᵢσⱼ/(i + j + 1) for σ(u) = Σ σᵢuⁱ.
