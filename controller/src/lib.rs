@@ -58,7 +58,7 @@ impl ControllerPorts {
                 .send_copy(self.batch)
                 .map_err(ipc("cannot publish outputs"))?;
             // Reset in place: entries past `count` are never read, and zeroing the whole
-            // batch (4.6 kB) again was a tenth of a lock-step controller's instructions.
+            // batch (4.6 kB) again was ~6 % of a lock-step controller's instructions per tick.
             self.batch.first_tick += u64::from(self.batch.count);
             self.batch.count = 0;
             self.plant_unwoken = true;

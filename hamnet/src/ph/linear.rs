@@ -213,8 +213,8 @@ impl PortHamiltonian for LinearPh {
     fn has_taylor_form(&self) -> bool {
         true
     }
-    /// ẋₖ = (J − R)M xₖ + G uₖ and Hₖ = ½ Σⱼ xⱼᵀ M x_{k−j} (own series: the components
-    /// of Mx).
+    /// ẋₖ = (J − R)M xₖ + G uₖ ([`PortHamiltonian::taylor_dynamics`]) and
+    /// Hₖ = ½ Σⱼ xⱼᵀ M x_{k−j} (own series: the components of Mx).
     #[inline(always)]
     fn taylor_coefficient(
         &self,
@@ -224,32 +224,22 @@ impl PortHamiltonian for LinearPh {
         own: &mut Jets,
         dx: &mut [f64],
     ) -> f64 {
-        let (n, m) = (self.state_dim(), self.port_dim());
-        if let ([d], [g], [x0], [u0], [dx0]) = (&self.drift[..], &self.g_rows[..], x, u, &mut *dx) {
+        self.taylor_dynamics(k, x, u, own, dx);
+        if let ([_], [_], [x0]) = (&self.drift[..], &self.g_rows[..], x) {
             // One state and one port (the paper's controller): H = ½Mx², no own series.
-            *dx0 = d * x0[k] + g * u0[k];
             return 0.5 * self.m[(0, 0)] * square_coefficient(x0, k);
         }
+        let n = self.state_dim();
         if k == 0 {
             own.ensure(n);
         }
         let mx = &mut own.as_mut_slice()[..n];
-        for (i, di) in dx.iter_mut().enumerate().take(n) {
-            let (d, g) = (&self.drift[i * n..][..n], &self.g_rows[i * m..][..m]);
-            let mut from_x = 0.0;
-            for (dj, xj) in d.iter().zip(x) {
-                from_x += dj * xj[k];
-            }
-            let mut from_u = 0.0;
-            for (gj, uj) in g.iter().zip(u) {
-                from_u += gj * uj[k];
-            }
-            *di = from_x + from_u;
+        for (i, mxi) in mx.iter_mut().enumerate() {
             let mut acc = 0.0;
             for (j, xj) in x.iter().enumerate().take(n) {
                 acc += self.m[(i, j)] * xj[k];
             }
-            mx[i][k] = acc;
+            mxi[k] = acc;
         }
         let mut energy = 0.0;
         for (xi, mxi) in x.iter().zip(mx.iter()) {
@@ -257,7 +247,7 @@ impl PortHamiltonian for LinearPh {
         }
         0.5 * energy
     }
-    /// ẋₖ alone: the energy's own series (Mx) and its products are not needed.
+    /// ẋₖ alone: without the energy's own series (Mx) and its products.
     #[inline(always)]
     fn taylor_dynamics(
         &self,
