@@ -37,7 +37,7 @@ use crate::scenario::{Scenario, ScenarioError};
 use crate::trigger::Trigger;
 use dop853::Dop853Work;
 use ode::OdeWork;
-use piece::{Piece, PieceMethod};
+use piece::{InnerSamples, Piece, PieceMethod};
 use serde::{Deserialize, Serialize};
 
 /// The semantics of a run and how its ODE is integrated (see the module docs).
@@ -338,6 +338,14 @@ fn run_piecewise(
     });
     let mut row = Vec::new();
     let mut y2 = vec![0.0; m];
+    // `exact`'s Taylor steps span sampling instants (a sample reads y1 from the step's
+    // polynomial): the pieces end at arrivals only, where the held input changes. With a
+    // networked actuation the controller's samples stay breakpoints.
+    let steps_span_samples = matches!(method, PieceMethod::Exact { .. })
+        && cl.plant.has_taylor_form()
+        && cl.controller.has_taylor_form()
+        && act.is_none();
+    let mut x1_at = vec![0.0; n1];
 
     // Trace rows on the dt grid, the last one at T.
     let out_ticks = s.ticks();
@@ -405,7 +413,7 @@ fn run_piecewise(
             break;
         }
         let mut t_next = t_end;
-        if next_sample <= last_sample {
+        if next_sample <= last_sample && !steps_span_samples {
             t_next = t_next.min(sample_time(next_sample));
         }
         if let Some(p) = link.next_in_flight() {
@@ -426,7 +434,16 @@ fn run_piecewise(
                 steps.push((t, y.clone()));
             }
             dense.clear();
-            cl.visit(Piece {
+            let mut sampler = Sampler {
+                link: &mut link,
+                packets: &mut packets,
+                next: &mut next_sample,
+                last: last_sample,
+                time: &sample_time,
+                x1: &mut x1_at,
+                y1: &mut y1,
+            };
+            let reached = cl.visit(Piece {
                 t0: t,
                 t1: t_next,
                 y: &mut y,
@@ -439,11 +456,12 @@ fn run_piecewise(
                 rk4: &mut work,
                 steps: record_steps.then_some(&mut steps),
                 dense: record_steps.then_some(&mut dense),
+                samples: steps_span_samples.then_some(&mut sampler as &mut dyn InnerSamples),
             })?;
             rhs_changed = false;
             closed_loop::flush_subnormals(&mut y[..nx]);
             if let Some((layout, tr)) = traced.as_mut() {
-                // Rows on the dt grid inside [t, t_next): from each step's Taylor
+                // Rows on the dt grid inside [t, reached): from each step's Taylor
                 // polynomial or DOP853's 7th-order interpolant, or by cubic Hermite interpolation between
                 // RK4's short steps (4th-order accurate; the metrics come from the
                 // quadrature states, not from these rows).
@@ -456,7 +474,7 @@ fn run_piecewise(
                 let mut evaluated = None;
                 while next_out <= out_ticks {
                     let to = next_out as f64 * s.experiment.dt;
-                    if to >= t_next {
+                    if to >= reached {
                         break;
                     }
                     while seg + 2 < steps.len() && steps[seg + 1].0 <= to {
@@ -502,8 +520,10 @@ fn run_piecewise(
                     next_out += 1;
                 }
             }
+            t = reached;
+        } else {
+            t = t_next;
         }
-        t = t_next;
     }
     let final_h1 = cl.plant.hamiltonian(&y[..n1]);
     let metrics = metrics_from(
@@ -526,6 +546,35 @@ fn run_piecewise(
             dop853: dop.steps,
         },
     })
+}
+
+/// The sensor's sampling instants, for the pieces that take them inside ([`InnerSamples`]).
+struct Sampler<'a, F> {
+    link: &'a mut NetworkLink,
+    packets: &'a mut Vec<PacketRecord>,
+    next: &'a mut u64,
+    last: u64,
+    time: &'a F,
+    x1: &'a mut [f64],
+    y1: &'a mut [f64],
+}
+
+impl<F: Fn(u64) -> f64> InnerSamples for Sampler<'_, F> {
+    fn next(&self) -> Option<f64> {
+        (*self.next <= self.last).then(|| (self.time)(*self.next))
+    }
+    fn scratch(&mut self) -> (&mut [f64], &mut [f64]) {
+        (self.x1, self.y1)
+    }
+    fn take(&mut self) -> Option<f64> {
+        let t = (self.time)(*self.next);
+        // The continuous-time link has no grid: its apply ticks are all 0.
+        if let Some(p) = self.link.on_sample(*self.next, 0, t, self.y1) {
+            self.packets.push(PacketRecord::from(p));
+        }
+        *self.next += 1;
+        self.link.next_in_flight().map(|p| p.t_arrival)
+    }
 }
 
 /// The grid semantics: the three roles stepped together in process

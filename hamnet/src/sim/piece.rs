@@ -4,7 +4,7 @@
 use super::closed_loop::{LoopRhs, LoopVisitor};
 use super::dop853::{dop853_piece_in, DenseStep, Dop853Work, Dynamic, Fixed, OdeError};
 use super::ode::{rk4_piece, OdeWork};
-use super::taylor::{taylor_piece, LoopDims, TaylorLoop, TaylorStep, TaylorWork};
+use super::taylor::{taylor_piece, LoopDims, StepEnd, TaylorLoop, TaylorStep, TaylorWork};
 use crate::metrics::{Metric, QUADRATURE_STATES};
 use crate::ph::{horner, PortHamiltonian};
 
@@ -20,8 +20,22 @@ pub(super) enum PieceMethod {
     Rk4 { max_step: f64 },
 }
 
-/// Integrates y over [t0, t1] with ŷ1 (and ŷ2, when the actuation is networked) held,
-/// pushing every accepted step onto `steps` when it is given (for the trace's rows).
+/// The sampling instants that fall inside a piece, for the Taylor steps of `exact`: a step
+/// reads the plant's output there from its polynomial instead of ending at every sample.
+pub(super) trait InnerSamples {
+    /// The next sampling instant not yet taken.
+    fn next(&self) -> Option<f64>;
+    /// Room for the plant's state and output at a sample (x1, y1).
+    fn scratch(&mut self) -> (&mut [f64], &mut [f64]);
+    /// Takes the next sample, its y1 in [`InnerSamples::scratch`]'s second slice; returns
+    /// the earliest arrival then in flight (a packet it sent may arrive inside the step).
+    fn take(&mut self) -> Option<f64>;
+}
+
+/// Integrates y from t0 towards t1 with ŷ1 (and ŷ2, when the actuation is networked)
+/// held, pushing every accepted step onto `steps` when it is given (for the trace's
+/// rows). With `samples`, t1 is the next arrival (or the end) and the samples before it
+/// are taken on the way; the piece ends early at an arrival one of them causes.
 pub(super) struct Piece<'a> {
     pub t0: f64,
     pub t1: f64,
@@ -38,6 +52,8 @@ pub(super) struct Piece<'a> {
     /// Where DOP853 and the Taylor steps write each accepted step's interpolant (their
     /// steps are too long for a cubic through the step ends to be accurate).
     pub dense: Option<&'a mut Vec<Interpolant>>,
+    /// The samples inside the piece, when its steps may span sampling instants.
+    pub samples: Option<&'a mut dyn InnerSamples>,
 }
 
 /// The states between the ends of one accepted step.
@@ -83,12 +99,13 @@ impl Interpolant {
 }
 
 impl LoopVisitor for Piece<'_> {
-    type Output = Result<(), OdeError>;
+    /// The time reached.
+    type Output = Result<f64, OdeError>;
 
     fn visit<P: PortHamiltonian, C: PortHamiltonian>(
         self,
         mut rhs: LoopRhs<'_, P, C>,
-    ) -> Result<(), OdeError> {
+    ) -> Result<f64, OdeError> {
         let (y_hat, y2_hat) = (self.y_hat, self.y2_hat);
         let reads = rhs.reads();
         debug_assert_eq!(reads + QUADRATURE_STATES, self.y.len());
@@ -96,13 +113,10 @@ impl LoopVisitor for Piece<'_> {
         let mut dense_steps = self.dense;
         let recording = dense_steps.is_some();
         let y = self.y;
+        let mut samples = self.samples;
+        let (mut t0, mut t1) = (self.t0, self.t1);
         if let PieceMethod::Exact { tolerance } = self.method {
             if rhs.plant().has_taylor_form() && rhs.controller().has_taylor_form() {
-                let (kept_steps, kept_dense) = (
-                    steps.as_ref().map_or(0, |s| s.len()),
-                    dense_steps.as_ref().map_or(0, |s| s.len()),
-                );
-                self.taylor.remember(y);
                 let attempt = {
                     let mut observe_any = recorder(&mut steps, &mut dense_steps);
                     let observe = |t: f64, y: &[f64], step: &TaylorStep<'_>| {
@@ -113,34 +127,45 @@ impl LoopVisitor for Piece<'_> {
                         });
                         observe_any(t, y, dense)
                     };
-                    let (t0, t1, w) = (self.t0, self.t1, &mut *self.taylor);
-                    taylor_for(&rhs, t0, t1, y, y_hat, y2_hat, tolerance, w, observe)
+                    let plant = rhs.plant();
+                    let inner = &mut samples;
+                    let cut =
+                        |step: &TaylorStep<'_>, end: f64| take_inside(inner, plant, step, end);
+                    let w = &mut *self.taylor;
+                    taylor_for(&rhs, t0, t1, y, y_hat, y2_hat, tolerance, w, observe, cut)
                 };
-                if attempt.is_ok() {
-                    return Ok(());
+                match attempt {
+                    Ok(reached) => return Ok(reached),
+                    // (The one error the Taylor steps give.)
+                    // A series that is not finite (a √, log or aᵇ at 0 on an expression
+                    // model, or a blow-up) or needs too many steps: the rest of the piece
+                    // (up to the next sample) in DOP853 steps, which either manage or say
+                    // where they failed. Every step before it was taken and kept.
+                    Err(OdeError::StepUnderflow { t }) => {
+                        self.taylor.fallbacks += 1;
+                        t0 = t;
+                        if let Some(next) = samples.as_ref().and_then(|s| s.next()) {
+                            t1 = t1.min(next);
+                        }
+                        if t1 <= t0 {
+                            return Ok(t0);
+                        }
+                    }
                 }
-                // A series that is not finite (a √, log or aᵇ at 0 on an expression
-                // model, or a blow-up) or needs too many steps: the piece again in
-                // DOP853 steps, which either manage or say where they failed.
-                self.taylor.restore(y);
-                if let Some(s) = steps.as_mut() {
-                    s.truncate(kept_steps);
-                }
-                if let Some(s) = dense_steps.as_mut() {
-                    s.truncate(kept_dense);
-                }
-                self.taylor.fallbacks += 1;
             }
         }
         let mut observe_any = recorder(&mut steps, &mut dense_steps);
+        // A piece taken again from where its Taylor steps stopped starts a new ODE for
+        // DOP853's first stage.
+        let same_rhs = self.same_rhs && t0 == self.t0;
         let tolerance = match self.method {
             PieceMethod::Exact { tolerance } => tolerance,
             PieceMethod::Dop853 { tolerance } => tolerance,
             PieceMethod::Rk4 { max_step } => {
                 let mut f = |t: f64, y: &[f64], dy: &mut [f64]| rhs.eval(t, y, y_hat, y2_hat, dy);
                 let observe = |t: f64, y: &[f64]| observe_any(t, y, None);
-                rk4_piece(&mut f, self.t0, self.t1, y, max_step, self.rk4, observe);
-                return Ok(());
+                rk4_piece(&mut f, t0, t1, y, max_step, self.rk4, observe);
+                return Ok(t1);
             }
         };
         let observe = |t: f64, y: &[f64], dense: Option<&DenseStep>| {
@@ -166,9 +191,9 @@ impl LoopVisitor for Piece<'_> {
                         };
                         return dop853_piece_in(
                             Fixed::<{ $n1 + $n2 + QUADRATURE_STATES }>, $n1 + $n2,
-                            &mut f, self.t0, self.t1, y, tolerance,
-                            self.same_rhs, self.dop, observe,
-                        );
+                            &mut f, t0, t1, y, tolerance,
+                            same_rhs, self.dop, observe,
+                        ).map(|()| t1);
                     })*
                     _ => {}
                 }
@@ -182,19 +207,46 @@ impl LoopVisitor for Piece<'_> {
                     // The quadratures are the last components: a constant
                     // number read, so that the stage loops unroll.
                     $($n => dop853_piece_in(
-                        Fixed::<$n>, $n - QUADRATURE_STATES, &mut f, self.t0, self.t1, y, tolerance,
-                        self.same_rhs, self.dop, observe,
+                        Fixed::<$n>, $n - QUADRATURE_STATES, &mut f, t0, t1, y, tolerance,
+                        same_rhs, self.dop, observe,
                     ),)*
                     n => dop853_piece_in(
-                        Dynamic(n), reads, &mut f, self.t0, self.t1, y, tolerance,
-                        self.same_rhs, self.dop, observe,
+                        Dynamic(n), reads, &mut f, t0, t1, y, tolerance,
+                        same_rhs, self.dop, observe,
                     ),
                 }
+                .map(|()| t1)
             };
         }
         // Σ1 and Σ2 of one to four states each, and the three quadratures.
         by_dimension!(5 6 7 8 9 10 11)
     }
+}
+
+/// The samples inside a Taylor step that would end at `end`: each reads the plant's output
+/// from the step's polynomial, up to the first arrival they cause (the held input changes
+/// there; a sample exactly at the step's end is the next step's).
+fn take_inside<P: PortHamiltonian>(
+    samples: &mut Option<&mut dyn InnerSamples>,
+    plant: &P,
+    step: &TaylorStep<'_>,
+    mut end: f64,
+) -> StepEnd {
+    let mut inside = StepEnd::default();
+    let Some(samples) = samples.as_mut() else {
+        return inside;
+    };
+    while let Some(at) = samples.next().filter(|&at| at < end) {
+        let (x1, y1) = samples.scratch();
+        step.plant_state_at(at - step.t0, x1);
+        plant.output(x1, y1);
+        inside.sampled = true;
+        inside.arrival = samples.take();
+        if let Some(arrival) = inside.arrival {
+            end = end.min(arrival);
+        }
+    }
+    inside
 }
 
 /// Records each accepted step's end (and interpolant) where the caller asked for them.
@@ -225,7 +277,8 @@ fn taylor_for<P: PortHamiltonian, C: PortHamiltonian>(
     tolerance: f64,
     w: &mut TaylorWork,
     observe: impl FnMut(f64, &[f64], &TaylorStep<'_>),
-) -> Result<(), OdeError> {
+    cut: impl FnMut(&TaylorStep<'_>, f64) -> StepEnd,
+) -> Result<f64, OdeError> {
     let metric = rhs.metric();
     let lower = |bound: Option<f64>| bound.is_some_and(|b| b >= 0.0);
     let signal_nonnegative = *w.signal_nonnegative.get_or_insert_with(|| match metric {
@@ -246,15 +299,15 @@ fn taylor_for<P: PortHamiltonian, C: PortHamiltonian>(
     match rhs.dims() {
         (2, 1, 1) => {
             let dims = LoopDims(Fixed::<2>, Fixed::<1>, Fixed::<1>);
-            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
+            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe, cut)
         }
         (1, 1, 1) => {
             let dims = LoopDims(Fixed::<1>, Fixed::<1>, Fixed::<1>);
-            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
+            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe, cut)
         }
         (n1, n2, m) => {
             let dims = LoopDims(Dynamic(n1), Dynamic(n2), Dynamic(m));
-            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe)
+            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe, cut)
         }
     }
 }

@@ -3,15 +3,18 @@
 //! computed order by order (Taylor-mode automatic differentiation) and summed at the step's
 //! end.
 //!
-//! Why: a piece lies between two breakpoints (a sample, an arrival), at most h long, and
-//! the loop is analytic there. A series of degree ~8–14 spans a whole piece within the
-//! tolerance, where DOP853 needs a few steps of twelve evaluations each. The degree is
-//! chosen per step: the series grows one order at a time until its last two terms, at the
-//! piece's length, are below the tolerance (Jorba & Zou's estimate of the truncation
-//! error), or until the degree the tolerance calls for, −ln(tol)/2 + 2, after which the
-//! step is shortened to meet it. The quadratures (ISE, IAE, ITAE) are integrated exactly
-//! over the signal's polynomial (of the step's degree), with |s| split at the sign changes
-//! a sampling of it finds.
+//! Why: a piece lies between two breakpoints (arrivals: the held input changes there), and
+//! the loop is analytic there. A series of degree ~8–14 spans a few tenths of a second
+//! within the tolerance, where DOP853 needs a few steps of twelve evaluations each. The
+//! degree is chosen per step: the series grows one order at a time until its last two
+//! terms, at the piece's length, are below the tolerance (Jorba & Zou's estimate of the
+//! truncation error), or until the degree the tolerance calls for, −ln(tol)/2 + 2, after
+//! which the step is shortened to meet it. Sampling instants inside a step read the
+//! plant's output from the step's polynomial (the caller's `cut`), and a sample whose
+//! packet arrives within the step ends the piece there: the series is not cut at every
+//! sample. The quadratures (ISE, IAE, ITAE) are integrated exactly over the signal's
+//! polynomial (of the step's degree), with |s| split at the sign changes a sampling of it
+//! finds.
 
 use super::dop853::{Dim, OdeError};
 use crate::metrics::{Metric, QUADRATURE_STATES};
@@ -23,10 +26,19 @@ const MIN_DEGREE: usize = 3;
 /// Sub-intervals searched for the signal's sign changes when it is not known to be ≥ 0.
 const SIGN_SAMPLES: usize = 16;
 
-/// Steps one piece may take before its series is deemed too slow to converge (the
-/// piece is then the caller's to take in DOP853 steps). A piece of the paper's loop
-/// takes one.
+/// Steps a piece may take in a row without reaching a sample or its end before its series
+/// is deemed too slow to converge (the rest of the piece is then the caller's to take in
+/// DOP853 steps). The paper's loop takes one to three between two samples.
 pub const MAX_STEPS_PER_PIECE: usize = 1000;
+
+/// How far the last term of an accepted series may be, at the step's length, below the
+/// largest of its terms (θ): the series must have turned and be converging there. Why:
+/// the tolerance is mixed (absolute for |ξ| ≪ 1), so a state far below it (a loop that
+/// has settled, after minutes) meets it with a low degree at any length — and a low-degree
+/// polynomial stretched far beyond its reach grows where the loop decays. This bound holds
+/// by itself while ‖ξ‖ ≥ tol/θ (the tolerance is the stricter one there), so it only ever
+/// shortens the steps of a state below ~1e-7.
+const CONVERGENCE: f64 = 1e-3;
 
 /// The highest degree for `tolerance`: −ln(tol)/2 + 2 (Jorba & Zou's optimal degree,
 /// plus two), between 8 and [`MAX_DEGREE`].
@@ -53,8 +65,8 @@ pub struct TaylorWork {
     scale: Vec<f64>,
     /// The last tolerance and its [`degree_for`] (a logarithm per piece otherwise).
     cap: (f64, usize),
-    /// The state at the start of the piece, for a piece taken again in DOP853 steps.
-    start: Vec<f64>,
+    /// The state and integrals at a step's end, kept until they are known to be finite.
+    end: Vec<f64>,
     /// Accepted steps (of the pieces that succeeded).
     pub steps: u64,
     /// Pieces whose series did not converge and that were taken in DOP853 steps.
@@ -81,22 +93,11 @@ impl TaylorWork {
             y2: vec![0.0; m],
             scale: vec![0.0; n1 + n2],
             cap: (f64::NAN, 0),
-            start: Vec::with_capacity(n1 + n2 + QUADRATURE_STATES),
+            end: vec![0.0; n1 + n2 + QUADRATURE_STATES],
             steps: 0,
             fallbacks: 0,
             signal_nonnegative: None,
         }
-    }
-
-    /// Keeps `y` (the state at a piece's start).
-    pub fn remember(&mut self, y: &[f64]) {
-        self.start.clear();
-        self.start.extend_from_slice(y);
-    }
-
-    /// Puts back the state [`TaylorWork::remember`] kept.
-    pub fn restore(&self, y: &mut [f64]) {
-        y.copy_from_slice(&self.start);
     }
 
     fn degree_for(&mut self, tol: f64) -> usize {
@@ -119,6 +120,13 @@ pub struct TaylorStep<'a> {
 }
 
 impl TaylorStep<'_> {
+    /// The plant's state x1 at t0 + τ.
+    pub fn plant_state_at(&self, tau: f64, x1: &mut [f64]) {
+        for (x, c) in x1.iter_mut().zip(self.x1) {
+            *x = horner(&c[..=self.degree], tau);
+        }
+    }
+
     /// The coefficients, state after state (x1 then x2), `degree + 1` each.
     pub fn coefficients(&self) -> Vec<f64> {
         let d = self.degree;
@@ -128,6 +136,18 @@ impl TaylorStep<'_> {
             .flat_map(|c| c[..=d].iter().copied())
             .collect()
     }
+}
+
+/// What the caller made of a step before it is taken ([`taylor_piece`]'s `cut`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepEnd {
+    /// The earliest arrival in flight after the samples inside the step were taken, when
+    /// one was: the held input changes there, so the piece ends there — inside this step
+    /// or a later one.
+    pub arrival: Option<f64>,
+    /// Whether a sample was read inside the step (progress, for
+    /// [`MAX_STEPS_PER_PIECE`]).
+    pub sampled: bool,
 }
 
 /// The models, the signal and the held inputs of one piece.
@@ -155,21 +175,28 @@ pub struct TaylorLoop<'a, P, C> {
 #[derive(Debug, Clone, Copy)]
 pub struct LoopDims<D1, D2, DM>(pub D1, pub D2, pub DM);
 
-/// Integrates y = [x1, x2, ISE, IAE, ITAE] over [t0, t1] in Taylor steps of tolerance
-/// `tol` (mixed absolute/relative per state: each coefficient is measured against
-/// 1 + |ξᵢ(t)|), calling `observe` after every accepted step with its end and polynomial.
+/// Integrates y = [x1, x2, ISE, IAE, ITAE] from t0 towards t1 in Taylor steps of
+/// tolerance `tol` (mixed absolute/relative per state: each coefficient is measured
+/// against 1 + |ξᵢ(t)|). Before a step is taken, `cut` sees its polynomial and where it
+/// would end, reads what falls inside (samples), and may bring the piece's end closer (an
+/// arrival they caused, inside the step or after it); after it is taken, `observe` gets
+/// its end and polynomial. Returns the time reached: t1, or that arrival.
+///
+/// Steps are taken one by one: on an error at `t`, y holds the state at `t` (every step
+/// before it taken, observed and cut), for the caller to go on from there in other steps.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub fn taylor_piece<D1, D2, DM, P, C, O>(
+pub fn taylor_piece<D1, D2, DM, P, C, O, K>(
     dims: LoopDims<D1, D2, DM>,
     lp: &TaylorLoop<'_, P, C>,
     t0: f64,
-    t1: f64,
+    mut t1: f64,
     y: &mut [f64],
     tol: f64,
     w: &mut TaylorWork,
     mut observe: O,
-) -> Result<(), OdeError>
+    mut cut: K,
+) -> Result<f64, OdeError>
 where
     D1: Dim,
     D2: Dim,
@@ -177,6 +204,7 @@ where
     P: PortHamiltonian,
     C: PortHamiltonian,
     O: FnMut(f64, &[f64], &TaylorStep<'_>),
+    K: FnMut(&TaylorStep<'_>, f64) -> StepEnd,
 {
     let (n1, n2, m) = (dims.0.get(), dims.1.get(), dims.2.get());
     let nx = n1 + n2;
@@ -186,6 +214,7 @@ where
     let (dx1, dx2, y2) = (&mut w.dx1[..n1], &mut w.dx2[..n2], &mut w.y2[..m]);
     let scale = &mut w.scale[..nx];
     let y = &mut y[..nx + QUADRATURE_STATES];
+    let end_state = &mut w.end[..nx + QUADRATURE_STATES];
     let y_hat = &lp.y_hat[..m];
     // The held inputs: constant series.
     for j in 0..m {
@@ -197,12 +226,12 @@ where
         }
     }
     let mut t = t0;
-    let mut taken = 0;
+    let mut since_progress = 0;
     while t < t1 {
-        if taken == MAX_STEPS_PER_PIECE {
+        if since_progress == MAX_STEPS_PER_PIECE {
             return Err(OdeError::StepUnderflow { t });
         }
-        taken += 1;
+        since_progress += 1;
         let h_max = t1 - t;
         for i in 0..n1 {
             x1[i][0] = y[i];
@@ -210,51 +239,62 @@ where
         for i in 0..n2 {
             x2[i][0] = y[n1 + i];
         }
+        let mut size = 0.0f64;
         for i in 0..nx {
             scale[i] = 1.0 / (1.0 + y[i].abs());
+            size = size.max(y[i].abs());
         }
         let mut chosen = None;
         let mut last_norm = 0.0f64;
         // h_max^p for the degree p reached.
         let mut h_pow = 1.0;
+        // Whether every coefficient is a number (f64::max drops a NaN from the norms).
+        let mut finite = true;
+        // Order k: ẋ's coefficient k into dx1, dx2 (from x's coefficients 0..=k), and the
+        // signal's coefficient k — each model's energy only where the metric reads it.
+        macro_rules! order {
+            ($k:expr) => {{
+                let k = $k;
+                if lp.y2_hat.is_none() {
+                    lp.controller.taylor_output(k, x2, &mut w.own2, y2);
+                    for j in 0..m {
+                        u1[j][k] = -y2[j];
+                    }
+                }
+                match lp.metric {
+                    Metric::H1 => {
+                        let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
+                        lp.controller.taylor_dynamics(k, x2, u2, &mut w.own2, dx2);
+                        h1
+                    }
+                    Metric::H => {
+                        let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
+                        h1 + lp
+                            .controller
+                            .taylor_coefficient(k, x2, u2, &mut w.own2, dx2)
+                    }
+                    Metric::State(i) => {
+                        lp.plant.taylor_dynamics(k, x1, u1, &mut w.own1, dx1);
+                        lp.controller.taylor_dynamics(k, x2, u2, &mut w.own2, dx2);
+                        x1[i][k]
+                    }
+                }
+            }};
+        }
         for k in 0..cap {
-            if lp.y2_hat.is_none() {
-                lp.controller.taylor_output(k, x2, &mut w.own2, y2);
-                for j in 0..m {
-                    u1[j][k] = -y2[j];
-                }
-            }
-            // Each model's energy only where the metric reads it.
-            w.signal[k] = match lp.metric {
-                Metric::H1 => {
-                    let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
-                    lp.controller.taylor_dynamics(k, x2, u2, &mut w.own2, dx2);
-                    h1
-                }
-                Metric::H => {
-                    let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
-                    h1 + lp
-                        .controller
-                        .taylor_coefficient(k, x2, u2, &mut w.own2, dx2)
-                }
-                Metric::State(i) => {
-                    lp.plant.taylor_dynamics(k, x1, u1, &mut w.own1, dx1);
-                    lp.controller.taylor_dynamics(k, x2, u2, &mut w.own2, dx2);
-                    x1[i][k]
-                }
-            };
+            w.signal[k] = order!(k);
             let inv = RECIPROCALS[k + 1];
-            // (f64::max drops a NaN: a coefficient that is not finite is caught in the
-            // step's end state and integrals instead, which every coefficient reaches.)
             let mut norm = 0.0f64;
             for i in 0..n1 {
                 let c = dx1[i] * inv;
                 x1[i][k + 1] = c;
+                finite &= c.is_finite();
                 norm = norm.max(c.abs() * scale[i]);
             }
             for i in 0..n2 {
                 let c = dx2[i] * inv;
                 x2[i][k + 1] = c;
+                finite &= c.is_finite();
                 norm = norm.max(c.abs() * scale[n1 + i]);
             }
             let p = k + 1;
@@ -274,29 +314,27 @@ where
             }
             last_norm = norm;
         }
-        let (degree, h) = chosen.expect("the loop ends at the cap");
+        let (degree, mut h) = chosen.expect("the loop ends at the cap");
+        // The signal to the states' degree (one order of the energy more): the
+        // quadratures' integrand as exact as the states (with the signal one degree short,
+        // the ISE of H drifts by ~1e-11 a step where the step is as long as the
+        // tolerance allows).
+        w.signal[degree] = match lp.metric {
+            Metric::State(i) => x1[i][degree],
+            _ => order!(degree),
+        };
+        // A coefficient that is not finite (a blow-up, a √ or log at 0): the caller takes
+        // the rest of the piece in DOP853 steps from here.
+        if !finite || !w.signal[..=degree].iter().all(|s| s.is_finite()) {
+            return Err(OdeError::StepUnderflow { t });
+        }
+        // Below tol/θ the tolerance alone does not keep the series converging at h.
+        if size * (CONVERGENCE - tol) < tol {
+            h = h.min(converging_length(x1, x2, degree, h));
+        }
         // A piece may be round-off short (two breakpoints a few ulps apart); a step cut
         // that short means the series does not converge there.
         if h < h_max && h <= f64::EPSILON * t.abs().max(1.0) {
-            return Err(OdeError::StepUnderflow { t });
-        }
-        for i in 0..n1 {
-            y[i] = horner(&x1[i][..=degree], h);
-        }
-        for i in 0..n2 {
-            y[n1 + i] = horner(&x2[i][..=degree], h);
-        }
-        add_quadratures(
-            &w.signal[..degree],
-            t,
-            h,
-            lp.signal_nonnegative,
-            &mut y[nx..],
-        );
-        // A coefficient that is not finite (a blow-up, a √ or log at 0) makes the end
-        // state or an integral NaN or infinite: the caller takes the piece again in
-        // DOP853 steps from its start.
-        if !y.iter().all(|v| v.is_finite()) {
             return Err(OdeError::StepUnderflow { t });
         }
         let step = TaylorStep {
@@ -305,11 +343,79 @@ where
             x1,
             x2,
         };
-        t = if h == h_max { t1 } else { t + h };
+        let mut end = if h == h_max { t1 } else { t + h };
+        let inside = cut(&step, end);
+        if inside.sampled {
+            since_progress = 0;
+        }
+        let mut cut_here = false;
+        if let Some(at) = inside.arrival {
+            debug_assert!(t < at, "an arrival at {at} before the step's start {t}");
+            if at < end {
+                (end, h, cut_here) = (at, at - t, true);
+            } else {
+                t1 = t1.min(at);
+            }
+        }
+        for i in 0..n1 {
+            end_state[i] = horner(&x1[i][..=degree], h);
+        }
+        for i in 0..n2 {
+            end_state[n1 + i] = horner(&x2[i][..=degree], h);
+        }
+        end_state[nx..].copy_from_slice(&y[nx..]);
+        add_quadratures(
+            &w.signal[..=degree],
+            t,
+            h,
+            lp.signal_nonnegative,
+            &mut end_state[nx..],
+        );
+        // Finite coefficients may still overflow at h.
+        if !end_state.iter().all(|v| v.is_finite()) {
+            return Err(OdeError::StepUnderflow { t });
+        }
+        y.copy_from_slice(end_state);
+        super::closed_loop::flush_subnormals(&mut y[..nx]);
+        w.steps += 1;
+        t = end;
         observe(t, y, &step);
+        if cut_here {
+            break;
+        }
     }
-    w.steps += taken as u64;
-    Ok(())
+    Ok(t)
+}
+
+/// The longest h ≤ `h` at which the series' last term (degree `p`) is within
+/// [`CONVERGENCE`] of its largest: ‖c_p‖hᵖ ≤ θ maxⱼ ‖cⱼ‖hʲ (max-norms over the states).
+fn converging_length(x1: &[Series], x2: &[Series], p: usize, h: f64) -> f64 {
+    let norm = |j: usize| {
+        x1.iter()
+            .chain(x2)
+            .fold(0.0f64, |acc, c| acc.max(c[j].abs()))
+    };
+    let last = norm(p);
+    if last == 0.0 {
+        return h;
+    }
+    let terms = (0..p).map(|j| (j, norm(j)));
+    let fits = |len: f64| {
+        let largest = terms
+            .clone()
+            .fold(0.0f64, |acc, (j, n)| acc.max(n * len.powi(j as i32)));
+        last * len.powi(p as i32) <= CONVERGENCE * largest
+    };
+    if fits(h) {
+        return h;
+    }
+    // Each term j alone: ‖c_p‖hᵖ = θ‖cⱼ‖hʲ at h = (θ‖cⱼ‖/‖c_p‖)^(1/(p − j)); the bound
+    // holds up to the largest of these.
+    terms
+        .filter(|&(_, n)| n > 0.0)
+        .map(|(j, n)| (CONVERGENCE * n / last).powf(1.0 / (p - j) as f64))
+        .fold(0.0f64, f64::max)
+        .min(h)
 }
 
 /// 1/(i + j + 1) for degrees i, j ≤ [`MAX_DEGREE`] (the Hilbert matrix): ∫₀¹ σ(u)² du =
@@ -486,11 +592,33 @@ mod tests {
         let mut y = vec![2.5, -0.4, 0.2, 0.0, 0.0, 0.0];
         let mut w = TaylorWork::new(2, 1, 1);
         let dims = LoopDims(Dynamic(2), Dynamic(1), Dynamic(1));
-        taylor_piece(dims, &lp, 1.0, 1.7, &mut y, 1e-10, &mut w, |_, _, _| {}).unwrap();
+        taylor_piece(
+            dims,
+            &lp,
+            1.0,
+            1.7,
+            &mut y,
+            1e-10,
+            &mut w,
+            |_, _, _| {},
+            no_cut,
+        )
+        .unwrap();
         // Dimensions known at compile time: the same operations, the same bits.
         let mut fixed = vec![2.5, -0.4, 0.2, 0.0, 0.0, 0.0];
         let dims = LoopDims(Fixed::<2>, Fixed::<1>, Fixed::<1>);
-        taylor_piece(dims, &lp, 1.0, 1.7, &mut fixed, 1e-10, &mut w, |_, _, _| {}).unwrap();
+        taylor_piece(
+            dims,
+            &lp,
+            1.0,
+            1.7,
+            &mut fixed,
+            1e-10,
+            &mut w,
+            |_, _, _| {},
+            no_cut,
+        )
+        .unwrap();
         assert_eq!(y, fixed);
         let mut f = |t: f64, z: &[f64], dz: &mut [f64]| {
             let u1 = [-controller.output_of(&z[2..3])];
@@ -532,11 +660,25 @@ mod tests {
         let mut y = vec![f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0];
         let mut w = TaylorWork::new(2, 1, 1);
         let dims = LoopDims(Dynamic(2), Dynamic(1), Dynamic(1));
-        let r = taylor_piece(dims, &lp, 0.0, 0.2, &mut y, 1e-10, &mut w, |_, _, _| {});
+        let r = taylor_piece(
+            dims,
+            &lp,
+            0.0,
+            0.2,
+            &mut y,
+            1e-10,
+            &mut w,
+            |_, _, _| {},
+            no_cut,
+        );
         assert!(
             matches!(r, Err(OdeError::StepUnderflow { t }) if t == 0.0),
             "{r:?}"
         );
+    }
+
+    fn no_cut(_: &TaylorStep<'_>, _: f64) -> StepEnd {
+        StepEnd::default()
     }
 
     trait OutputOf {
