@@ -2,8 +2,8 @@
 //! x = (q, p), H = p²/2 + 1 − cos q, J = [[0,1],[−1,0]], R = diag(0, ζ), G = [0; 1].
 
 use super::{
-    sin_cos_coefficient, square_coefficient, ConstantStructure, HessianBounds, Jets,
-    PortHamiltonian, Series, StateBox, StateLabel, StructureError,
+    square_coefficient, ConstantStructure, HessianBounds, Jets, PortHamiltonian, Series, StateBox,
+    StateLabel, StructureError, MAX_DEGREE, RECIPROCALS,
 };
 use nalgebra::{dmatrix, DMatrix};
 
@@ -210,7 +210,18 @@ impl PortHamiltonian for Pendulum {
         let (sin_k, cos_k) = if k == 0 {
             crate::trig::sin_cos(q[0])
         } else {
-            sin_cos_coefficient(q, sin, cos, k)
+            // (sin q)' = p cos q and (cos q)' = −p sin q, as q̇ = p: k·sₖ = Σⱼ pⱼ c_{k−1−j}
+            // — the general recurrence's j·qⱼ is p_{j−1} here, without its products.
+            // Summed from the oldest coefficients to the newest (c_{k−1}, s_{k−1}, of the
+            // order just before), so that the sums need not wait for it until their
+            // last term.
+            assert!(k <= MAX_DEGREE, "degree {k} above {MAX_DEGREE}");
+            let (mut to_sin, mut to_cos) = (0.0, 0.0);
+            for j in (0..k).rev() {
+                to_sin += p[j] * cos[k - 1 - j];
+                to_cos += p[j] * sin[k - 1 - j];
+            }
+            (to_sin * RECIPROCALS[k], -to_cos * RECIPROCALS[k])
         };
         sin[k] = sin_k;
         cos[k] = cos_k;

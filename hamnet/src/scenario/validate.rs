@@ -299,12 +299,16 @@ impl Scenario {
             matches!(self.plant, super::PlantConfig::Ph(_)),
             matches!(self.controller, super::ControllerConfig::Ph(_)),
         );
-        check_columns(
-            &crate::sim::TraceLayout::new(&plant, &controller),
-            n1,
-            n2,
-            named,
-        )?;
+        // The built-in models' columns are distinct by construction (a test says so);
+        // names from a file are checked.
+        if named.0 || named.1 {
+            check_columns(
+                &crate::sim::TraceLayout::new(&plant, &controller),
+                n1,
+                n2,
+                named,
+            )?;
+        }
         validate_trigger("trigger", &self.trigger, m)?;
         validate_loss("network.loss", &self.network.loss)?;
         validate_delay("network.delay", &self.network.delay)?;
@@ -382,5 +386,45 @@ impl Scenario {
             .resolve(&states)
             .map_err(|problem| ScenarioError::new("experiment.metric", problem))?;
         Ok((plant, controller))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ph::{LinearPh, Model, Pendulum};
+    use nalgebra::DMatrix;
+
+    fn linear(n: usize, m: usize) -> Model {
+        let (zero, eye) = (DMatrix::zeros(n, n), DMatrix::identity(n, n));
+        Model::Linear(
+            LinearPh::new(zero.clone(), zero, DMatrix::from_element(n, m, 1.0), eye).unwrap(),
+        )
+    }
+
+    /// Why `validated_models` checks the columns of file-named models only.
+    #[test]
+    fn the_built_in_models_never_name_two_columns_alike() {
+        for m in 1..=3 {
+            let mut plants: Vec<Model> = (1..=4).map(|n| linear(n, m)).collect();
+            let mut controllers: Vec<Model> = (1..=4).map(|n| linear(n, m)).collect();
+            if m == 1 {
+                plants.push(Model::Pendulum(Pendulum::new(0.1).unwrap()));
+                controllers.push(Model::Linear(LinearPh::spring_damper(3.0, 1.0).unwrap()));
+            }
+            for plant in &plants {
+                for controller in &controllers {
+                    let layout = crate::sim::TraceLayout::new(plant, controller);
+                    let (n1, n2) = (plant.state_dim(), controller.state_dim());
+                    assert!(
+                        check_columns(&layout, n1, n2, (false, false)).is_ok(),
+                        "{} ({n1} states) with {} ({n2} states), {m} port(s): {:?}",
+                        plant.name(),
+                        controller.name(),
+                        layout.merged()
+                    );
+                }
+            }
+        }
     }
 }

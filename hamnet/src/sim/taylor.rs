@@ -248,8 +248,8 @@ where
         let mut last_norm = 0.0f64;
         // h_max^p for the degree p reached.
         let mut h_pow = 1.0;
-        // Whether every coefficient is a number (f64::max drops a NaN from the norms).
-        let mut finite = true;
+        // 0 while every coefficient is finite (c·0 is NaN for an infinite or NaN c).
+        let mut nan_check = 0.0f64;
         // Order k: ẋ's coefficient k into dx1, dx2 (from x's coefficients 0..=k), and the
         // signal's coefficient k — each model's energy only where the metric reads it.
         macro_rules! order {
@@ -285,17 +285,20 @@ where
             w.signal[k] = order!(k);
             let inv = RECIPROCALS[k + 1];
             let mut norm = 0.0f64;
+            // (A comparison, not f64::max: a NaN is caught by `nan_check` instead.)
             for i in 0..n1 {
                 let c = dx1[i] * inv;
                 x1[i][k + 1] = c;
-                finite &= c.is_finite();
-                norm = norm.max(c.abs() * scale[i]);
+                nan_check += c * 0.0;
+                let v = c.abs() * scale[i];
+                norm = if v > norm { v } else { norm };
             }
             for i in 0..n2 {
                 let c = dx2[i] * inv;
                 x2[i][k + 1] = c;
-                finite &= c.is_finite();
-                norm = norm.max(c.abs() * scale[n1 + i]);
+                nan_check += c * 0.0;
+                let v = c.abs() * scale[n1 + i];
+                norm = if v > norm { v } else { norm };
             }
             let p = k + 1;
             let h_before = h_pow;
@@ -305,11 +308,13 @@ where
                 break;
             }
             if p == cap {
-                let h = (tol / last_norm)
-                    .powf(1.0 / (p - 1) as f64)
-                    .min((tol / norm).powf(1.0 / p as f64))
-                    .min(h_max);
-                chosen = Some((p, h));
+                // min((tol/‖c_{p−1}‖)^(1/(p−1)), (tol/‖c_p‖)^(1/p)): the second, unless
+                // the term before it is above tol there (one `powf` instead of two).
+                let mut h = (tol / norm).powf(RECIPROCALS[p]);
+                if last_norm * h.powi(p as i32 - 1) > tol {
+                    h = h.min((tol / last_norm).powf(RECIPROCALS[p - 1]));
+                }
+                chosen = Some((p, h.min(h_max)));
                 break;
             }
             last_norm = norm;
@@ -325,7 +330,7 @@ where
         };
         // A coefficient that is not finite (a blow-up, a √ or log at 0): the caller takes
         // the rest of the piece in DOP853 steps from here.
-        if !finite || !w.signal[..=degree].iter().all(|s| s.is_finite()) {
+        if nan_check != 0.0 || !w.signal[..=degree].iter().all(|s| s.is_finite()) {
             return Err(OdeError::StepUnderflow { t });
         }
         // Below tol/θ the tolerance alone does not keep the series converging at h.
