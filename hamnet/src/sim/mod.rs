@@ -37,8 +37,9 @@ use crate::scenario::{Scenario, ScenarioError};
 use crate::trigger::Trigger;
 use dop853::Dop853Work;
 use ode::OdeWork;
-use piece::{InnerSamples, Piece, PieceMethod};
+use piece::{Piece, PieceMethod};
 use serde::{Deserialize, Serialize};
+use taylor::InnerSamples;
 
 /// The semantics of a run and how its ODE is integrated (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -345,7 +346,6 @@ fn run_piecewise(
         && cl.plant.has_taylor_form()
         && cl.controller.has_taylor_form()
         && act.is_none();
-    let mut x1_at = vec![0.0; n1];
 
     // Trace rows on the dt grid, the last one at T.
     let out_ticks = s.ticks();
@@ -440,8 +440,6 @@ fn run_piecewise(
                 next: &mut next_sample,
                 last: last_sample,
                 time: &sample_time,
-                x1: &mut x1_at,
-                y1: &mut y1,
             };
             let reached = cl.visit(Piece {
                 t0: t,
@@ -555,21 +553,16 @@ struct Sampler<'a, F> {
     next: &'a mut u64,
     last: u64,
     time: &'a F,
-    x1: &'a mut [f64],
-    y1: &'a mut [f64],
 }
 
 impl<F: Fn(u64) -> f64> InnerSamples for Sampler<'_, F> {
     fn next(&self) -> Option<f64> {
         (*self.next <= self.last).then(|| (self.time)(*self.next))
     }
-    fn scratch(&mut self) -> (&mut [f64], &mut [f64]) {
-        (self.x1, self.y1)
-    }
-    fn take(&mut self) -> Option<f64> {
+    fn take(&mut self, y1: &[f64]) -> Option<f64> {
         let t = (self.time)(*self.next);
         // The continuous-time link has no grid: its apply ticks are all 0.
-        if let Some(p) = self.link.on_sample(*self.next, 0, t, self.y1) {
+        if let Some(p) = self.link.on_sample(*self.next, 0, t, y1) {
             self.packets.push(PacketRecord::from(p));
         }
         *self.next += 1;

@@ -4,7 +4,7 @@
 use super::closed_loop::{LoopRhs, LoopVisitor};
 use super::dop853::{dop853_piece_in, DenseStep, Dop853Work, Dynamic, Fixed, OdeError};
 use super::ode::{rk4_piece, OdeWork};
-use super::taylor::{taylor_piece, LoopDims, StepEnd, TaylorLoop, TaylorStep, TaylorWork};
+use super::taylor::{taylor_piece, InnerSamples, LoopDims, TaylorLoop, TaylorStep, TaylorWork};
 use crate::metrics::{Metric, QUADRATURE_STATES};
 use crate::ph::{horner, PortHamiltonian};
 
@@ -18,18 +18,6 @@ pub(super) enum PieceMethod {
     Dop853 { tolerance: f64 },
     /// Equal RK4 steps no longer than this.
     Rk4 { max_step: f64 },
-}
-
-/// The sampling instants that fall inside a piece, for the Taylor steps of `exact`: a step
-/// reads the plant's output there from its polynomial instead of ending at every sample.
-pub(super) trait InnerSamples {
-    /// The next sampling instant not yet taken.
-    fn next(&self) -> Option<f64>;
-    /// Room for the plant's state and output at a sample (x1, y1).
-    fn scratch(&mut self) -> (&mut [f64], &mut [f64]);
-    /// Takes the next sample, its y1 in [`InnerSamples::scratch`]'s second slice; returns
-    /// the earliest arrival then in flight (a packet it sent may arrive inside the step).
-    fn take(&mut self) -> Option<f64>;
 }
 
 /// Integrates y from t0 towards t1 with ŷ1 (and ŷ2, when the actuation is networked)
@@ -127,12 +115,8 @@ impl LoopVisitor for Piece<'_> {
                         });
                         observe_any(t, y, dense)
                     };
-                    let plant = rhs.plant();
-                    let inner = &mut samples;
-                    let cut =
-                        |step: &TaylorStep<'_>, end: f64| take_inside(inner, plant, step, end);
-                    let w = &mut *self.taylor;
-                    taylor_for(&rhs, t0, t1, y, y_hat, y2_hat, tolerance, w, observe, cut)
+                    let (w, inner) = (&mut *self.taylor, samples.as_deref_mut());
+                    taylor_for(&rhs, t0, t1, y, y_hat, y2_hat, tolerance, w, observe, inner)
                 };
                 match attempt {
                     Ok(reached) => return Ok(reached),
@@ -223,32 +207,6 @@ impl LoopVisitor for Piece<'_> {
     }
 }
 
-/// The samples inside a Taylor step that would end at `end`: each reads the plant's output
-/// from the step's polynomial, up to the first arrival they cause (the held input changes
-/// there; a sample exactly at the step's end is the next step's).
-fn take_inside<P: PortHamiltonian>(
-    samples: &mut Option<&mut dyn InnerSamples>,
-    plant: &P,
-    step: &TaylorStep<'_>,
-    mut end: f64,
-) -> StepEnd {
-    let mut inside = StepEnd::default();
-    let Some(samples) = samples.as_mut() else {
-        return inside;
-    };
-    while let Some(at) = samples.next().filter(|&at| at < end) {
-        let (x1, y1) = samples.scratch();
-        step.plant_state_at(at - step.t0, x1);
-        plant.output(x1, y1);
-        inside.sampled = true;
-        inside.arrival = samples.take();
-        if let Some(arrival) = inside.arrival {
-            end = end.min(arrival);
-        }
-    }
-    inside
-}
-
 /// Records each accepted step's end (and interpolant) where the caller asked for them.
 fn recorder<'b, 'v>(
     steps: &'b mut Option<&'v mut Vec<(f64, Vec<f64>)>>,
@@ -277,7 +235,7 @@ fn taylor_for<P: PortHamiltonian, C: PortHamiltonian>(
     tolerance: f64,
     w: &mut TaylorWork,
     observe: impl FnMut(f64, &[f64], &TaylorStep<'_>),
-    cut: impl FnMut(&TaylorStep<'_>, f64) -> StepEnd,
+    samples: Option<&mut (impl InnerSamples + ?Sized)>,
 ) -> Result<f64, OdeError> {
     let metric = rhs.metric();
     let lower = |bound: Option<f64>| bound.is_some_and(|b| b >= 0.0);
@@ -299,15 +257,15 @@ fn taylor_for<P: PortHamiltonian, C: PortHamiltonian>(
     match rhs.dims() {
         (2, 1, 1) => {
             let dims = LoopDims(Fixed::<2>, Fixed::<1>, Fixed::<1>);
-            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe, cut)
+            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe, samples)
         }
         (1, 1, 1) => {
             let dims = LoopDims(Fixed::<1>, Fixed::<1>, Fixed::<1>);
-            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe, cut)
+            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe, samples)
         }
         (n1, n2, m) => {
             let dims = LoopDims(Dynamic(n1), Dynamic(n2), Dynamic(m));
-            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe, cut)
+            taylor_piece(dims, &lp, t0, t1, y, tolerance, w, observe, samples)
         }
     }
 }

@@ -67,6 +67,11 @@ pub struct TaylorWork {
     cap: (f64, usize),
     /// The state and integrals at a step's end, kept until they are known to be finite.
     end: Vec<f64>,
+    /// The scaled norm of each order's coefficients (index k: ‖c_k‖).
+    norms: Series,
+    /// The plant's state and output at a sample inside a step.
+    x1_at: Vec<f64>,
+    y1_at: Vec<f64>,
     /// Accepted steps (of the pieces that succeeded).
     pub steps: u64,
     /// Pieces whose series did not converge and that were taken in DOP853 steps.
@@ -94,6 +99,9 @@ impl TaylorWork {
             scale: vec![0.0; n1 + n2],
             cap: (f64::NAN, 0),
             end: vec![0.0; n1 + n2 + QUADRATURE_STATES],
+            norms: [0.0; COEFFICIENTS],
+            x1_at: vec![0.0; n1],
+            y1_at: vec![0.0; m],
             steps: 0,
             fallbacks: 0,
             signal_nonnegative: None,
@@ -120,13 +128,6 @@ pub struct TaylorStep<'a> {
 }
 
 impl TaylorStep<'_> {
-    /// The plant's state x1 at t0 + τ.
-    pub fn plant_state_at(&self, tau: f64, x1: &mut [f64]) {
-        for (x, c) in x1.iter_mut().zip(self.x1) {
-            *x = horner(&c[..=self.degree], tau);
-        }
-    }
-
     /// The coefficients, state after state (x1 then x2), `degree + 1` each.
     pub fn coefficients(&self) -> Vec<f64> {
         let d = self.degree;
@@ -136,18 +137,6 @@ impl TaylorStep<'_> {
             .flat_map(|c| c[..=d].iter().copied())
             .collect()
     }
-}
-
-/// What the caller made of a step before it is taken ([`taylor_piece`]'s `cut`).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct StepEnd {
-    /// The earliest arrival in flight after the samples inside the step were taken, when
-    /// one was: the held input changes there, so the piece ends there — inside this step
-    /// or a later one.
-    pub arrival: Option<f64>,
-    /// Whether a sample was read inside the step (progress, for
-    /// [`MAX_STEPS_PER_PIECE`]).
-    pub sampled: bool,
 }
 
 /// The models, the signal and the held inputs of one piece.
@@ -175,18 +164,30 @@ pub struct TaylorLoop<'a, P, C> {
 #[derive(Debug, Clone, Copy)]
 pub struct LoopDims<D1, D2, DM>(pub D1, pub D2, pub DM);
 
+/// The sampling instants that fall inside a piece, for the Taylor steps of `exact`: a step
+/// reads the plant's output there from its series instead of ending at every sample.
+pub trait InnerSamples {
+    /// The next sampling instant not yet taken.
+    fn next(&self) -> Option<f64>;
+    /// Takes the next sample, the plant's output there `y1`; returns the earliest arrival
+    /// then in flight (a packet it sent may arrive within the piece: the held input
+    /// changes there, and the piece ends there).
+    fn take(&mut self, y1: &[f64]) -> Option<f64>;
+}
+
 /// Integrates y = [x1, x2, ISE, IAE, ITAE] from t0 towards t1 in Taylor steps of
 /// tolerance `tol` (mixed absolute/relative per state: each coefficient is measured
-/// against 1 + |ξᵢ(t)|). Before a step is taken, `cut` sees its polynomial and where it
-/// would end, reads what falls inside (samples), and may bring the piece's end closer (an
-/// arrival they caused, inside the step or after it); after it is taken, `observe` gets
-/// its end and polynomial. Returns the time reached: t1, or that arrival.
+/// against 1 + |ξᵢ(t)|), calling `observe` after every step with its end and polynomial.
+/// With `samples`, the sampling instants on the way are taken from the series (grown to
+/// the degree each needs), and an arrival they cause ends the piece. Returns the time
+/// reached: t1, or that arrival.
 ///
 /// Steps are taken one by one: on an error at `t`, y holds the state at `t` (every step
-/// before it taken, observed and cut), for the caller to go on from there in other steps.
+/// before it taken, observed and its samples taken), for the caller to go on from there
+/// in other steps.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub fn taylor_piece<D1, D2, DM, P, C, O, K>(
+pub fn taylor_piece<D1, D2, DM, P, C, O, S>(
     dims: LoopDims<D1, D2, DM>,
     lp: &TaylorLoop<'_, P, C>,
     t0: f64,
@@ -195,16 +196,16 @@ pub fn taylor_piece<D1, D2, DM, P, C, O, K>(
     tol: f64,
     w: &mut TaylorWork,
     mut observe: O,
-    mut cut: K,
+    mut samples: Option<&mut S>,
 ) -> Result<f64, OdeError>
 where
+    S: InnerSamples + ?Sized,
     D1: Dim,
     D2: Dim,
     DM: Dim,
     P: PortHamiltonian,
     C: PortHamiltonian,
     O: FnMut(f64, &[f64], &TaylorStep<'_>),
-    K: FnMut(&TaylorStep<'_>, f64) -> StepEnd,
 {
     let (n1, n2, m) = (dims.0.get(), dims.1.get(), dims.2.get());
     let nx = n1 + n2;
@@ -212,7 +213,9 @@ where
     let (x1, x2) = (&mut w.x1[..n1], &mut w.x2[..n2]);
     let (u1, u2) = (&mut w.u1[..m], &mut w.u2[..m]);
     let (dx1, dx2, y2) = (&mut w.dx1[..n1], &mut w.dx2[..n2], &mut w.y2[..m]);
+    let (x1_at, y1_at) = (&mut w.x1_at[..n1], &mut w.y1_at[..m]);
     let scale = &mut w.scale[..nx];
+    let norms = &mut w.norms;
     let y = &mut y[..nx + QUADRATURE_STATES];
     let end_state = &mut w.end[..nx + QUADRATURE_STATES];
     let y_hat = &lp.y_hat[..m];
@@ -225,6 +228,37 @@ where
             u1[j][1..=cap].fill(0.0);
         }
     }
+    // Order k: ẋ's coefficient k (from x's coefficients 0..=k) into dx1, dx2, and the
+    // signal's coefficient k — each model's energy only where the metric reads it.
+    macro_rules! order {
+        ($k:expr) => {{
+            let k = $k;
+            if lp.y2_hat.is_none() {
+                lp.controller.taylor_output(k, x2, &mut w.own2, y2);
+                for j in 0..m {
+                    u1[j][k] = -y2[j];
+                }
+            }
+            match lp.metric {
+                Metric::H1 => {
+                    let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
+                    lp.controller.taylor_dynamics(k, x2, u2, &mut w.own2, dx2);
+                    h1
+                }
+                Metric::H => {
+                    let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
+                    h1 + lp
+                        .controller
+                        .taylor_coefficient(k, x2, u2, &mut w.own2, dx2)
+                }
+                Metric::State(i) => {
+                    lp.plant.taylor_dynamics(k, x1, u1, &mut w.own1, dx1);
+                    lp.controller.taylor_dynamics(k, x2, u2, &mut w.own2, dx2);
+                    x1[i][k]
+                }
+            }
+        }};
+    }
     let mut t = t0;
     let mut since_progress = 0;
     while t < t1 {
@@ -232,7 +266,6 @@ where
             return Err(OdeError::StepUnderflow { t });
         }
         since_progress += 1;
-        let h_max = t1 - t;
         for i in 0..n1 {
             x1[i][0] = y[i];
         }
@@ -244,82 +277,104 @@ where
             scale[i] = 1.0 / (1.0 + y[i].abs());
             size = size.max(y[i].abs());
         }
-        let mut chosen = None;
-        let mut last_norm = 0.0f64;
-        // h_max^p for the degree p reached.
-        let mut h_pow = 1.0;
+        // Below tol/θ the tolerance alone does not keep the series converging.
+        let tiny = size * (CONVERGENCE - tol) < tol;
+        // The degree reached: coefficients 0..=p of the states are known, 0..p of the
+        // signal.
+        let mut p = 0;
         // 0 while every coefficient is finite (c·0 is NaN for an infinite or NaN c).
         let mut nan_check = 0.0f64;
-        // Order k: ẋ's coefficient k into dx1, dx2 (from x's coefficients 0..=k), and the
-        // signal's coefficient k — each model's energy only where the metric reads it.
-        macro_rules! order {
-            ($k:expr) => {{
-                let k = $k;
-                if lp.y2_hat.is_none() {
-                    lp.controller.taylor_output(k, x2, &mut w.own2, y2);
-                    for j in 0..m {
-                        u1[j][k] = -y2[j];
-                    }
+        // Grows the series one order.
+        macro_rules! grow {
+            () => {{
+                w.signal[p] = order!(p);
+                let inv = RECIPROCALS[p + 1];
+                let mut norm = 0.0f64;
+                // (A comparison, not f64::max: a NaN is caught by `nan_check`.)
+                for i in 0..n1 {
+                    let c = dx1[i] * inv;
+                    x1[i][p + 1] = c;
+                    nan_check += c * 0.0;
+                    let v = c.abs() * scale[i];
+                    norm = if v > norm { v } else { norm };
                 }
-                match lp.metric {
-                    Metric::H1 => {
-                        let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
-                        lp.controller.taylor_dynamics(k, x2, u2, &mut w.own2, dx2);
-                        h1
+                for i in 0..n2 {
+                    let c = dx2[i] * inv;
+                    x2[i][p + 1] = c;
+                    nan_check += c * 0.0;
+                    let v = c.abs() * scale[n1 + i];
+                    norm = if v > norm { v } else { norm };
+                }
+                p += 1;
+                norms[p] = norm;
+            }};
+        }
+        // Grows the series until its last two terms at `h` are below the tolerance
+        // (Jorba & Zou's estimate of the truncation error) or the cap is reached; whether
+        // the series then holds at h.
+        macro_rules! reach {
+            ($h:expr) => {{
+                let h: f64 = $h;
+                // hᵖ and hᵖ⁻¹ for the degree p reached.
+                let mut h_pow = h.powi(p as i32);
+                let mut h_below = h.powi(p as i32 - 1);
+                loop {
+                    if p >= MIN_DEGREE
+                        && (norms[p - 1] * h_below).max(norms[p] * h_pow) <= tol
+                        && (!tiny || converging_length(x1, x2, p, h) >= h)
+                    {
+                        break true;
                     }
-                    Metric::H => {
-                        let h1 = lp.plant.taylor_coefficient(k, x1, u1, &mut w.own1, dx1);
-                        h1 + lp
-                            .controller
-                            .taylor_coefficient(k, x2, u2, &mut w.own2, dx2)
+                    if p == cap {
+                        break false;
                     }
-                    Metric::State(i) => {
-                        lp.plant.taylor_dynamics(k, x1, u1, &mut w.own1, dx1);
-                        lp.controller.taylor_dynamics(k, x2, u2, &mut w.own2, dx2);
-                        x1[i][k]
-                    }
+                    grow!();
+                    h_below = h_pow;
+                    h_pow *= h;
                 }
             }};
         }
-        for k in 0..cap {
-            w.signal[k] = order!(k);
-            let inv = RECIPROCALS[k + 1];
-            let mut norm = 0.0f64;
-            // (A comparison, not f64::max: a NaN is caught by `nan_check` instead.)
-            for i in 0..n1 {
-                let c = dx1[i] * inv;
-                x1[i][k + 1] = c;
-                nan_check += c * 0.0;
-                let v = c.abs() * scale[i];
-                norm = if v > norm { v } else { norm };
-            }
-            for i in 0..n2 {
-                let c = dx2[i] * inv;
-                x2[i][k + 1] = c;
-                nan_check += c * 0.0;
-                let v = c.abs() * scale[n1 + i];
-                norm = if v > norm { v } else { norm };
-            }
-            let p = k + 1;
-            let h_before = h_pow;
-            h_pow *= h_max;
-            if p >= MIN_DEGREE && (last_norm * h_before).max(norm * h_pow) <= tol {
-                chosen = Some((p, h_max));
-                break;
-            }
-            if p == cap {
+        // The step: up to the next sample (taken from the series, which may bring t1
+        // closer), then the next, … up to t1, or as far as the series at the cap holds.
+        let mut sampled = false;
+        let (end, h) = loop {
+            let next = samples.as_ref().and_then(|s| s.next()).filter(|&s| s < t1);
+            let target = next.unwrap_or(t1);
+            if !reach!(target - t) {
                 // min((tol/‖c_{p−1}‖)^(1/(p−1)), (tol/‖c_p‖)^(1/p)): the second, unless
                 // the term before it is above tol there (one `powf` instead of two).
-                let mut h = (tol / norm).powf(RECIPROCALS[p]);
-                if last_norm * h.powi(p as i32 - 1) > tol {
-                    h = h.min((tol / last_norm).powf(RECIPROCALS[p - 1]));
+                let mut h = (tol / norms[p]).powf(RECIPROCALS[p]);
+                if norms[p - 1] * h.powi(p as i32 - 1) > tol {
+                    h = h.min((tol / norms[p - 1]).powf(RECIPROCALS[p - 1]));
                 }
-                chosen = Some((p, h.min(h_max)));
-                break;
+                if tiny {
+                    h = h.min(converging_length(x1, x2, p, h));
+                }
+                // (h < target − t: the series did not reach the target.)
+                break (t + h, h);
             }
-            last_norm = norm;
+            let (Some(at), Some(inner)) = (next, samples.as_deref_mut()) else {
+                break (t1, t1 - t);
+            };
+            for i in 0..n1 {
+                x1_at[i] = horner(&x1[i][..=p], at - t);
+            }
+            lp.plant.output(x1_at, y1_at);
+            sampled = true;
+            if let Some(arrival) = inner.take(y1_at) {
+                debug_assert!(arrival >= at, "an arrival at {arrival} before its sample");
+                t1 = t1.min(arrival);
+            }
+        };
+        if sampled {
+            since_progress = 0;
         }
-        let (degree, mut h) = chosen.expect("the loop ends at the cap");
+        let degree = p;
+        // A piece may be round-off short (two breakpoints a few ulps apart); a step cut
+        // that short means the series does not converge there.
+        if end < t1 && h <= f64::EPSILON * t.abs().max(1.0) {
+            return Err(OdeError::StepUnderflow { t });
+        }
         // The signal to the states' degree (one order of the energy more): the
         // quadratures' integrand as exact as the states (with the signal one degree short,
         // the ISE of H drifts by ~1e-11 a step where the step is as long as the
@@ -332,35 +387,6 @@ where
         // the rest of the piece in DOP853 steps from here.
         if nan_check != 0.0 || !w.signal[..=degree].iter().all(|s| s.is_finite()) {
             return Err(OdeError::StepUnderflow { t });
-        }
-        // Below tol/θ the tolerance alone does not keep the series converging at h.
-        if size * (CONVERGENCE - tol) < tol {
-            h = h.min(converging_length(x1, x2, degree, h));
-        }
-        // A piece may be round-off short (two breakpoints a few ulps apart); a step cut
-        // that short means the series does not converge there.
-        if h < h_max && h <= f64::EPSILON * t.abs().max(1.0) {
-            return Err(OdeError::StepUnderflow { t });
-        }
-        let step = TaylorStep {
-            t0: t,
-            degree,
-            x1,
-            x2,
-        };
-        let mut end = if h == h_max { t1 } else { t + h };
-        let inside = cut(&step, end);
-        if inside.sampled {
-            since_progress = 0;
-        }
-        let mut cut_here = false;
-        if let Some(at) = inside.arrival {
-            debug_assert!(t < at, "an arrival at {at} before the step's start {t}");
-            if at < end {
-                (end, h, cut_here) = (at, at - t, true);
-            } else {
-                t1 = t1.min(at);
-            }
         }
         for i in 0..n1 {
             end_state[i] = horner(&x1[i][..=degree], h);
@@ -383,11 +409,14 @@ where
         y.copy_from_slice(end_state);
         super::closed_loop::flush_subnormals(&mut y[..nx]);
         w.steps += 1;
+        let step = TaylorStep {
+            t0: t,
+            degree,
+            x1,
+            x2,
+        };
         t = end;
         observe(t, y, &step);
-        if cut_here {
-            break;
-        }
     }
     Ok(t)
 }
@@ -606,7 +635,7 @@ mod tests {
             1e-10,
             &mut w,
             |_, _, _| {},
-            no_cut,
+            None::<&mut NoSamples>,
         )
         .unwrap();
         // Dimensions known at compile time: the same operations, the same bits.
@@ -621,7 +650,7 @@ mod tests {
             1e-10,
             &mut w,
             |_, _, _| {},
-            no_cut,
+            None::<&mut NoSamples>,
         )
         .unwrap();
         assert_eq!(y, fixed);
@@ -674,7 +703,7 @@ mod tests {
             1e-10,
             &mut w,
             |_, _, _| {},
-            no_cut,
+            None::<&mut NoSamples>,
         );
         assert!(
             matches!(r, Err(OdeError::StepUnderflow { t }) if t == 0.0),
@@ -682,8 +711,14 @@ mod tests {
         );
     }
 
-    fn no_cut(_: &TaylorStep<'_>, _: f64) -> StepEnd {
-        StepEnd::default()
+    struct NoSamples;
+    impl InnerSamples for NoSamples {
+        fn next(&self) -> Option<f64> {
+            None
+        }
+        fn take(&mut self, _: &[f64]) -> Option<f64> {
+            None
+        }
     }
 
     trait OutputOf {

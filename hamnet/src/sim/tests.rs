@@ -385,3 +385,37 @@ fn the_rows_of_a_traced_taylor_run_match_dop853s_and_tracing_changes_no_metric()
         .fold(0.0f64, f64::max);
     assert!(worst < 1e-8, "largest difference between the rows: {worst}");
 }
+
+/// `exact`'s Taylor steps span sampling instants: a sample reads y1 from the step's series
+/// and a packet it sends ends the step at its arrival. The samples (and so every packet)
+/// agree with `dop853`'s, which ends a piece at every sample, and there are fewer steps
+/// than samples and arrivals together.
+#[test]
+fn taylor_steps_read_the_samples_inside_them_as_dop853_does_at_its_breakpoints() {
+    for overrides in [
+        &[][..],
+        &["trigger.sigma=0.01"][..],
+        &["trigger.h=0.05"][..],
+    ] {
+        let s = paper(overrides);
+        let a = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap();
+        let mut tight = SimOptions::with(Integrator::Dop853);
+        tight.tolerance = 1e-13;
+        let b = simulate(&s, tight).unwrap();
+        assert_eq!(a.packets.len(), b.packets.len(), "{overrides:?}");
+        for (p, q) in a.packets.iter().zip(&b.packets) {
+            assert_eq!((p.seq, p.sample_index), (q.seq, q.sample_index));
+            assert_eq!((p.t_arrival, p.t_applied), (q.t_arrival, q.t_applied));
+            assert!(
+                (p.y[0] - q.y[0]).abs() <= 1e-9,
+                "{overrides:?}: {p:?} vs {q:?}"
+            );
+        }
+        let breakpoints = a.metrics.samples + a.metrics.delivered;
+        assert!(
+            a.steps.taylor < breakpoints,
+            "{overrides:?}: {} steps for {breakpoints} samples and arrivals",
+            a.steps.taylor
+        );
+    }
+}
