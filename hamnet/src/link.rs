@@ -35,6 +35,10 @@ use crate::trigger::Trigger;
 use std::cmp::Ordering;
 use std::collections::VecDeque;
 
+/// A port vector carried by a packet: inline up to four ports (a packet is made per
+/// transmission and copied into the delay line: two allocations each as a `Vec`).
+pub type PortValues = smallvec::SmallVec<[f64; 4]>;
+
 /// A transmitted sample on its way to the controller.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Packet {
@@ -51,7 +55,7 @@ pub struct Packet {
     /// Grid tick at which the packet takes effect (0 everywhere in continuous time).
     pub apply_tick: u64,
     /// The sampled y1.
-    pub y: Vec<f64>,
+    pub y: PortValues,
     /// Lost in the channel (never in flight, never applied).
     pub lost: bool,
 }
@@ -330,7 +334,7 @@ impl NetworkLink {
             delay,
             t_arrival: t_sample + delay,
             apply_tick,
-            y: y.to_vec(),
+            y: PortValues::from_slice(y),
             lost,
         };
         self.record_fate(lost);
@@ -360,7 +364,7 @@ impl NetworkLink {
             delay: f64::NAN,
             t_arrival: f64::NAN,
             apply_tick: 0,
-            y: y.to_vec(),
+            y: PortValues::from_slice(y),
             lost,
         })
     }
@@ -632,7 +636,7 @@ mod tests {
                 let (tick, t, seq) = packets[i];
                 line.push(Packet {
                     seq, sample_index: seq, t_sample: 0.0, delay: t, t_arrival: t,
-                    apply_tick: tick, y: vec![seq as f64], lost: false,
+                    apply_tick: tick, y: PortValues::from_slice(&[seq as f64]), lost: false,
                 });
             }
             let mut got = Vec::new();

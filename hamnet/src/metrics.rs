@@ -45,6 +45,18 @@ impl MetricSignal {
         }
     }
 
+    /// Resolves the signal against `plant` (its state names are built only for a state:
+    /// a run resolves its metric every time it starts).
+    pub fn resolve_for(&self, plant: &dyn crate::ph::PortHamiltonian) -> Result<Metric, String> {
+        match self {
+            MetricSignal::H1 => Ok(Metric::H1),
+            MetricSignal::H => Ok(Metric::H),
+            MetricSignal::State(_) => {
+                self.resolve(&crate::sim::TraceLayout::plant_state_names(plant))
+            }
+        }
+    }
+
     /// Resolves a state name against the plant's state names (its trace columns).
     pub fn resolve(&self, plant_states: &[String]) -> Result<Metric, String> {
         Ok(match self {

@@ -116,7 +116,7 @@ impl NetMsg {
             delay: self.delay,
             t_arrival: self.t_arrival,
             apply_tick: self.apply_tick,
-            y: self.y[..m].to_vec(),
+            y: hamnet::link::PortValues::from_slice(&self.y[..m]),
             lost: false,
         }
     }

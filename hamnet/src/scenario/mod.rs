@@ -783,11 +783,17 @@ impl Scenario {
 
     /// The metric signal resolved against the plant's states.
     pub fn metric(&self) -> Result<crate::metrics::Metric, ScenarioError> {
-        let plant = self.build_plant()?;
-        let states = crate::sim::TraceLayout::plant_state_names(&plant);
+        self.metric_for(&self.build_plant()?)
+    }
+
+    /// The metric signal resolved against `plant` (the scenario's, already built).
+    pub fn metric_for(
+        &self,
+        plant: &dyn crate::ph::PortHamiltonian,
+    ) -> Result<crate::metrics::Metric, ScenarioError> {
         self.experiment
             .metric
-            .resolve(&states)
+            .resolve_for(plant)
             .map_err(|problem| ScenarioError::new("experiment.metric", problem))
     }
 

@@ -381,9 +381,8 @@ impl Scenario {
             }
         }
         self.region_box()?;
-        let states = crate::sim::TraceLayout::plant_state_names(&plant);
         e.metric
-            .resolve(&states)
+            .resolve_for(&plant)
             .map_err(|problem| ScenarioError::new("experiment.metric", problem))?;
         Ok((plant, controller))
     }

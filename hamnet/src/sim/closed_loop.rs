@@ -276,9 +276,9 @@ impl ClosedLoop {
     ) -> Result<Self, ScenarioError> {
         let (n1, n2, m) = (plant.state_dim(), controller.state_dim(), plant.port_dim());
         Ok(Self {
+            metric: s.metric_for(&plant)?,
             plant,
             controller,
-            metric: s.metric()?,
             n1,
             n2,
             m,

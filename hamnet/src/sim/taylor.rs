@@ -315,9 +315,12 @@ where
         macro_rules! reach {
             ($h:expr) => {{
                 let h: f64 = $h;
-                // hᵖ and hᵖ⁻¹ for the degree p reached.
-                let mut h_pow = h.powi(p as i32);
-                let mut h_below = h.powi(p as i32 - 1);
+                // hᵖ⁻¹ and hᵖ for the degree p reached (products: `powi` with an exponent
+                // known at run time is a call).
+                let (mut h_below, mut h_pow) = (0.0, 1.0);
+                for _ in 0..p {
+                    (h_below, h_pow) = (h_pow, h_pow * h);
+                }
                 loop {
                     if p >= MIN_DEGREE
                         && (norms[p - 1] * h_below).max(norms[p] * h_pow) <= tol
@@ -344,7 +347,7 @@ where
                 // min((tol/‖c_{p−1}‖)^(1/(p−1)), (tol/‖c_p‖)^(1/p)): the second, unless
                 // the term before it is above tol there (one `powf` instead of two).
                 let mut h = (tol / norms[p]).powf(RECIPROCALS[p]);
-                if norms[p - 1] * h.powi(p as i32 - 1) > tol {
+                if norms[p - 1] * (0..p - 1).fold(1.0, |acc, _| acc * h) > tol {
                     h = h.min((tol / norms[p - 1]).powf(RECIPROCALS[p - 1]));
                 }
                 if tiny {

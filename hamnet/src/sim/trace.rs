@@ -101,8 +101,7 @@ impl PacketRecord {
         }
     }
 
-    /// A packet never released: still in flight at the end of the run, or lost (see also
-    /// the `From<Packet>`, which keeps the packet's y instead of copying it).
+    /// A packet never released: still in flight at the end of the run, or lost.
     pub fn in_flight(p: &Packet) -> Self {
         Self::from(p.clone())
     }
@@ -118,7 +117,7 @@ impl From<Packet> for PacketRecord {
             delay: p.delay,
             t_arrival: p.t_arrival,
             t_applied: None,
-            y: p.y,
+            y: p.y.to_vec(),
             lost: p.lost,
         }
     }
