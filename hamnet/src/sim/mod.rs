@@ -1,15 +1,15 @@
 //! The deterministic in-process reference simulator.
 //!
 //! Two semantics of the same loop:
-//! - `exact` / `rk4`: the paper's continuous time. The coupled ODE is integrated
-//!   piecewise between breakpoints (every sampling instant ℓh and every arrival t_k + τ_k)
-//!   so the held input is constant on each piece; `exact` sums the loop's Taylor series
-//!   at tolerance 1e-10 (usually one step per piece, of the degree the piece needs;
-//!   [`taylor`]),
-//!   and takes the Dormand–Prince 8(5,3) steps of DOP853 where a series does not converge
-//!   (`dop853` always does), `rk4` uses classical RK4 with step ≤ h/100 (what
-//!   ERRATA shows reproduces the tolerance-1e-10 event sequences): independent methods
-//!   that must agree.
+//! - `exact` / `dop853` / `rk4`: the paper's continuous time. The coupled ODE is
+//!   integrated piecewise, so that the held input is constant on each piece: `dop853` and
+//!   `rk4` end a piece at every sampling instant ℓh and every arrival t_k + τ_k; `exact`
+//!   sums the loop's Taylor series at tolerance 1e-10 and ends its pieces at arrivals only
+//!   — a sample inside a step reads y1 from the step's series, which grows to the degree
+//!   that sample (and then the arrival it causes) needs ([`taylor`]); it takes the
+//!   Dormand–Prince 8(5,3) steps of DOP853 where a series does not converge. `rk4` uses
+//!   classical RK4 with step ≤ h/100 (what ERRATA shows reproduces the tolerance-1e-10
+//!   event sequences): independent methods that must agree.
 //! - `grid`: the co-simulation semantics of the distributed emulator. Plant and controller
 //!   each take fixed RK4 steps of dt holding the other's output from the step start;
 //!   samples at multiples of h; an arrival takes effect at the first grid time ≥ it.
@@ -45,14 +45,15 @@ use taylor::InnerSamples;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {
-    /// Piecewise and adaptive, tolerance 1e-10, breakpoints at samples and arrivals:
-    /// Taylor series (every model gives its own), Dormand–Prince 8(5,3) (DOP853) steps on
-    /// a piece whose series does not converge.
+    /// Piecewise and adaptive, tolerance 1e-10: Taylor series (every model gives its
+    /// own) from arrival to arrival, the samples on the way read from them; Dormand–Prince
+    /// 8(5,3) (DOP853) steps where a series does not converge.
     #[default]
     Exact,
-    /// The same pieces, always in DOP853 steps (a second opinion on `exact`).
+    /// Pieces from breakpoint to breakpoint (every sample and arrival), in DOP853 steps
+    /// (a second opinion on `exact`).
     Dop853,
-    /// Piecewise RK4 with step ≤ h/100 on the same breakpoints.
+    /// Piecewise RK4 with step ≤ h/100 on the same breakpoints as `dop853`.
     Rk4,
     /// Fixed-step co-simulation on the dt grid (the distributed emulator's semantics).
     Grid,
