@@ -354,13 +354,19 @@ fn run_piecewise(
     let mut t = 0.0;
     let mut next_sample = 0u64;
     loop {
-        if next_sample <= last_sample && sample_time(next_sample) <= t {
-            cl.plant.output(&y[..n1], &mut y1);
-            // The continuous-time link has no grid: its apply ticks are all 0.
-            if let Some(p) = link.on_sample(next_sample, 0, t, &y1) {
-                packets.push(PacketRecord::from(p));
+        {
+            // A sample at this breakpoint (the ones inside a piece are the piece's).
+            let mut sensor = Sampler {
+                link: &mut link,
+                packets: &mut packets,
+                next: &mut next_sample,
+                last: last_sample,
+                time: &sample_time,
+            };
+            if sensor.next().is_some_and(|at| at <= t) {
+                cl.plant.output(&y[..n1], &mut y1);
+                sensor.take(&y1);
             }
-            next_sample += 1;
         }
         if let (Some(a), Some((last, at))) = (act.as_mut(), act_schedule.as_ref()) {
             if next_act <= *last && at(next_act) <= t {
@@ -435,7 +441,7 @@ fn run_piecewise(
                 steps.push((t, y.clone()));
             }
             dense.clear();
-            let mut sampler = Sampler {
+            let mut sensor = Sampler {
                 link: &mut link,
                 packets: &mut packets,
                 next: &mut next_sample,
@@ -455,7 +461,7 @@ fn run_piecewise(
                 rk4: &mut work,
                 steps: record_steps.then_some(&mut steps),
                 dense: record_steps.then_some(&mut dense),
-                samples: steps_span_samples.then_some(&mut sampler as &mut dyn InnerSamples),
+                samples: steps_span_samples.then_some(&mut sensor as &mut dyn InnerSamples),
             })?;
             rhs_changed = false;
             closed_loop::flush_subnormals(&mut y[..nx]);
@@ -547,7 +553,8 @@ fn run_piecewise(
     })
 }
 
-/// The sensor's sampling instants, for the pieces that take them inside ([`InnerSamples`]).
+/// The sensor's sampling instants: taken at a breakpoint by the run loop, inside a piece
+/// by its Taylor steps ([`InnerSamples`]).
 struct Sampler<'a, F> {
     link: &'a mut NetworkLink,
     packets: &'a mut Vec<PacketRecord>,

@@ -120,11 +120,11 @@ impl LoopVisitor for Piece<'_> {
                 };
                 match attempt {
                     Ok(reached) => return Ok(reached),
-                    // (The one error the Taylor steps give.)
-                    // A series that is not finite (a √, log or aᵇ at 0 on an expression
-                    // model, or a blow-up) or needs too many steps: the rest of the piece
-                    // (up to the next sample) in DOP853 steps, which either manage or say
-                    // where they failed. Every step before it was taken and kept.
+                    // (The one error the Taylor steps give.) A series that is not finite
+                    // (a √, log or aᵇ at 0 on an expression model, or a blow-up) or needs
+                    // too many steps: the rest of the piece (up to the next sample) in
+                    // DOP853 steps, which either manage or say where they failed. Every
+                    // step before it was taken and kept.
                     Err(OdeError::StepUnderflow { t }) => {
                         self.taylor.fallbacks += 1;
                         t0 = t;
