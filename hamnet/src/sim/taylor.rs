@@ -339,7 +339,9 @@ where
         }
         // The step: up to the next sample (taken from the series, which may bring t1
         // closer), then the next, … up to t1, or as far as the series at the cap holds.
-        let mut sampled = false;
+        // How far into the step a sample was read (0 before the first: samples inside a
+        // step lie after its start).
+        let mut read_to = 0.0f64;
         let (end, h) = loop {
             let next = samples.as_ref().and_then(|s| s.next()).filter(|&s| s < t1);
             let target = next.unwrap_or(t1);
@@ -353,7 +355,10 @@ where
                 if tiny {
                     h = h.min(converging_length(x1, x2, p, h));
                 }
-                // (h < target − t: the series did not reach the target.)
+                // Never short of a sample already read: the series met the tolerance
+                // there at a lower degree, and more terms do not make it worse. (h <
+                // target − t: the series did not reach the target.)
+                let h = h.max(read_to);
                 break (t + h, h);
             }
             let (Some(at), Some(inner)) = (next, samples.as_deref_mut()) else {
@@ -363,13 +368,13 @@ where
                 x1_at[i] = horner(&x1[i][..=p], at - t);
             }
             lp.plant.output(x1_at, y1_at);
-            sampled = true;
+            read_to = at - t;
             if let Some(arrival) = inner.take(y1_at) {
                 debug_assert!(arrival >= at, "an arrival at {arrival} before its sample");
                 t1 = t1.min(arrival);
             }
         };
-        if sampled {
+        if read_to > 0.0 {
             since_progress = 0;
         }
         let degree = p;
