@@ -48,13 +48,11 @@ impl MetricSignal {
     /// Resolves the signal against `plant` (its state names are built only for a state:
     /// a run resolves its metric every time it starts).
     pub fn resolve_for(&self, plant: &dyn crate::ph::PortHamiltonian) -> Result<Metric, String> {
-        match self {
-            MetricSignal::H1 => Ok(Metric::H1),
-            MetricSignal::H => Ok(Metric::H),
-            MetricSignal::State(_) => {
-                self.resolve(&crate::sim::TraceLayout::plant_state_names(plant))
-            }
-        }
+        let names = match self {
+            MetricSignal::State(_) => crate::sim::TraceLayout::plant_state_names(plant),
+            _ => Vec::new(),
+        };
+        self.resolve(&names)
     }
 
     /// Resolves a state name against the plant's state names (its trace columns).

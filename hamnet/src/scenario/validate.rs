@@ -381,9 +381,7 @@ impl Scenario {
             }
         }
         self.region_box()?;
-        e.metric
-            .resolve_for(&plant)
-            .map_err(|problem| ScenarioError::new("experiment.metric", problem))?;
+        self.metric_for(&plant)?;
         Ok((plant, controller))
     }
 }
