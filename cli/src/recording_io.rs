@@ -72,7 +72,7 @@ pub fn packet_entry(p: &PacketRecord, t_end: f64) -> PacketEntry {
         t_applied: p.t_applied,
         fate,
         delivery_error_us: None,
-        y: p.y.clone(),
+        y: p.y.to_vec(),
     }
 }
 

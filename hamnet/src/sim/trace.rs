@@ -1,6 +1,6 @@
 //! What a run records when asked: the time series and the packet log.
 
-use crate::link::{Fate, Packet};
+use crate::link::{Fate, Packet, PortValues};
 use crate::ph::PortHamiltonian;
 use serde::{Deserialize, Serialize};
 
@@ -54,8 +54,8 @@ pub struct PacketRecord {
     pub t_arrival: f64,
     /// When the controller applied it (the next grid time for `grid`), or None if dropped.
     pub t_applied: Option<f64>,
-    /// The sampled y1.
-    pub y: Vec<f64>,
+    /// The sampled y1 (inline up to four ports: a record per packet allocates nothing).
+    pub y: PortValues,
     /// Lost in the channel.
     pub lost: bool,
 }
@@ -117,7 +117,7 @@ impl From<Packet> for PacketRecord {
             delay: p.delay,
             t_arrival: p.t_arrival,
             t_applied: None,
-            y: p.y.to_vec(),
+            y: p.y,
             lost: p.lost,
         }
     }
