@@ -178,3 +178,41 @@ fn every_example_runs_in_taylor_steps_and_agrees_with_a_tight_dop853() {
         }
     }
 }
+
+/// An energy that is smooth but not analytic — |q − ½|³ written as ((q − ½)²)^1.5, with
+/// 0.75q so that 0 stays the equilibrium — has a series on one side of its kink that
+/// continues analytically as (q − ½)³ on the other: a Taylor step across q = ½ (which the
+/// loop started at q = 1 crosses) would sum the wrong function without any coefficient
+/// blowing up. `exact` must stop its steps short of the zero of a √, log or aᵇ argument
+/// and agree with DOP853 (which evaluates the real function at every stage) as it does
+/// on analytic energies.
+#[test]
+fn exact_does_not_carry_a_series_across_the_kink_of_a_non_analytic_energy() {
+    let kinked = [
+        "plant.hamiltonian=\"p^2/2 + 1 - cos(q) + ((q - 0.5)^2)^1.5 + 0.75*q - 0.125\"",
+        "plant.hamiltonian=\"p^2/2 + 1 - cos(q) + sqrt((q - 0.5)^2)^3 + 0.75*q - 0.125\"",
+    ];
+    for set in kinked {
+        let s = Scenario::from_toml_str(PENDULUM_PH, &[set.to_string()]).unwrap();
+        let a = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap();
+        let mut tight = SimOptions::with(Integrator::Dop853);
+        tight.tolerance = 1e-13;
+        let b = simulate(&s, tight).unwrap();
+        assert!(a.steps.taylor > 0, "{set}: {:?}", a.steps);
+        assert_eq!(a.metrics.transmissions, b.metrics.transmissions, "{set}");
+        for (x, y) in [
+            (a.metrics.ise, b.metrics.ise),
+            (a.metrics.iae, b.metrics.iae),
+            (a.metrics.itae, b.metrics.itae),
+        ] {
+            assert!(
+                (x - y).abs() <= 1e-9 * (1.0 + y.abs()),
+                "{set}: {x} vs {y} ({:?})",
+                a.steps
+            );
+        }
+        for (x, y) in a.metrics.final_state.iter().zip(&b.metrics.final_state) {
+            assert!((x - y).abs() <= 1e-8, "{set}: {x} vs {y}");
+        }
+    }
+}

@@ -101,7 +101,17 @@ pub struct TaylorTape {
     steps: Vec<Step>,
     outputs: Vec<u32>,
     series: usize,
+    /// The series whose zero is a branch point of the real function the tape computes
+    /// (the arguments of its logarithms and square roots; aᵇ is exp(b ln a)).
+    branch_arguments: Vec<u32>,
 }
+
+/// How far a branch argument may move, relative to its value at a step's start, within
+/// the step: |a(τ) − a(0)| ≤ θ|a(0)| keeps it away from its zero with room for the
+/// truncated terms. Why: on the far side of such a zero the real function (|q| = √(q²),
+/// a kink of (q²)^1.5) is not the series' analytic continuation, and nothing in the
+/// coefficients shows it when the continuation is smooth.
+const BRANCH_MARGIN: f64 = 0.5;
 
 impl TaylorTape {
     /// The tape's operations as series primitives.
@@ -189,13 +199,68 @@ impl TaylorTape {
                 Op::Computed => {}
             }
         }
+        let branch_arguments = steps
+            .iter()
+            .filter_map(|step| match *step {
+                Step::Log { a, .. } | Step::Sqrt { a, .. } => Some(a),
+                _ => None,
+            })
+            .collect();
         Self {
             vars,
             constants: constants.to_vec(),
             steps,
             outputs: outputs.to_vec(),
             series,
+            branch_arguments,
         }
+    }
+
+    /// Whether the tape takes a logarithm or a square root (whose argument's zero its
+    /// series may not be carried across: [`TaylorTape::zero_free_length`]).
+    pub fn has_branch_points(&self) -> bool {
+        !self.branch_arguments.is_empty()
+    }
+
+    /// The longest τ ≤ `h` over which every branch argument's series, of degree
+    /// `degree` in `s`, stays within [`BRANCH_MARGIN`] of its value at τ = 0 by the bound
+    /// Σₖ |aₖ| τᵏ (so has no zero there): 0 for an argument that is 0, or not finite, at
+    /// the start.
+    pub fn zero_free_length(&self, s: &[Series], degree: usize, h: f64) -> f64 {
+        let degree = degree.min(MAX_DEGREE);
+        let mut reach = h;
+        for &a in &self.branch_arguments {
+            let a = &s[a as usize];
+            let room = BRANCH_MARGIN * a[0].abs();
+            if !room.is_finite() || room == 0.0 {
+                return 0.0;
+            }
+            let moved = |tau: f64| {
+                let mut acc = 0.0;
+                for c in a[1..=degree].iter().rev() {
+                    acc = acc * tau + c.abs();
+                }
+                acc * tau
+            };
+            if moved(reach) <= room {
+                continue;
+            }
+            // `moved` grows with τ: bisection, keeping the end that is within the room.
+            let (mut inside, mut outside) = (0.0, reach);
+            for _ in 0..60 {
+                let mid = 0.5 * (inside + outside);
+                if moved(mid) <= room {
+                    inside = mid;
+                } else {
+                    outside = mid;
+                }
+                if outside - inside <= 1e-12 * outside {
+                    break;
+                }
+            }
+            reach = inside;
+        }
+        reach
     }
 
     /// How many series [`TaylorTape::coefficient`] needs.
@@ -438,6 +503,66 @@ mod tests {
                 series_sum_matches(text, -x0, x1, x2, tau)?;
             }
         }
+    }
+
+    /// The tape of `text` in x, and its series along x(τ) = x0 + x1 τ to degree 12.
+    fn along_a_line(text: &str, x0: f64, x1: f64) -> (TaylorTape, Vec<Series>) {
+        let mut graph = Graph::new();
+        let (f, _) = parse(text, &OneVar, &mut graph).unwrap();
+        let tt = TaylorTape::new(&Tape::compile(&graph, 1, &[f]));
+        let mut x = [[0.0; COEFFICIENTS]];
+        (x[0][0], x[0][1]) = (x0, x1);
+        let mut s = vec![[0.0; COEFFICIENTS]; tt.series()];
+        for k in 0..=12 {
+            tt.coefficient(k, &x, &mut s);
+        }
+        (tt, s)
+    }
+
+    #[test]
+    fn a_step_stops_short_of_the_zero_of_a_square_root_or_logarithm_argument() {
+        // √((x − ½)²) = |x − ½| from x = 1 at unit speed downwards: the argument
+        // (x − ½)² = (½ − τ)² reaches 0 at τ = ½; within the margin it moves by at most
+        // half its start value, ¼: (½ − τ)² ≥ 1/8 for τ ≤ ½ − 1/√8.
+        let (tt, s) = along_a_line("sqrt((x - 0.5)^2)", 1.0, -1.0);
+        assert!(tt.has_branch_points());
+        let reach = tt.zero_free_length(&s, 12, 2.0);
+        // Σ|aₖ|τᵏ = τ + τ² ≤ 1/8.
+        let expected = (-1.0 + (1.0f64 + 0.5).sqrt()) / 2.0;
+        assert!((reach - expected).abs() < 1e-9, "{reach} vs {expected}");
+        assert!(reach < 0.5);
+        // (x²)^1.5 (a logarithm inside) from x = 2 upwards: the argument grows; a step
+        // is still bounded by how far it may move (here by 2 of its 4).
+        let (tt, s) = along_a_line("(x^2)^1.5", 2.0, 1.0);
+        assert!(tt.has_branch_points());
+        let reach = tt.zero_free_length(&s, 12, 10.0);
+        // 4τ + τ² ≤ 2.
+        assert!((reach - (-2.0 + 6.0f64.sqrt())).abs() < 1e-9, "{reach}");
+        // Short enough steps are not touched; an argument at 0 allows none.
+        assert_eq!(tt.zero_free_length(&s, 12, 0.1), 0.1);
+        let (_, at_zero) = along_a_line("sqrt(x^2)", 0.0, 1.0);
+        assert_eq!(tt_of("sqrt(x^2)").zero_free_length(&at_zero, 12, 1.0), 0.0);
+    }
+
+    #[test]
+    fn analytic_tapes_have_no_branch_points() {
+        for text in [
+            "x^2 + sin(x)",
+            "exp(-x)*cosh(x)",
+            "x^-3",
+            "tanh(x) + atan(x)",
+        ] {
+            let tt = tt_of(text);
+            assert!(!tt.has_branch_points(), "{text}");
+            let s = vec![[1.0; COEFFICIENTS]; tt.series()];
+            assert_eq!(tt.zero_free_length(&s, 12, 5.0), 5.0, "{text}");
+        }
+    }
+
+    fn tt_of(text: &str) -> TaylorTape {
+        let mut graph = Graph::new();
+        let (f, _) = parse(text, &OneVar, &mut graph).unwrap();
+        TaylorTape::new(&Tape::compile(&graph, 1, &[f]))
     }
 
     /// The primitives no parsed expression reaches (x^0 and x^1 fold in the graph).

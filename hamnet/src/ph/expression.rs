@@ -838,6 +838,13 @@ impl PortHamiltonian for ExpressionPh {
         }
         own.set_ahead(k);
     }
+    /// Up to the zero of a √ or log argument, with a margin ([`TaylorTape::zero_free_length`]).
+    fn taylor_reach(&self, own: &Jets, degree: usize, h: f64) -> f64 {
+        if !self.taylor.has_branch_points() {
+            return h;
+        }
+        self.taylor.zero_free_length(own.as_slice(), degree, h)
+    }
 }
 
 impl ExpressionPh {

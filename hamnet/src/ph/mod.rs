@@ -264,6 +264,18 @@ pub trait PortHamiltonian: std::fmt::Debug + Send + Sync {
         let _ = (k, x, own);
         y.fill(f64::NAN);
     }
+
+    /// The longest τ ≤ `h` over which the series of this step (its own series in `own`,
+    /// known to degree `degree`) compute the model's real functions. Why: a function with
+    /// a branch point (√, log, aᵇ) is not, beyond the zero of its argument, the analytic
+    /// continuation its series sums to — |q| = √(q²) continues as q — and when that
+    /// continuation is smooth no coefficient shows it. A model analytic everywhere (the
+    /// default, every built-in model) returns `h`.
+    #[inline(always)]
+    fn taylor_reach(&self, own: &Jets, degree: usize, h: f64) -> f64 {
+        let _ = (own, degree);
+        h
+    }
 }
 
 /// ẋ = (J(x) − R(x))∇H(x) + G(x)u evaluated from the matrix accessors: the reference

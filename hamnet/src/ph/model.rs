@@ -131,4 +131,8 @@ impl PortHamiltonian for Model {
     fn taylor_output(&self, k: usize, x: &[Series], own: &mut Jets, y: &mut [f64]) {
         each!(self, s => s.taylor_output(k, x, own, y))
     }
+    #[inline(always)]
+    fn taylor_reach(&self, own: &Jets, degree: usize, h: f64) -> f64 {
+        each!(self, s => s.taylor_reach(own, degree, h))
+    }
 }

@@ -44,6 +44,12 @@ impl Jets {
         (&mut self.data[..K]).try_into().expect("K series")
     }
 
+    /// The series.
+    #[inline(always)]
+    pub fn as_slice(&self) -> &[Series] {
+        &self.data
+    }
+
     /// The series, to write.
     #[inline(always)]
     pub fn as_mut_slice(&mut self) -> &mut [Series] {

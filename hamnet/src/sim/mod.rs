@@ -574,6 +574,9 @@ impl<F: Fn(u64) -> f64> InnerSamples for Sampler<'_, F> {
             self.packets.push(PacketRecord::from(p));
         }
         *self.next += 1;
+        self.next_arrival()
+    }
+    fn next_arrival(&self) -> Option<f64> {
         self.link.next_in_flight().map(|p| p.t_arrival)
     }
 }

@@ -122,14 +122,17 @@ impl LoopVisitor for Piece<'_> {
                     Ok(reached) => return Ok(reached),
                     // (The one error the Taylor steps give.) A series that is not finite
                     // (a √, log or aᵇ at 0 on an expression model, or a blow-up) or needs
-                    // too many steps: the rest of the piece (up to the next sample) in
-                    // DOP853 steps, which either manage or say where they failed. Every
-                    // step before it was taken and kept.
+                    // too many steps: the rest of the piece (up to the next sample, or an
+                    // arrival one the steps took causes before it) in DOP853 steps,
+                    // which either manage or say where they failed. Every step before
+                    // it was taken and kept.
                     Err(OdeError::StepUnderflow { t }) => {
                         self.taylor.fallbacks += 1;
                         t0 = t;
-                        if let Some(next) = samples.as_ref().and_then(|s| s.next()) {
-                            t1 = t1.min(next);
+                        if let Some(s) = samples.as_ref() {
+                            for bound in [s.next(), s.next_arrival()].into_iter().flatten() {
+                                t1 = t1.min(bound);
+                            }
                         }
                         if t1 <= t0 {
                             return Ok(t0);

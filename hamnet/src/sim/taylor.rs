@@ -40,6 +40,13 @@ pub const MAX_STEPS_PER_PIECE: usize = 1000;
 /// shortens the steps of a state below ~1e-7.
 const CONVERGENCE: f64 = 1e-3;
 
+/// Steps in a row that a model's branch point ([`PortHamiltonian::taylor_reach`]) may
+/// shorten before the rest of the piece, up to the next sample, is left to DOP853 steps.
+/// Why: a step ends with a margin short of the argument's zero, so steps towards a zero
+/// the trajectory reaches (a kink it crosses) shrink geometrically and never get there;
+/// DOP853, which evaluates the real function, crosses it.
+const MAX_STEPS_SHORT_OF_A_BRANCH_POINT: usize = 16;
+
 /// The highest degree for `tolerance`: −ln(tol)/2 + 2 (Jorba & Zou's optimal degree,
 /// plus two), between 8 and [`MAX_DEGREE`].
 pub fn degree_for(tolerance: f64) -> usize {
@@ -173,6 +180,10 @@ pub trait InnerSamples {
     /// then in flight (a packet it sent may arrive within the piece: the held input
     /// changes there, and the piece ends there).
     fn take(&mut self, y1: &[f64]) -> Option<f64>;
+    /// The earliest arrival in flight (where a piece that the Taylor steps left part-way
+    /// must end: a sample they took may have sent a packet that arrives before the next
+    /// sample).
+    fn next_arrival(&self) -> Option<f64>;
 }
 
 /// Integrates y = [x1, x2, ISE, IAE, ITAE] from t0 towards t1 in Taylor steps of
@@ -261,8 +272,11 @@ where
     }
     let mut t = t0;
     let mut since_progress = 0;
+    let mut short_of_a_branch_point = 0;
     while t < t1 {
-        if since_progress == MAX_STEPS_PER_PIECE {
+        if since_progress == MAX_STEPS_PER_PIECE
+            || short_of_a_branch_point == MAX_STEPS_SHORT_OF_A_BRANCH_POINT
+        {
             return Err(OdeError::StepUnderflow { t });
         }
         since_progress += 1;
@@ -337,11 +351,22 @@ where
                 }
             }};
         }
+        // How far (≤ h) both models' series are their real functions (the argument of a
+        // √ or log kept away from 0), from their own series of the degree reached.
+        macro_rules! models_reach {
+            ($h:expr) => {{
+                let h: f64 = $h;
+                let plant = lp.plant.taylor_reach(&w.own1, p - 1, h);
+                plant.min(lp.controller.taylor_reach(&w.own2, p - 1, h))
+            }};
+        }
         // The step: up to the next sample (taken from the series, which may bring t1
-        // closer), then the next, … up to t1, or as far as the series at the cap holds.
+        // closer), then the next, … up to t1, or as far as the series at the cap holds
+        // (and the models' functions are theirs).
         // How far into the step a sample was read (0 before the first: samples inside a
         // step lie after its start).
         let mut read_to = 0.0f64;
+        let mut short = false;
         let (end, h) = loop {
             let next = samples.as_ref().and_then(|s| s.next()).filter(|&s| s < t1);
             let target = next.unwrap_or(t1);
@@ -355,10 +380,19 @@ where
                 if tiny {
                     h = h.min(converging_length(x1, x2, p, h));
                 }
+                let reach = models_reach!(h);
+                short = reach < h;
                 // Never short of a sample already read: the series met the tolerance
-                // there at a lower degree, and more terms do not make it worse. (h <
-                // target − t: the series did not reach the target.)
-                let h = h.max(read_to);
+                // there at a lower degree, and more terms do not make it worse (nor
+                // bring a branch point's argument, kept well inside its margin there,
+                // to 0). (h < target − t: the series did not reach the target.)
+                let h = reach.max(read_to);
+                break (t + h, h);
+            }
+            let reach = models_reach!(target - t);
+            if reach < target - t {
+                short = true;
+                let h = reach.max(read_to);
                 break (t + h, h);
             }
             let (Some(at), Some(inner)) = (next, samples.as_deref_mut()) else {
@@ -377,6 +411,11 @@ where
         if read_to > 0.0 {
             since_progress = 0;
         }
+        short_of_a_branch_point = if short {
+            short_of_a_branch_point + 1
+        } else {
+            0
+        };
         let degree = p;
         // A piece may be round-off short (two breakpoints a few ulps apart); a step cut
         // that short means the series does not converge there.
@@ -725,6 +764,9 @@ mod tests {
             None
         }
         fn take(&mut self, _: &[f64]) -> Option<f64> {
+            None
+        }
+        fn next_arrival(&self) -> Option<f64> {
             None
         }
     }
