@@ -29,7 +29,7 @@ pub struct Budget {
     pub runs: usize,
     /// Seed of the search (candidates are a pure function of it).
     pub seed: u64,
-    /// Horizon T of each run [s].
+    /// Horizon T of each run (s).
     pub horizon: f64,
     /// Largest initial plant energy H1(x1(0)) tried.
     pub max_energy: f64,

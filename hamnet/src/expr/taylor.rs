@@ -223,7 +223,7 @@ impl TaylorTape {
     }
 
     /// The longest τ ≤ `h` over which every branch argument's series, of degree
-    /// `degree` in `s`, stays within [`BRANCH_MARGIN`] of its value at τ = 0 by the bound
+    /// `degree` in `s`, stays within half (`BRANCH_MARGIN`) of its value at τ = 0 by the bound
     /// Σₖ |aₖ| τᵏ (so has no zero there): 0 for an argument that is 0, or not finite, at
     /// the start.
     pub fn zero_free_length(&self, s: &[Series], degree: usize, h: f64) -> f64 {

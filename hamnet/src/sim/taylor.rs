@@ -14,7 +14,9 @@
 //! packet arrives within the step ends the piece there: the series is not cut at every
 //! sample. The quadratures (ISE, IAE, ITAE) are integrated exactly over the signal's
 //! polynomial (of the step's degree), with |s| split at the sign changes a sampling of it
-//! finds.
+//! finds. A model whose functions have branch points (an expression's √ and log) bounds
+//! each step short of them ([`PortHamiltonian::taylor_reach`]): the loop is analytic
+//! between breakpoints only as far as they.
 
 use super::dop853::{Dim, OdeError};
 use crate::metrics::{Metric, QUADRATURE_STATES};
