@@ -183,9 +183,11 @@ fn every_example_runs_in_taylor_steps_and_agrees_with_a_tight_dop853() {
 /// 0.75q so that 0 stays the equilibrium — has a series on one side of its kink that
 /// continues analytically as (q − ½)³ on the other: a Taylor step across q = ½ (which the
 /// loop started at q = 1 crosses) would sum the wrong function without any coefficient
-/// blowing up. `exact` must stop its steps short of the zero of a √, log or aᵇ argument
-/// and agree with DOP853 (which evaluates the real function at every stage) as it does
-/// on analytic energies.
+/// blowing up (it did: the ISE 9e-4 relative off). `exact` must stop its steps short of
+/// the zero of a √, log or aᵇ argument, cross the kink in DOP853 steps (which evaluate the
+/// real function at every stage) and be as close to a tight DOP853 as DOP853 at its own
+/// tolerance — across a kink that is not 1e-9: the third derivative jumps there, and
+/// DOP853 at 1e-10 is ~5e-9 relative off in the ISE.
 #[test]
 fn exact_does_not_carry_a_series_across_the_kink_of_a_non_analytic_energy() {
     let kinked = [
@@ -198,21 +200,28 @@ fn exact_does_not_carry_a_series_across_the_kink_of_a_non_analytic_energy() {
         let mut tight = SimOptions::with(Integrator::Dop853);
         tight.tolerance = 1e-13;
         let b = simulate(&s, tight).unwrap();
+        let d = simulate(&s, SimOptions::with(Integrator::Dop853)).unwrap();
         assert!(a.steps.taylor > 0, "{set}: {:?}", a.steps);
+        assert!(
+            a.steps.taylor_fallbacks > 0,
+            "{set}: the kink crossed in Taylor steps"
+        );
         assert_eq!(a.metrics.transmissions, b.metrics.transmissions, "{set}");
-        for (x, y) in [
-            (a.metrics.ise, b.metrics.ise),
-            (a.metrics.iae, b.metrics.iae),
-            (a.metrics.itae, b.metrics.itae),
+        let [ma, mb, md] = [&a.metrics, &b.metrics, &d.metrics];
+        for (x, y, z) in [
+            (ma.ise, mb.ise, md.ise),
+            (ma.iae, mb.iae, md.iae),
+            (ma.itae, mb.itae, md.itae),
         ] {
+            let dop853s = (z - y).abs().max(1e-9 * (1.0 + y.abs()));
             assert!(
-                (x - y).abs() <= 1e-9 * (1.0 + y.abs()),
-                "{set}: {x} vs {y} ({:?})",
+                (x - y).abs() <= 2.0 * dop853s,
+                "{set}: {x} vs {y} (DOP853 at 1e-10: {z}; {:?})",
                 a.steps
             );
         }
-        for (x, y) in a.metrics.final_state.iter().zip(&b.metrics.final_state) {
-            assert!((x - y).abs() <= 1e-8, "{set}: {x} vs {y}");
+        for (x, y) in ma.final_state.iter().zip(&mb.final_state) {
+            assert!((x - y).abs() <= 1e-7, "{set}: {x} vs {y}");
         }
     }
 }

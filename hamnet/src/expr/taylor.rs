@@ -222,10 +222,11 @@ impl TaylorTape {
         !self.branch_arguments.is_empty()
     }
 
-    /// The longest τ ≤ `h` over which every branch argument's series, of degree
-    /// `degree` in `s`, stays within half (`BRANCH_MARGIN`) of its value at τ = 0 by the bound
-    /// Σₖ |aₖ| τᵏ (so has no zero there): 0 for an argument that is 0, or not finite, at
-    /// the start.
+    /// The longest τ ≤ `h` over which no branch argument's series, of degree `degree` in
+    /// `s`, comes closer to 0 than half its value at τ = 0 (`BRANCH_MARGIN`), by the bound
+    /// |a(τ)| ≥ |a₀| − Σₖ max(0, −sign(a₀) aₖ) τᵏ: only the terms that pull towards 0
+    /// count (an argument moving away from its zero does not limit the step). 0 for an
+    /// argument that is 0, or not finite, at the start.
     pub fn zero_free_length(&self, s: &[Series], degree: usize, h: f64) -> f64 {
         let degree = degree.min(MAX_DEGREE);
         let mut reach = h;
@@ -235,17 +236,25 @@ impl TaylorTape {
             if !room.is_finite() || room == 0.0 {
                 return 0.0;
             }
+            let towards_zero = -a[0].signum();
             let moved = |tau: f64| {
                 let mut acc = 0.0;
                 for c in a[1..=degree].iter().rev() {
-                    acc = acc * tau + c.abs();
+                    let pull = towards_zero * c;
+                    // (A comparison, not f64::max: a NaN stays and allows no step.)
+                    acc = acc * tau
+                        + if pull > 0.0 || pull.is_nan() {
+                            pull
+                        } else {
+                            0.0
+                        };
                 }
                 acc * tau
             };
             if moved(reach) <= room {
                 continue;
             }
-            // `moved` grows with τ: bisection, keeping the end that is within the room.
+            // `moved` grows with τ (its terms are ≥ 0): bisection, keeping the end that is within the room.
             let (mut inside, mut outside) = (0.0, reach);
             for _ in 0..60 {
                 let mid = 0.5 * (inside + outside);
@@ -522,24 +531,25 @@ mod tests {
     #[test]
     fn a_step_stops_short_of_the_zero_of_a_square_root_or_logarithm_argument() {
         // √((x − ½)²) = |x − ½| from x = 1 at unit speed downwards: the argument
-        // (x − ½)² = (½ − τ)² reaches 0 at τ = ½; within the margin it moves by at most
-        // half its start value, ¼: (½ − τ)² ≥ 1/8 for τ ≤ ½ − 1/√8.
+        // (x − ½)² = ¼ − τ + τ² reaches 0 at τ = ½. Its term −τ pulls it towards 0, τ²
+        // away: within the margin −τ takes at most half of ¼.
         let (tt, s) = along_a_line("sqrt((x - 0.5)^2)", 1.0, -1.0);
         assert!(tt.has_branch_points());
         let reach = tt.zero_free_length(&s, 12, 2.0);
-        // Σ|aₖ|τᵏ = τ + τ² ≤ 1/8.
-        let expected = (-1.0 + (1.0f64 + 0.5).sqrt()) / 2.0;
-        assert!((reach - expected).abs() < 1e-9, "{reach} vs {expected}");
-        assert!(reach < 0.5);
-        // (x²)^1.5 (a logarithm inside) from x = 2 upwards: the argument grows; a step
-        // is still bounded by how far it may move (here by 2 of its 4).
-        let (tt, s) = along_a_line("(x^2)^1.5", 2.0, 1.0);
+        assert!((reach - 0.125).abs() < 1e-9, "{reach}");
+        // (x²)^1.5 (a logarithm inside) from x = 2 downwards: 4 − 4τ + τ², 4τ ≤ 2.
+        let (tt, s) = along_a_line("(x^2)^1.5", 2.0, -1.0);
         assert!(tt.has_branch_points());
         let reach = tt.zero_free_length(&s, 12, 10.0);
-        // 4τ + τ² ≤ 2.
-        assert!((reach - (-2.0 + 6.0f64.sqrt())).abs() < 1e-9, "{reach}");
-        // Short enough steps are not touched; an argument at 0 allows none.
+        assert!((reach - 0.5).abs() < 1e-9, "{reach}");
+        // Short enough steps are not touched.
         assert_eq!(tt.zero_free_length(&s, 12, 0.1), 0.1);
+        // Upwards the argument moves away from its zero: no bound at all.
+        let (tt, s) = along_a_line("(x^2)^1.5", 2.0, 1.0);
+        assert_eq!(tt.zero_free_length(&s, 12, 10.0), 10.0);
+        let (tt, s) = along_a_line("log(cosh(x))", 2.0, 1.0);
+        assert_eq!(tt.zero_free_length(&s, 12, 3.0), 3.0);
+        // An argument at 0 allows no step.
         let (_, at_zero) = along_a_line("sqrt(x^2)", 0.0, 1.0);
         assert_eq!(tt_of("sqrt(x^2)").zero_free_length(&at_zero, 12, 1.0), 0.0);
     }

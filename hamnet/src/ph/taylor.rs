@@ -6,8 +6,8 @@
 //!
 //! [`PortHamiltonian::taylor_coefficient`]: super::PortHamiltonian::taylor_coefficient
 
-/// Highest degree a series holds. Why 32: at tolerance 1e-10 a step takes degree 14 at
-/// most (the integrator's cap is −ln(tol)/2 + 2), at 1e-15 20; the rest is room.
+/// Highest degree a series holds. Why 32: at tolerance 1e-10 a step takes degree 16 at
+/// most (the integrator's cap is −ln(tol)/2 + 4), at 1e-15 22; the rest is room.
 pub const MAX_DEGREE: usize = 32;
 
 /// Coefficients per series (degrees 0..=[`MAX_DEGREE`]).

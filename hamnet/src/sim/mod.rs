@@ -7,7 +7,8 @@
 //!   sums the loop's Taylor series at tolerance 1e-10 and ends its pieces at arrivals only
 //!   — a sample inside a step reads y1 from the step's series, which grows to the degree
 //!   that sample (and then the arrival it causes) needs ([`taylor`]); it takes the
-//!   Dormand–Prince 8(5,3) steps of DOP853 where a series does not converge. `rk4` uses
+//!   Dormand–Prince 8(5,3) steps of DOP853 where a series does not converge (or keeps
+//!   stopping short of the zero of a √ or log argument, a kink it may not cross). `rk4` uses
 //!   classical RK4 with step ≤ h/100 (what ERRATA shows reproduces the tolerance-1e-10
 //!   event sequences): independent methods that must agree.
 //! - `grid`: the co-simulation semantics of the distributed emulator. Plant and controller
@@ -47,7 +48,8 @@ use taylor::InnerSamples;
 pub enum Integrator {
     /// Piecewise and adaptive, tolerance 1e-10: Taylor series (every model gives its
     /// own) from arrival to arrival, the samples on the way read from them; Dormand–Prince
-    /// 8(5,3) (DOP853) steps where a series does not converge.
+    /// 8(5,3) (DOP853) steps where a series does not converge or keeps stopping short of
+    /// a √/log argument's zero.
     #[default]
     Exact,
     /// Pieces from breakpoint to breakpoint (every sample and arrival), in DOP853 steps
@@ -141,8 +143,9 @@ pub struct SimResult {
 pub struct StepCounts {
     /// Accepted Taylor steps.
     pub taylor: u64,
-    /// Pieces whose Taylor series did not converge (not finite, or too many steps), taken
-    /// again in DOP853 steps.
+    /// Pieces whose Taylor series did not converge (not finite, too many steps, or steps
+    /// that kept stopping short of a √/log argument's zero), their rest taken in DOP853
+    /// steps.
     pub taylor_fallbacks: u64,
     /// Accepted DOP853 steps.
     pub dop853: u64,

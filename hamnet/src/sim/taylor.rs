@@ -8,7 +8,7 @@
 //! within the tolerance, where DOP853 needs a few steps of twelve evaluations each. The
 //! degree is chosen per step: the series grows one order at a time until its last two
 //! terms, at the piece's length, are below the tolerance (Jorba & Zou's estimate of the
-//! truncation error), or until the degree the tolerance calls for, −ln(tol)/2 + 2, after
+//! truncation error), or until the degree the tolerance calls for, −ln(tol)/2 + 4, after
 //! which the step is shortened to meet it. Sampling instants inside a step read the
 //! plant's output from the step's polynomial (the caller's `cut`), and a sample whose
 //! packet arrives within the step ends the piece there: the series is not cut at every
@@ -46,13 +46,18 @@ const CONVERGENCE: f64 = 1e-3;
 /// shorten before the rest of the piece, up to the next sample, is left to DOP853 steps.
 /// Why: a step ends with a margin short of the argument's zero, so steps towards a zero
 /// the trajectory reaches (a kink it crosses) shrink geometrically and never get there;
-/// DOP853, which evaluates the real function, crosses it.
+/// DOP853, which evaluates the real function, crosses it (up to the next sample, or an
+/// arrival before it).
 const MAX_STEPS_SHORT_OF_A_BRANCH_POINT: usize = 16;
 
-/// The highest degree for `tolerance`: −ln(tol)/2 + 2 (Jorba & Zou's optimal degree,
-/// plus two), between 8 and [`MAX_DEGREE`].
+/// The highest degree for `tolerance`: −ln(tol)/2 + 4 (Jorba & Zou's optimal degree,
+/// plus four), between 8 and [`MAX_DEGREE`]. Why above their optimum: it minimises the
+/// arithmetic per unit time of the series alone, while a step here also has a fixed cost
+/// of about nine orders (the end state, the quadratures, the checks); on the paper's run
+/// +4 takes 4 % fewer instructions than +2 (fewer steps cut at the cap), +6 and more
+/// no fewer.
 pub fn degree_for(tolerance: f64) -> usize {
-    let d = (-0.5 * tolerance.max(1e-300).ln()).ceil() + 2.0;
+    let d = (-0.5 * tolerance.max(1e-300).ln()).ceil() + 4.0;
     (d.max(8.0) as usize).min(MAX_DEGREE)
 }
 
@@ -400,6 +405,11 @@ where
             let (Some(at), Some(inner)) = (next, samples.as_deref_mut()) else {
                 break (t1, t1 - t);
             };
+            // A series that is not finite reads no sample (the caller's DOP853 steps take
+            // it at its breakpoint).
+            if nan_check != 0.0 {
+                return Err(OdeError::StepUnderflow { t });
+            }
             for i in 0..n1 {
                 x1_at[i] = horner(&x1[i][..=p], at - t);
             }
@@ -626,7 +636,7 @@ mod tests {
 
     #[test]
     fn the_degree_grows_with_the_digits_asked_for() {
-        assert_eq!(degree_for(1e-10), 14);
+        assert_eq!(degree_for(1e-10), 16);
         assert!(degree_for(1e-14) > degree_for(1e-10));
         assert_eq!(degree_for(1e-2), 8);
         assert_eq!(degree_for(0.0), MAX_DEGREE);
