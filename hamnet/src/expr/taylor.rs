@@ -106,9 +106,9 @@ pub struct TaylorTape {
     branch_arguments: Vec<u32>,
 }
 
-/// How far a branch argument may move, relative to its value at a step's start, within
-/// the step: |a(τ) − a(0)| ≤ θ|a(0)| keeps it away from its zero with room for the
-/// truncated terms. Why: on the far side of such a zero the real function (|q| = √(q²),
+/// How far towards its zero a branch argument may move within a step, relative to its
+/// value at the step's start: it keeps at least (1 − θ)|a(0)|, room for the truncated
+/// terms. Why: on the far side of such a zero the real function (|q| = √(q²),
 /// a kink of (q²)^1.5) is not the series' analytic continuation, and nothing in the
 /// coefficients shows it when the continuation is smooth.
 const BRANCH_MARGIN: f64 = 0.5;
@@ -254,7 +254,8 @@ impl TaylorTape {
             if moved(reach) <= room {
                 continue;
             }
-            // `moved` grows with τ (its terms are ≥ 0): bisection, keeping the end that is within the room.
+            // `moved` grows with τ (its terms are ≥ 0): bisection, keeping the end that is
+            // within the room.
             let (mut inside, mut outside) = (0.0, reach);
             for _ in 0..60 {
                 let mid = 0.5 * (inside + outside);
@@ -516,9 +517,7 @@ mod tests {
 
     /// The tape of `text` in x, and its series along x(τ) = x0 + x1 τ to degree 12.
     fn along_a_line(text: &str, x0: f64, x1: f64) -> (TaylorTape, Vec<Series>) {
-        let mut graph = Graph::new();
-        let (f, _) = parse(text, &OneVar, &mut graph).unwrap();
-        let tt = TaylorTape::new(&Tape::compile(&graph, 1, &[f]));
+        let tt = tt_of(text);
         let mut x = [[0.0; COEFFICIENTS]];
         (x[0][0], x[0][1]) = (x0, x1);
         let mut s = vec![[0.0; COEFFICIENTS]; tt.series()];
@@ -550,8 +549,8 @@ mod tests {
         let (tt, s) = along_a_line("log(cosh(x))", 2.0, 1.0);
         assert_eq!(tt.zero_free_length(&s, 12, 3.0), 3.0);
         // An argument at 0 allows no step.
-        let (_, at_zero) = along_a_line("sqrt(x^2)", 0.0, 1.0);
-        assert_eq!(tt_of("sqrt(x^2)").zero_free_length(&at_zero, 12, 1.0), 0.0);
+        let (tt, s) = along_a_line("sqrt(x^2)", 0.0, 1.0);
+        assert_eq!(tt.zero_free_length(&s, 12, 1.0), 0.0);
     }
 
     #[test]
@@ -569,6 +568,7 @@ mod tests {
         }
     }
 
+    /// The tape of `text` in x, in Taylor mode.
     fn tt_of(text: &str) -> TaylorTape {
         let mut graph = Graph::new();
         let (f, _) = parse(text, &OneVar, &mut graph).unwrap();
