@@ -187,15 +187,27 @@ fn every_example_runs_in_taylor_steps_and_agrees_with_a_tight_dop853() {
 /// the zero of a √, log or aᵇ argument, cross the kink in DOP853 steps (which evaluate the
 /// real function at every stage) and be as close to a tight DOP853 as DOP853 at its own
 /// tolerance — across a kink that is not 1e-9: the third derivative jumps there, and
-/// DOP853 at 1e-10 is ~5e-9 relative off in the ISE.
+/// DOP853 at 1e-10 is ~5e-9 relative off in the ISE. The same for a controller whose
+/// energy has a kink its state crosses (its series computed ahead by its output), with
+/// the metric reading its energy too.
 #[test]
 fn exact_does_not_carry_a_series_across_the_kink_of_a_non_analytic_energy() {
-    let kinked = [
-        "plant.hamiltonian=\"p^2/2 + 1 - cos(q) + ((q - 0.5)^2)^1.5 + 0.75*q - 0.125\"",
-        "plant.hamiltonian=\"p^2/2 + 1 - cos(q) + sqrt((q - 0.5)^2)^3 + 0.75*q - 0.125\"",
+    let controller = "controller={kind=\"ph\",states=[\"xc\"],\
+        hamiltonian=\"1.5*xc^2 + ((xc + 0.5)^2)^1.5 - 0.75*xc - 0.125\",\
+        j=[[0.0]],r=[[1.0]],g=[[1.0]]}";
+    let kinked: [&[&str]; 3] = [
+        &["plant.hamiltonian=\"p^2/2 + 1 - cos(q) + ((q - 0.5)^2)^1.5 + 0.75*q - 0.125\""],
+        &["plant.hamiltonian=\"p^2/2 + 1 - cos(q) + sqrt((q - 0.5)^2)^3 + 0.75*q - 0.125\""],
+        &[
+            controller,
+            "experiment.x0=[1.0, 1.0, -1.0]",
+            "experiment.metric=\"H\"",
+        ],
     ];
-    for set in kinked {
-        let s = Scenario::from_toml_str(PENDULUM_PH, &[set.to_string()]).unwrap();
+    for sets in kinked {
+        let set = sets.join(" ");
+        let overrides: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let s = Scenario::from_toml_str(PENDULUM_PH, &overrides).unwrap();
         let a = simulate(&s, SimOptions::with(Integrator::Exact)).unwrap();
         let mut tight = SimOptions::with(Integrator::Dop853);
         tight.tolerance = 1e-13;
