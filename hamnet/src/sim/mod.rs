@@ -356,16 +356,22 @@ fn run_piecewise(
     let mut next_out = 0u64;
     let mut t = 0.0;
     let mut next_sample = 0u64;
-    loop {
-        {
-            // A sample at this breakpoint (the ones inside a piece are the piece's).
-            let mut sensor = Sampler {
+    // The sensor over the link, at a breakpoint and inside a piece alike.
+    macro_rules! sensor {
+        () => {
+            Sampler {
                 link: &mut link,
                 packets: &mut packets,
                 next: &mut next_sample,
                 last: last_sample,
                 time: &sample_time,
-            };
+            }
+        };
+    }
+    loop {
+        {
+            // A sample at this breakpoint (the ones inside a piece are the piece's).
+            let mut sensor = sensor!();
             if sensor.next().is_some_and(|at| at <= t) {
                 cl.plant.output(&y[..n1], &mut y1);
                 sensor.take(&y1);
@@ -444,13 +450,7 @@ fn run_piecewise(
                 steps.push((t, y.clone()));
             }
             dense.clear();
-            let mut sensor = Sampler {
-                link: &mut link,
-                packets: &mut packets,
-                next: &mut next_sample,
-                last: last_sample,
-                time: &sample_time,
-            };
+            let mut sensor = sensor!();
             let reached = cl.visit(Piece {
                 t0: t,
                 t1: t_next,
