@@ -8,8 +8,8 @@
 //!   — a sample inside a step reads y1 from the step's series, which grows to the degree
 //!   that sample (and then the arrival it causes) needs ([`taylor`]); it takes the
 //!   Dormand–Prince 8(5,3) steps of DOP853 where a series does not converge (or keeps
-//!   stopping short of the zero of a √ or log argument, a kink it may not cross). `rk4` uses
-//!   classical RK4 with step ≤ h/100 (what ERRATA shows reproduces the tolerance-1e-10
+//!   stopping short of the zero of a √ or log argument, a kink it may not cross). `rk4`
+//!   uses classical RK4 with step ≤ h/100 (what ERRATA shows reproduces the tolerance-1e-10
 //!   event sequences): independent methods that must agree.
 //! - `grid`: the co-simulation semantics of the distributed emulator. Plant and controller
 //!   each take fixed RK4 steps of dt holding the other's output from the step start;

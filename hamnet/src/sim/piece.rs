@@ -122,8 +122,9 @@ impl LoopVisitor for Piece<'_> {
                     Ok(reached) => return Ok(reached),
                     // (The one error the Taylor steps give.) A series that is not finite
                     // (a √, log or aᵇ at 0 on an expression model, or a blow-up), needs
-                    // too many steps, or keeps stopping short of a √/log argument's zero: the rest of the piece (up to the next sample, or an
-                    // arrival one the steps took causes before it) in DOP853 steps,
+                    // too many steps, or keeps stopping short of a √/log argument's
+                    // zero: the rest of the piece (up to the next sample, or an arrival
+                    // that a sample the steps took causes before it) in DOP853 steps,
                     // which either manage or say where they failed. Every step before
                     // it was taken and kept.
                     Err(OdeError::StepUnderflow { t }) => {
