@@ -114,9 +114,10 @@ pub fn product_coefficient(a: &Series, b: &Series, k: usize) -> f64 {
 #[inline(always)]
 pub fn square_coefficient(a: &Series, k: usize) -> f64 {
     assert!(k <= MAX_DEGREE, "degree {k} above {MAX_DEGREE}");
+    let n = k.div_ceil(2);
     let mut acc = 0.0;
-    for j in 0..k.div_ceil(2) {
-        acc += a[j] * a[k - j];
+    for (low, high) in a[..n].iter().zip(a[k + 1 - n..=k].iter().rev()) {
+        acc += low * high;
     }
     if k % 2 == 0 {
         2.0 * acc + a[k / 2] * a[k / 2]

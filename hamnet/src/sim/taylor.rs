@@ -83,6 +83,9 @@ pub struct TaylorWork {
     end: Vec<f64>,
     /// The scaled norm of each order's coefficients (index k: ‖c_k‖).
     norms: Series,
+    /// The signal's coefficients scaled to the step ([`add_quadratures`]; kept here, as
+    /// zeroing a fresh array per step costs as much as its products).
+    scaled_signal: Series,
     /// The plant's state and output at a sample inside a step.
     x1_at: Vec<f64>,
     y1_at: Vec<f64>,
@@ -114,6 +117,7 @@ impl TaylorWork {
             cap: (f64::NAN, 0),
             end: vec![0.0; n1 + n2 + QUADRATURE_STATES],
             norms: [0.0; COEFFICIENTS],
+            scaled_signal: [0.0; COEFFICIENTS],
             x1_at: vec![0.0; n1],
             y1_at: vec![0.0; m],
             steps: 0,
@@ -344,7 +348,8 @@ where
                 }
                 loop {
                     if p >= MIN_DEGREE
-                        && (norms[p - 1] * h_below).max(norms[p] * h_pow) <= tol
+                        && norms[p - 1] * h_below <= tol
+                        && norms[p] * h_pow <= tol
                         && (!tiny || converging_length(x1, x2, p, h) >= h)
                     {
                         break true;
@@ -459,6 +464,7 @@ where
             t,
             h,
             lp.signal_nonnegative,
+            &mut w.scaled_signal,
             &mut end_state[nx..],
         );
         // Finite coefficients may still overflow at h.
@@ -530,14 +536,20 @@ const HILBERT: [[f64; COEFFICIENTS]; COEFFICIENTS] = {
 /// Adds ∫ S², ∫ |S| and ∫ (t + τ)|S| over τ ∈ [0, h] to `q`, for the signal's polynomial
 /// S(τ) = Σ sₖ τᵏ.
 #[inline]
-fn add_quadratures(s: &[f64], t: f64, h: f64, nonnegative: bool, q: &mut [f64]) {
+fn add_quadratures(
+    s: &[f64],
+    t: f64,
+    h: f64,
+    nonnegative: bool,
+    sigma: &mut Series,
+    q: &mut [f64],
+) {
     let d = s.len();
     // S on [0, h] as σ(u) = S(hu) on [0, 1]: σᵢ = sᵢhⁱ.
     assert!(
         d <= COEFFICIENTS,
         "a signal of degree {d} above {MAX_DEGREE}"
     );
-    let mut sigma = [0.0; COEFFICIENTS];
     let mut h_pow = 1.0;
     for i in 0..d {
         sigma[i] = s[i] * h_pow;
@@ -646,12 +658,12 @@ mod tests {
     fn a_sign_change_through_an_exact_zero_at_a_sample_is_split() {
         // S(τ) = τ − 1 over [0, 2]: S(1) = 0 is the 8th of 16 samples. ∫|S| = 1.
         let mut q = [0.0; 3];
-        add_quadratures(&[-1.0, 1.0], 0.0, 2.0, false, &mut q);
+        add_quadratures(&[-1.0, 1.0], 0.0, 2.0, false, &mut [0.0; COEFFICIENTS], &mut q);
         assert!((q[1] - 1.0).abs() < 1e-14, "{q:?}");
         // And S starting at exactly 0: S(τ) = −τ + τ²... over [0, 2], root at 1:
         // ∫|S| = 1/6 + 5/6 = 1.
         let mut q = [0.0; 3];
-        add_quadratures(&[0.0, -1.0, 1.0], 0.0, 2.0, false, &mut q);
+        add_quadratures(&[0.0, -1.0, 1.0], 0.0, 2.0, false, &mut [0.0; COEFFICIENTS], &mut q);
         assert!((q[1] - 1.0).abs() < 1e-14, "{q:?}");
     }
 
@@ -660,7 +672,7 @@ mod tests {
         // S(τ) = τ − 1 over [0, 3]: ∫|S| = 1/2 + 2 = 2.5, ∫(t + τ)|S| at t = 1:
         // ∫₀¹ (1 + τ)(1 − τ) + ∫₁³ (1 + τ)(τ − 1) = 2/3 + 20/3 = 22/3; ∫S² = 3.
         let mut q = [0.0; 3];
-        add_quadratures(&[-1.0, 1.0], 1.0, 3.0, false, &mut q);
+        add_quadratures(&[-1.0, 1.0], 1.0, 3.0, false, &mut [0.0; COEFFICIENTS], &mut q);
         assert!((q[1] - 2.5).abs() < 1e-14, "{q:?}");
         assert!((q[2] - 22.0 / 3.0).abs() < 1e-13, "{q:?}");
         // The whole square: ∫₀³ (τ − 1)² = 3.
