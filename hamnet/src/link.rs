@@ -40,7 +40,7 @@ use std::collections::VecDeque;
 pub type PortValues = smallvec::SmallVec<[f64; 4]>;
 
 /// A transmitted sample on its way to the controller.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Packet {
     /// Index of the transmission (0 for the first packet).
     pub seq: u64,
@@ -58,6 +58,17 @@ pub struct Packet {
     pub y: PortValues,
     /// Lost in the channel (never in flight, never applied).
     pub lost: bool,
+}
+
+/// By hand: a derived clone copies `y` element by element (`SmallVec`'s clone is for any
+/// item type), this one as a slice of `f64` — a copy per transmission, into the line.
+impl Clone for Packet {
+    fn clone(&self) -> Self {
+        Self {
+            y: PortValues::from_slice(&self.y),
+            ..*self
+        }
+    }
 }
 
 impl Packet {
@@ -173,7 +184,11 @@ impl DelayLine {
             .iter()
             .rposition(|q| q.release_order(&packet) != Ordering::Greater)
             .map_or(0, |i| i + 1);
-        self.in_flight.insert(at, packet);
+        if at == self.in_flight.len() {
+            self.in_flight.push_back(packet);
+        } else {
+            self.in_flight.insert(at, packet);
+        }
     }
 
     /// The next packet to be released, if any.

@@ -330,7 +330,9 @@ fn run_piecewise(
     let mut dense: Vec<piece::Interpolant> = Vec::new();
     // Whether an input the ODE depends on (ŷ1, ŷ2) was applied at the current breakpoint.
     let mut rhs_changed = true;
-    let mut packets: Vec<PacketRecord> = Vec::new();
+    // Room for a transmission at every sample of a short run (growing it copies every
+    // record so far, several times over a run of a few hundred packets).
+    let mut packets: Vec<PacketRecord> = Vec::with_capacity((s.last_sample() + 1).min(4096) as usize);
     // The layout is built for a traced run only (its column names are most of a short
     // run's set-up), and travels with the trace.
     let mut traced = opts.trace.then(|| {
