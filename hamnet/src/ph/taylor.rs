@@ -98,6 +98,20 @@ pub fn horner(c: &[f64], tau: f64) -> f64 {
     acc
 }
 
+/// Σ cⱼ τʲ as two Horner chains in τ², the even and the odd terms, joined at the end:
+/// half the latency of [`horner`]'s one chain. Why: a Taylor step's samples and its end
+/// state wait on this sum (the trigger's decision, the next step's scale).
+#[inline]
+pub fn horner_even_odd(c: &[f64], tau: f64) -> f64 {
+    let tau2 = tau * tau;
+    let paired = c.len() & !1;
+    let (mut even, mut odd) = (c.get(paired).copied().unwrap_or(0.0), 0.0);
+    for pair in c[..paired].chunks_exact(2).rev() {
+        even = even * tau2 + pair[0];
+        odd = odd * tau2 + pair[1];
+    }
+    even + tau * odd
+}
 /// Coefficient k of the product of two series: Σ_{j=0..=k} aⱼ b_{k−j}.
 #[inline(always)]
 pub fn product_coefficient(a: &Series, b: &Series, k: usize) -> f64 {
@@ -186,6 +200,13 @@ mod tests {
                 let full = product_coefficient(&a, &a, k);
                 prop_assert!((square_coefficient(&a, k) - full).abs() <= 1e-12 * (1.0 + full.abs()));
             }
+        }
+
+        /// The two chains sum what the one chain sums, to round-off.
+        #[test]
+        fn the_even_odd_sum_is_the_horner_sum(c in proptest::collection::vec(-3.0..3.0f64, 0..30), tau in -1.5..1.5f64) {
+            let size: f64 = c.iter().enumerate().map(|(j, v)| v.abs() * tau.abs().powi(j as i32)).sum();
+            prop_assert!((horner_even_odd(&c, tau) - horner(&c, tau)).abs() <= 1e-14 * (1.0 + size));
         }
 
         /// sin and cos of q(τ) = q0 + q1 τ are sin(q0 + q1 τ), cos(q0 + q1 τ): their

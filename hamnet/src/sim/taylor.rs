@@ -20,7 +20,7 @@
 
 use super::dop853::{Dim, OdeError};
 use crate::metrics::{Metric, QUADRATURE_STATES};
-use crate::ph::{horner, Jets, PortHamiltonian, Series, COEFFICIENTS, MAX_DEGREE, RECIPROCALS};
+use crate::ph::{horner, horner_even_odd, Jets, PortHamiltonian, Series, COEFFICIENTS, MAX_DEGREE, RECIPROCALS};
 
 /// The lowest degree a step takes (so that the error estimate has two terms to go by).
 const MIN_DEGREE: usize = 3;
@@ -416,7 +416,7 @@ where
                 return Err(OdeError::StepUnderflow { t });
             }
             for i in 0..n1 {
-                x1_at[i] = horner(&x1[i][..=p], at - t);
+                x1_at[i] = horner_even_odd(&x1[i][..=p], at - t);
             }
             lp.plant.output(x1_at, y1_at);
             read_to = at - t;
@@ -453,10 +453,10 @@ where
             return Err(OdeError::StepUnderflow { t });
         }
         for i in 0..n1 {
-            end_state[i] = horner(&x1[i][..=degree], h);
+            end_state[i] = horner_even_odd(&x1[i][..=degree], h);
         }
         for i in 0..n2 {
-            end_state[n1 + i] = horner(&x2[i][..=degree], h);
+            end_state[n1 + i] = horner_even_odd(&x2[i][..=degree], h);
         }
         end_state[nx..].copy_from_slice(&y[nx..]);
         add_quadratures(
