@@ -9,6 +9,7 @@
 //! The first sample is always transmitted; σ = 0 transmits every sample (static rule);
 //! η = 0 throughout is the static rule. With θλ ≥ 1 and η0 ≥ 0, η never goes negative.
 
+use crate::link::PortValues;
 use nalgebra::DMatrix;
 
 /// Which rule decides a transmission.
@@ -35,9 +36,9 @@ pub struct Trigger {
     omega: DMatrix<f64>,
     rule: TriggerRule,
     eta: f64,
-    memory: Option<Vec<f64>>,
+    memory: Option<PortValues>,
     /// The memory before the last transmission: what an acknowledged loss reverts to.
-    previous: Option<Vec<f64>>,
+    previous: Option<PortValues>,
     /// eᵀΩe against `previous` at the last transmission: what η would have subtracted had
     /// the sample not been sent (an acknowledged loss puts it back).
     unsent_error: f64,
@@ -69,6 +70,11 @@ impl Trigger {
 
     /// (eᵀΩe, yᵀΩy) with e = ŷ − y.
     fn forms(&self, last: &[f64], y: &[f64]) -> (f64, f64) {
+        if let ([l], [v]) = (last, y) {
+            // One port (the paper's): the general sums' one term each, from 0.0 as they.
+            let (w, e) = (self.omega[(0, 0)], l - v);
+            return (0.0 + e * w * e, 0.0 + v * w * v);
+        }
         let m = y.len();
         let mut ee = 0.0;
         let mut yy = 0.0;
@@ -121,7 +127,7 @@ impl Trigger {
             std::mem::swap(&mut self.previous, &mut self.memory);
             match &mut self.memory {
                 Some(m) => m.copy_from_slice(y),
-                None => self.memory = Some(y.to_vec()),
+                None => self.memory = Some(PortValues::from_slice(y)),
             }
         }
         send

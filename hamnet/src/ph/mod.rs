@@ -415,6 +415,12 @@ pub(crate) fn asymmetry(a: &DMatrix<f64>, skew: bool) -> f64 {
 
 /// Smallest eigenvalue of a symmetric matrix (symmetrised first).
 pub fn min_eigenvalue(a: &DMatrix<f64>) -> f64 {
+    // 1×1 (the paper's Ω, M and R): the entry itself, without an eigen-decomposition
+    // (most of a short simulation's set-up otherwise).
+    if let (1, 1) = a.shape() {
+        let v = a[(0, 0)];
+        return if v.is_finite() { v } else { f64::NAN };
+    }
     let s = (a + a.transpose()) * 0.5;
     if s.iter().any(|v| !v.is_finite()) {
         return f64::NAN;
