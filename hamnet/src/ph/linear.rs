@@ -20,6 +20,18 @@ pub struct LinearPh {
     g_rows: Vec<f64>,
     /// GᵀM row-major, precomputed for the output.
     out: Vec<f64>,
+    /// One state and one port (the paper's controller): the entries, read by the Taylor
+    /// steps' every order without testing the lengths of the vectors above.
+    scalar: Option<Scalar>,
+}
+
+/// The entries of a one-state, one-port system: ẋ = drift·x + g·u, y = out·x, H = ½mx².
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Scalar {
+    drift: f64,
+    g: f64,
+    out: f64,
+    m: f64,
 }
 
 fn row_major(a: &DMatrix<f64>) -> Vec<f64> {
@@ -71,6 +83,12 @@ impl LinearPh {
         let drift = row_major(&((&j - &r) * &m));
         let out = row_major(&(g.transpose() * &m));
         let g_rows = row_major(&g);
+        let scalar = (n == 1 && g.ncols() == 1).then(|| Scalar {
+            drift: drift[0],
+            g: g_rows[0],
+            out: out[0],
+            m: m[(0, 0)],
+        });
         Ok(Self {
             j,
             r,
@@ -79,6 +97,7 @@ impl LinearPh {
             drift,
             g_rows,
             out,
+            scalar,
         })
     }
 
@@ -225,9 +244,9 @@ impl PortHamiltonian for LinearPh {
         dx: &mut [f64],
     ) -> f64 {
         self.taylor_dynamics(k, x, u, own, dx);
-        if let ([_], [_], [x0]) = (&self.drift[..], &self.g_rows[..], x) {
+        if let (Some(s), [x0]) = (&self.scalar, x) {
             // One state and one port (the paper's controller): H = ½Mx², no own series.
-            return 0.5 * self.m[(0, 0)] * square_coefficient(x0, k);
+            return 0.5 * s.m * square_coefficient(x0, k);
         }
         let n = self.state_dim();
         if k == 0 {
@@ -257,8 +276,8 @@ impl PortHamiltonian for LinearPh {
         _own: &mut Jets,
         dx: &mut [f64],
     ) {
-        if let ([d], [g], [x0], [u0], [dx0]) = (&self.drift[..], &self.g_rows[..], x, u, &mut *dx) {
-            *dx0 = d * x0[k] + g * u0[k];
+        if let (Some(s), [x0], [u0], [dx0]) = (&self.scalar, x, u, &mut *dx) {
+            *dx0 = s.drift * x0[k] + s.g * u0[k];
             return;
         }
         let (n, m) = (self.state_dim(), self.port_dim());
@@ -277,8 +296,8 @@ impl PortHamiltonian for LinearPh {
     }
     #[inline(always)]
     fn taylor_output(&self, k: usize, x: &[Series], _own: &mut Jets, y: &mut [f64]) {
-        if let ([o], [x0], [y0]) = (&self.out[..], x, &mut *y) {
-            *y0 = o * x0[k];
+        if let (Some(s), [x0], [y0]) = (&self.scalar, x, &mut *y) {
+            *y0 = s.out * x0[k];
             return;
         }
         let n = self.state_dim();

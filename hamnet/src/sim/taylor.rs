@@ -313,6 +313,7 @@ where
         macro_rules! grow {
             () => {{
                 w.signal[p] = order!(p);
+                nan_check += w.signal[p] * 0.0;
                 let inv = RECIPROCALS[p + 1];
                 let mut norm = 0.0f64;
                 // (A comparison, not f64::max: a NaN is caught by `nan_check`.)
@@ -449,7 +450,7 @@ where
         };
         // A coefficient that is not finite (a blow-up, a √ or log at 0): the caller takes
         // the rest of the piece in DOP853 steps from here.
-        if nan_check != 0.0 || !w.signal[..=degree].iter().all(|s| s.is_finite()) {
+        if nan_check != 0.0 || !w.signal[degree].is_finite() {
             return Err(OdeError::StepUnderflow { t });
         }
         for i in 0..n1 {
