@@ -15,8 +15,8 @@ pub use linear::LinearPh;
 pub use model::Model;
 pub use pendulum::Pendulum;
 pub use taylor::{
-    horner, horner_even_odd, product_coefficient, sin_cos_coefficient, sinh_cosh_coefficient, square_coefficient,
-    Jets, Series, COEFFICIENTS, MAX_DEGREE, RECIPROCALS,
+    horner, horner_even_odd, product_coefficient, sin_cos_coefficient, sinh_cosh_coefficient,
+    square_coefficient, Jets, Series, COEFFICIENTS, MAX_DEGREE, RECIPROCALS,
 };
 
 use nalgebra::DMatrix;

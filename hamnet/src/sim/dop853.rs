@@ -199,6 +199,22 @@ impl Dop853Work {
             ..Self::new(n)
         }
     }
+
+    /// Sizes the buffers for a state of dimension `n` (a no-op when they are). Why: a run
+    /// of `exact` takes DOP853 steps only where a Taylor series fails, and most runs never
+    /// do — its buffers are made at the first such piece (`new(0)` allocates nothing).
+    pub fn fit(&mut self, n: usize) {
+        if self.k.len() != 16 * n {
+            self.k = vec![0.0; 16 * n];
+            self.stage_y = vec![0.0; n];
+            self.y_new = vec![0.0; n];
+            // Stage 0's derivative, kept for the next piece, went with the old buffers.
+            self.k0_at = None;
+            if let Some(d) = &mut self.dense {
+                *d = vec![0.0; 8 * n];
+            }
+        }
+    }
 }
 
 /// The interpolant of one accepted step [t0, t0 + h] (Hairer's continuous extension of
@@ -548,11 +564,11 @@ where
     let n = dim.get();
     let reads = reads.min(n);
     assert!(
-        y.len() == n && w.k.len() == 16 * n,
-        "a state of dimension {} for work buffers of {} and a dimension of {n}",
-        y.len(),
-        w.k.len() / 16
+        y.len() == n,
+        "a state of dimension {} for a dimension of {n}",
+        y.len()
     );
+    w.fit(n);
     let y = &mut y[..n];
     let k = &mut w.k[..16 * n];
     let mut dense = w.dense.as_mut().map(|d| &mut d[..8 * n]);
@@ -970,20 +986,22 @@ mod tests {
     }
 
     #[test]
-    #[should_panic(expected = "dimension")]
-    fn a_state_of_another_dimension_than_the_work_buffers_is_refused() {
-        let mut y = [1.0, 0.0, 0.0];
-        let mut w = Dop853Work::new(2);
-        let _ = dop853_piece(
-            &mut oscillator,
-            0.0,
-            1.0,
-            &mut y,
-            1e-10,
-            false,
-            &mut w,
-            |_, _, _| {},
-        );
+    fn work_buffers_of_another_dimension_are_fitted_to_the_state() {
+        // Buffers made for two states (or none) step three as buffers made for three.
+        let run = |mut w: Dop853Work| {
+            let mut y = [1.0, 0.0, 0.5];
+            let mut f = |t: f64, y: &[f64], dy: &mut [f64]| {
+                oscillator(t, y, dy);
+                dy[2] = -y[2];
+            };
+            dop853_piece(&mut f, 0.0, 1.0, &mut y, 1e-10, false, &mut w, |_, _, _| {})
+                .expect("integrates");
+            y
+        };
+        let reference = run(Dop853Work::new(3));
+        assert_eq!(run(Dop853Work::new(2)), reference);
+        assert_eq!(run(Dop853Work::new(0)), reference);
+        assert_eq!(run(Dop853Work::with_dense_output(5)), reference);
     }
 
     #[test]

@@ -319,12 +319,21 @@ fn run_piecewise(
             max_step: s.trigger.h / f64::from(opts.rk4_steps_per_period.max(1)),
         },
     };
-    let mut work = OdeWork::new(cl.dim());
+    // Each method's buffers only (`exact` sizes DOP853's at its first fallback).
+    let mut work = OdeWork::new(if matches!(method, PieceMethod::Rk4 { .. }) {
+        cl.dim()
+    } else {
+        0
+    });
     // A traced run also builds the interpolant of every step, for the rows between them.
     let mut dop = if opts.trace {
         Dop853Work::with_dense_output(cl.dim())
     } else {
-        Dop853Work::new(cl.dim())
+        Dop853Work::new(if matches!(method, PieceMethod::Dop853 { .. }) {
+            cl.dim()
+        } else {
+            0
+        })
     };
     let mut taylor = taylor::TaylorWork::new(n1, n2, m);
     let mut dense: Vec<piece::Interpolant> = Vec::new();
@@ -332,7 +341,8 @@ fn run_piecewise(
     let mut rhs_changed = true;
     // Room for a transmission at every sample of a short run (growing it copies every
     // record so far, several times over a run of a few hundred packets).
-    let mut packets: Vec<PacketRecord> = Vec::with_capacity((s.last_sample() + 1).min(4096) as usize);
+    let mut packets: Vec<PacketRecord> =
+        Vec::with_capacity((s.last_sample() + 1).min(4096) as usize);
     // The layout is built for a traced run only (its column names are most of a short
     // run's set-up), and travels with the trace.
     let mut traced = opts.trace.then(|| {

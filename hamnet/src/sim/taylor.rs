@@ -20,7 +20,9 @@
 
 use super::dop853::{Dim, OdeError};
 use crate::metrics::{Metric, QUADRATURE_STATES};
-use crate::ph::{horner, horner_even_odd, Jets, PortHamiltonian, Series, COEFFICIENTS, MAX_DEGREE, RECIPROCALS};
+use crate::ph::{
+    horner, horner_even_odd, Jets, PortHamiltonian, Series, COEFFICIENTS, MAX_DEGREE, RECIPROCALS,
+};
 
 /// The lowest degree a step takes (so that the error estimate has two terms to go by).
 const MIN_DEGREE: usize = 3;
@@ -659,12 +661,26 @@ mod tests {
     fn a_sign_change_through_an_exact_zero_at_a_sample_is_split() {
         // S(τ) = τ − 1 over [0, 2]: S(1) = 0 is the 8th of 16 samples. ∫|S| = 1.
         let mut q = [0.0; 3];
-        add_quadratures(&[-1.0, 1.0], 0.0, 2.0, false, &mut [0.0; COEFFICIENTS], &mut q);
+        add_quadratures(
+            &[-1.0, 1.0],
+            0.0,
+            2.0,
+            false,
+            &mut [0.0; COEFFICIENTS],
+            &mut q,
+        );
         assert!((q[1] - 1.0).abs() < 1e-14, "{q:?}");
         // And S starting at exactly 0: S(τ) = −τ + τ²... over [0, 2], root at 1:
         // ∫|S| = 1/6 + 5/6 = 1.
         let mut q = [0.0; 3];
-        add_quadratures(&[0.0, -1.0, 1.0], 0.0, 2.0, false, &mut [0.0; COEFFICIENTS], &mut q);
+        add_quadratures(
+            &[0.0, -1.0, 1.0],
+            0.0,
+            2.0,
+            false,
+            &mut [0.0; COEFFICIENTS],
+            &mut q,
+        );
         assert!((q[1] - 1.0).abs() < 1e-14, "{q:?}");
     }
 
@@ -673,7 +689,14 @@ mod tests {
         // S(τ) = τ − 1 over [0, 3]: ∫|S| = 1/2 + 2 = 2.5, ∫(t + τ)|S| at t = 1:
         // ∫₀¹ (1 + τ)(1 − τ) + ∫₁³ (1 + τ)(τ − 1) = 2/3 + 20/3 = 22/3; ∫S² = 3.
         let mut q = [0.0; 3];
-        add_quadratures(&[-1.0, 1.0], 1.0, 3.0, false, &mut [0.0; COEFFICIENTS], &mut q);
+        add_quadratures(
+            &[-1.0, 1.0],
+            1.0,
+            3.0,
+            false,
+            &mut [0.0; COEFFICIENTS],
+            &mut q,
+        );
         assert!((q[1] - 2.5).abs() < 1e-14, "{q:?}");
         assert!((q[2] - 22.0 / 3.0).abs() < 1e-13, "{q:?}");
         // The whole square: ∫₀³ (τ − 1)² = 3.
