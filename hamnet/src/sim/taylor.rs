@@ -657,30 +657,41 @@ mod tests {
         assert_eq!(degree_for(0.0), MAX_DEGREE);
     }
 
+    /// ∫ S², ∫ |S|, ∫ (t + τ)|S| over [0, h] of a signal not known to be ≥ 0.
+    fn quadratures(s: &[f64], t: f64, h: f64) -> [f64; 3] {
+        let mut q = [0.0; 3];
+        add_quadratures(s, t, h, false, &mut [0.0; COEFFICIENTS], &mut q);
+        q
+    }
+
+    proptest::proptest! {
+        /// ∫₀ʰ S² is the double sum of every product's integral (the whole square).
+        #[test]
+        fn the_integral_of_the_square_is_the_sum_over_every_pair(
+            s in proptest::collection::vec(-2.0..2.0f64, 1..18),
+            h in 0.01..1.5f64,
+        ) {
+            let q = quadratures(&s, 0.0, h);
+            let (mut direct, mut size) = (0.0, 0.0);
+            for (i, a) in s.iter().enumerate() {
+                for (j, b) in s.iter().enumerate() {
+                    let term = a * b * h.powi((i + j + 1) as i32) / (i + j + 1) as f64;
+                    direct += term;
+                    size += term.abs();
+                }
+            }
+            proptest::prop_assert!((q[0] - direct).abs() <= 1e-13 * size, "{} vs {direct}", q[0]);
+        }
+    }
+
     #[test]
     fn a_sign_change_through_an_exact_zero_at_a_sample_is_split() {
         // S(τ) = τ − 1 over [0, 2]: S(1) = 0 is the 8th of 16 samples. ∫|S| = 1.
-        let mut q = [0.0; 3];
-        add_quadratures(
-            &[-1.0, 1.0],
-            0.0,
-            2.0,
-            false,
-            &mut [0.0; COEFFICIENTS],
-            &mut q,
-        );
+        let q = quadratures(&[-1.0, 1.0], 0.0, 2.0);
         assert!((q[1] - 1.0).abs() < 1e-14, "{q:?}");
         // And S starting at exactly 0: S(τ) = −τ + τ²... over [0, 2], root at 1:
         // ∫|S| = 1/6 + 5/6 = 1.
-        let mut q = [0.0; 3];
-        add_quadratures(
-            &[0.0, -1.0, 1.0],
-            0.0,
-            2.0,
-            false,
-            &mut [0.0; COEFFICIENTS],
-            &mut q,
-        );
+        let q = quadratures(&[0.0, -1.0, 1.0], 0.0, 2.0);
         assert!((q[1] - 1.0).abs() < 1e-14, "{q:?}");
     }
 
@@ -688,15 +699,7 @@ mod tests {
     fn the_absolute_integral_splits_at_the_sign_changes() {
         // S(τ) = τ − 1 over [0, 3]: ∫|S| = 1/2 + 2 = 2.5, ∫(t + τ)|S| at t = 1:
         // ∫₀¹ (1 + τ)(1 − τ) + ∫₁³ (1 + τ)(τ − 1) = 2/3 + 20/3 = 22/3; ∫S² = 3.
-        let mut q = [0.0; 3];
-        add_quadratures(
-            &[-1.0, 1.0],
-            1.0,
-            3.0,
-            false,
-            &mut [0.0; COEFFICIENTS],
-            &mut q,
-        );
+        let q = quadratures(&[-1.0, 1.0], 1.0, 3.0);
         assert!((q[1] - 2.5).abs() < 1e-14, "{q:?}");
         assert!((q[2] - 22.0 / 3.0).abs() < 1e-13, "{q:?}");
         // The whole square: ∫₀³ (τ − 1)² = 3.
