@@ -40,7 +40,7 @@ use std::collections::VecDeque;
 pub type PortValues = smallvec::SmallVec<[f64; 4]>;
 
 /// A transmitted sample on its way to the controller.
-#[derive(Debug, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Packet {
     /// Index of the transmission (0 for the first packet).
     pub seq: u64,
@@ -58,17 +58,6 @@ pub struct Packet {
     pub y: PortValues,
     /// Lost in the channel (never in flight, never applied).
     pub lost: bool,
-}
-
-/// By hand: a derived clone copies `y` element by element (`SmallVec`'s clone is for any
-/// item type), this one as a slice of `f64` — a copy per transmission, into the line.
-impl Clone for Packet {
-    fn clone(&self) -> Self {
-        Self {
-            y: PortValues::from_slice(&self.y),
-            ..*self
-        }
-    }
 }
 
 impl Packet {
