@@ -36,14 +36,9 @@ pub struct Trigger {
     omega: DMatrix<f64>,
     rule: TriggerRule,
     eta: f64,
-    /// The two values the sensor keeps, ŷ and the one before it (a transmission makes
-    /// the older one the new ŷ: no copy of the kept value, no allocation).
-    slots: [PortValues; 2],
-    /// Which slot holds ŷ, `None` before the first transmission.
-    memory: Option<usize>,
-    /// Which slot holds the memory before the last transmission: what an acknowledged
-    /// loss reverts to.
-    previous: Option<usize>,
+    memory: Option<PortValues>,
+    /// The memory before the last transmission: what an acknowledged loss reverts to.
+    previous: Option<PortValues>,
     /// eᵀΩe against `previous` at the last transmission: what η would have subtracted had
     /// the sample not been sent (an acknowledged loss puts it back).
     unsent_error: f64,
@@ -67,7 +62,6 @@ impl Trigger {
             omega,
             rule,
             eta,
-            slots: Default::default(),
             memory: None,
             previous: None,
             unsent_error: 0.0,
@@ -96,10 +90,10 @@ impl Trigger {
 
     /// The static rule's value eᵀΩe − σyᵀΩy with e = ŷ − y (∞ before the first sample).
     pub fn condition(&self, y: &[f64]) -> f64 {
-        match self.memory {
+        match &self.memory {
             None => f64::INFINITY,
-            Some(i) => {
-                let (ee, yy) = self.forms(&self.slots[i], y);
+            Some(last) => {
+                let (ee, yy) = self.forms(last, y);
                 ee - self.sigma * yy
             }
         }
@@ -108,14 +102,14 @@ impl Trigger {
     /// Decides on the sample `y` taken at a sampling instant, remembers it when sent and
     /// (dynamic rule) updates η.
     pub fn decide(&mut self, y: &[f64]) -> bool {
-        let (send, gamma_after) = match self.memory {
+        let (send, gamma_after) = match &self.memory {
             None => {
                 let (_, yy) = self.forms(y, y);
                 self.unsent_error = 0.0;
                 (true, self.sigma * yy)
             }
-            Some(i) => {
-                let (ee, yy) = self.forms(&self.slots[i], y);
+            Some(last) => {
+                let (ee, yy) = self.forms(last, y);
                 self.unsent_error = ee;
                 let gamma = self.sigma * yy - ee;
                 let send = match self.rule {
@@ -130,11 +124,11 @@ impl Trigger {
             self.eta = lambda * self.eta + gamma_after;
         }
         if send {
-            // (No memory means no previous one either: a revert leaves none behind.)
-            let slot = self.memory.map_or(0, |i| 1 - i);
-            self.slots[slot].clear();
-            self.slots[slot].extend_from_slice(y);
-            (self.previous, self.memory) = (self.memory, Some(slot));
+            std::mem::swap(&mut self.previous, &mut self.memory);
+            match &mut self.memory {
+                Some(m) => m.copy_from_slice(y),
+                None => self.memory = Some(PortValues::from_slice(y)),
+            }
         }
         send
     }
@@ -144,7 +138,8 @@ impl Trigger {
     /// updated as for a sample that was not sent (e⁺ = e against that value), clamped at 0
     /// so that η ≥ 0 stays an invariant.
     pub fn revert_last_transmission(&mut self) {
-        (self.memory, self.previous) = (self.previous, None);
+        std::mem::swap(&mut self.previous, &mut self.memory);
+        self.previous = None;
         if let TriggerRule::Dynamic { .. } = self.rule {
             self.eta = (self.eta - self.unsent_error).max(0.0);
         }
@@ -152,7 +147,7 @@ impl Trigger {
 
     /// The sensor's memory ŷ, `None` before the first sample.
     pub fn last_sent(&self) -> Option<&[f64]> {
-        self.memory.map(|i| &self.slots[i][..])
+        self.memory.as_deref()
     }
 
     /// The dynamic rule's η (0 for the static rule).
