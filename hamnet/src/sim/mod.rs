@@ -319,7 +319,7 @@ fn run_piecewise(
             max_step: s.trigger.h / f64::from(opts.rk4_steps_per_period.max(1)),
         },
     };
-    // Each method's buffers only (`exact` sizes DOP853's at its first fallback).
+    // RK4's buffers for RK4 only.
     let mut work = OdeWork::new(if matches!(method, PieceMethod::Rk4 { .. }) {
         cl.dim()
     } else {
@@ -329,11 +329,8 @@ fn run_piecewise(
     let mut dop = if opts.trace {
         Dop853Work::with_dense_output(cl.dim())
     } else {
-        Dop853Work::new(if matches!(method, PieceMethod::Dop853 { .. }) {
-            cl.dim()
-        } else {
-            0
-        })
+        // Sized at the first piece that steps with DOP853 (`Dop853Work::fit`).
+        Dop853Work::new(0)
     };
     let mut taylor = taylor::TaylorWork::new(n1, n2, m);
     let mut dense: Vec<piece::Interpolant> = Vec::new();
