@@ -34,8 +34,14 @@ struct Scalar {
     m: f64,
 }
 
+/// The entries row after row (nalgebra stores columns): one allocation, no transposed copy.
 fn row_major(a: &DMatrix<f64>) -> Vec<f64> {
-    a.transpose().as_slice().to_vec()
+    let (rows, cols) = a.shape();
+    let mut v = Vec::with_capacity(rows * cols);
+    for i in 0..rows {
+        v.extend(a.row(i).iter());
+    }
+    v
 }
 
 /// Σ aᵢbᵢ over equal lengths, as a plain loop: `zip().map().sum()` sets up an unrolled

@@ -452,33 +452,53 @@ fn default_dt() -> f64 {
     0.001
 }
 
-pub(crate) fn matrix(key: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>, ScenarioError> {
+/// The dotted key `{at}.{field}`, formatted only when a check fails: a run validates its
+/// scenario before it starts, and a key built for every check that passes was a fifth of
+/// the validation of the paper's scenario.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Field<'a>(pub(crate) &'a str, pub(crate) &'static str);
+
+impl std::fmt::Display for Field<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}.{}", self.0, self.1)
+    }
+}
+
+/// A config matrix (a list of rows): non-empty, rectangular and finite, or an error
+/// naming `key`.
+pub(crate) fn matrix(
+    key: impl std::fmt::Display,
+    rows: &[Vec<f64>],
+) -> Result<DMatrix<f64>, ScenarioError> {
     let nrows = rows.len();
     let ncols = rows.first().map_or(0, Vec::len);
     if nrows == 0 || ncols == 0 {
         return Err(ScenarioError::new(
-            key,
+            key.to_string(),
             "must be a non-empty matrix (a list of rows)",
         ));
     }
     if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != ncols) {
         return Err(ScenarioError::new(
-            key,
+            key.to_string(),
             format!("row {i} has {} entries, row 0 has {ncols}", r.len()),
         ));
     }
     if rows.iter().flatten().any(|v| !v.is_finite()) {
-        return Err(ScenarioError::new(key, "has a non-finite entry"));
+        return Err(ScenarioError::new(
+            key.to_string(),
+            "has a non-finite entry",
+        ));
     }
     Ok(DMatrix::from_fn(nrows, ncols, |i, j| rows[i][j]))
 }
 
 fn linear(key: &str, c: &LinearConfig) -> Result<LinearPh, ScenarioError> {
     LinearPh::new(
-        matrix(&format!("{key}.j"), &c.j)?,
-        matrix(&format!("{key}.r"), &c.r)?,
-        matrix(&format!("{key}.g"), &c.g)?,
-        matrix(&format!("{key}.m"), &c.m)?,
+        matrix(Field(key, "j"), &c.j)?,
+        matrix(Field(key, "r"), &c.r)?,
+        matrix(Field(key, "g"), &c.g)?,
+        matrix(Field(key, "m"), &c.m)?,
     )
     .map_err(|e| ScenarioError::new(key, e.to_string()))
 }
@@ -489,9 +509,9 @@ fn expression(key: &str, role: &'static str, c: &PhConfig) -> Result<ExpressionP
         states: &c.states,
         hamiltonian: &c.hamiltonian,
         params: &c.params,
-        j: matrix(&format!("{key}.j"), &c.j)?,
-        r: matrix(&format!("{key}.r"), &c.r)?,
-        g: matrix(&format!("{key}.g"), &c.g)?,
+        j: matrix(Field(key, "j"), &c.j)?,
+        r: matrix(Field(key, "r"), &c.r)?,
+        g: matrix(Field(key, "g"), &c.g)?,
         units: &c.units,
         output_unit: &c.output_unit,
         energy_unit: &c.energy_unit,

@@ -1,18 +1,18 @@
 //! Scenario validation: every check names the dotted key it is about.
 
-use super::{matrix, DelayKind, LossConfig, Scenario, ScenarioError, TriggerKind};
+use super::{matrix, DelayKind, Field, LossConfig, Scenario, ScenarioError, TriggerKind};
 
 /// Most grid steps T/dt a scenario may ask for (1e10: 116 days at dt = 1 ms, hours of
 /// CPU): more is a typo, refused with the number before anything runs.
 pub const MAX_GRID_STEPS: f64 = 1e10;
 use crate::ph::{asymmetry, min_eigenvalue, Model, PortHamiltonian};
 
-fn probability(key: &str, v: f64) -> Result<(), ScenarioError> {
+fn probability(key: Field<'_>, v: f64) -> Result<(), ScenarioError> {
     if (0.0..=1.0).contains(&v) {
         Ok(())
     } else {
         Err(ScenarioError::new(
-            key,
+            key.to_string(),
             format!("must be a probability in [0, 1], got {v}"),
         ))
     }
@@ -44,11 +44,14 @@ fn trace_values<'a>(
     Ok(values)
 }
 
-fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
+fn finite(key: impl std::fmt::Display, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(ScenarioError::new(key, format!("must be finite, got {v}")))
+        Err(ScenarioError::new(
+            key.to_string(),
+            format!("must be finite, got {v}"),
+        ))
     }
 }
 
@@ -60,21 +63,21 @@ fn validate_trigger(
     m: usize,
 ) -> Result<(), ScenarioError> {
     let t = trigger;
-    finite(&format!("{at}.h"), t.h)?;
+    finite(Field(at, "h"), t.h)?;
     if t.h <= 0.0 {
         return Err(ScenarioError::new(
             format!("{at}.h"),
             format!("must be > 0, got {}", t.h),
         ));
     }
-    finite(&format!("{at}.sigma"), t.sigma)?;
+    finite(Field(at, "sigma"), t.sigma)?;
     if t.sigma < 0.0 {
         return Err(ScenarioError::new(
             format!("{at}.sigma"),
             format!("must be ≥ 0, got {}", t.sigma),
         ));
     }
-    let omega = matrix(&format!("{at}.omega"), &t.omega)?;
+    let omega = matrix(Field(at, "omega"), &t.omega)?;
     if omega.nrows() != m || omega.ncols() != m {
         return Err(ScenarioError::new(
             format!("{at}.omega"),
@@ -119,7 +122,7 @@ fn validate_trigger(
                 "kind = \"dynamic\" needs theta (theta·lambda ≥ 1)",
             )
         })?;
-        finite(&format!("{at}.theta"), theta)?;
+        finite(Field(at, "theta"), theta)?;
         if theta * lambda < 1.0 {
             return Err(ScenarioError::new(
                 format!("{at}.theta"),
@@ -130,7 +133,7 @@ fn validate_trigger(
             ));
         }
         let eta0 = t.eta0.unwrap_or(0.0);
-        finite(&format!("{at}.eta0"), eta0)?;
+        finite(Field(at, "eta0"), eta0)?;
         if eta0 < 0.0 {
             return Err(ScenarioError::new(
                 format!("{at}.eta0"),
@@ -146,17 +149,17 @@ fn validate_trigger(
 fn validate_loss(at: &str, loss: &LossConfig) -> Result<(), ScenarioError> {
     match loss {
         LossConfig::None => {}
-        LossConfig::Bernoulli { p } => probability(&format!("{at}.p"), *p)?,
+        LossConfig::Bernoulli { p } => probability(Field(at, "p"), *p)?,
         LossConfig::GilbertElliott {
             p_good_bad,
             p_bad_good,
             loss_good,
             loss_bad,
         } => {
-            probability(&format!("{at}.p_good_bad"), *p_good_bad)?;
-            probability(&format!("{at}.p_bad_good"), *p_bad_good)?;
-            probability(&format!("{at}.loss_good"), *loss_good)?;
-            probability(&format!("{at}.loss_bad"), *loss_bad)?;
+            probability(Field(at, "p_good_bad"), *p_good_bad)?;
+            probability(Field(at, "p_bad_good"), *p_bad_good)?;
+            probability(Field(at, "loss_good"), *loss_good)?;
+            probability(Field(at, "loss_bad"), *loss_bad)?;
         }
         LossConfig::Trace { values, file } => {
             let values = trace_values(at, values.as_deref(), file.is_some(), "loss", "0, 1, ...")?;
@@ -179,8 +182,8 @@ fn validate_loss(at: &str, loss: &LossConfig) -> Result<(), ScenarioError> {
 /// The checks of a delay model at `{at}` (`network.delay`, `actuation.delay`).
 pub(super) fn validate_delay(at: &str, delay: &super::DelayConfig) -> Result<(), ScenarioError> {
     let d = delay;
-    finite(&format!("{at}.min"), d.min)?;
-    finite(&format!("{at}.max"), d.max)?;
+    finite(Field(at, "min"), d.min)?;
+    finite(Field(at, "max"), d.max)?;
     if d.min < 0.0 {
         return Err(ScenarioError::new(
             format!("{at}.min"),

@@ -520,20 +520,17 @@ fn converging_length(x1: &[Series], x2: &[Series], p: usize, h: f64) -> f64 {
         .min(h)
 }
 
-/// 1/(i + j + 1) for degrees i, j ≤ [`MAX_DEGREE`] (the Hilbert matrix): ∫₀¹ σ(u)² du =
-/// Σᵢⱼ σᵢσⱼ/(i + j + 1) for σ(u) = Σ σᵢuⁱ.
-const HILBERT: [[f64; COEFFICIENTS]; COEFFICIENTS] = {
-    let mut m = [[0.0; COEFFICIENTS]; COEFFICIENTS];
-    let mut i = 0;
-    while i < COEFFICIENTS {
-        let mut j = 0;
-        while j < COEFFICIENTS {
-            m[i][j] = 1.0 / (i + j + 1) as f64;
-            j += 1;
-        }
-        i += 1;
+/// 1/(m + 1) for m < 2·[`COEFFICIENTS`]: the Hilbert matrix Hᵢⱼ = 1/(i + j + 1) is a
+/// Hankel matrix (its entries depend on i + j only), so one row of it — shifted by i —
+/// is every row: ∫₀¹ σ(u)² du = Σᵢⱼ σᵢσⱼ/(i + j + 1) for σ(u) = Σ σᵢuⁱ.
+const HANKEL: [f64; 2 * COEFFICIENTS] = {
+    let mut h = [0.0; 2 * COEFFICIENTS];
+    let mut m = 0;
+    while m < h.len() {
+        h[m] = 1.0 / (m + 1) as f64;
+        m += 1;
     }
-    m
+    h
 };
 
 /// Adds ∫ S², ∫ |S| and ∫ (t + τ)|S| over τ ∈ [0, h] to `q`, for the signal's polynomial
@@ -553,9 +550,16 @@ fn add_quadratures(
         d <= COEFFICIENTS,
         "a signal of degree {d} above {MAX_DEGREE}"
     );
+    // With it, ∫₀ʰ S = h Σ σᵢ/(i + 1) and ∫₀ʰ τS = h² Σ σᵢ/(i + 2): sums without the
+    // chain of Horner's rule (a multiplication and an addition per coefficient, one
+    // after the other, at the step's end).
     let mut h_pow = 1.0;
+    let (mut first, mut second) = (0.0, 0.0);
     for i in 0..d {
-        sigma[i] = s[i] * h_pow;
+        let sigma_i = s[i] * h_pow;
+        sigma[i] = sigma_i;
+        first += sigma_i * RECIPROCALS[i + 1];
+        second += sigma_i * RECIPROCALS[i + 2];
         h_pow *= h;
     }
     // ∫₀ʰ S² = h σᵀHσ (H the Hilbert matrix), the whole square of the polynomial (degree
@@ -564,19 +568,10 @@ fn add_quadratures(
     // minimum), far larger than the truncation error (2s₀s_d τᵈ). Measured on the
     // paper's run at tolerance 1e-10: the ISE off by 8.8e-11 with the cut square, by
     // 8.5e-12 with the whole one (DOP853: 5.6e-12; "off" against both at 1e-14).
-    // (Index loops over the fixed-size arrays: their bounds checks fold away.)
-    let mut square = 0.0;
-    for i in 0..d {
-        let row = &HILBERT[i];
-        let mut acc = 0.5 * row[i] * sigma[i];
-        for j in i + 1..d {
-            acc += row[j] * sigma[j];
-        }
-        square += sigma[i] * acc;
-    }
+    let square = hilbert_form(&sigma[..d]);
     q[0] += 2.0 * h * square;
     if nonnegative {
-        let (first, second) = moments(s, h);
+        let (first, second) = (h * first, h * h * second);
         q[1] += first;
         q[2] += t * first + second;
         return;
@@ -613,6 +608,44 @@ fn add_quadratures(
         last = Some((tau, sign_of(v)));
     }
     add(from, h, last.map_or(1.0, |(_, sign)| sign));
+}
+
+/// ½σᵀHσ for the Hilbert matrix H, as Σᵢ σᵢ(½Hᵢᵢσᵢ + Σ_{j>i} Hᵢⱼσⱼ), each row summed from
+/// the diagonal outwards. Two rows at a time: rows i and i + 1 read the same σⱼ, so a
+/// pass over j makes two products per load of σⱼ and the row's set-up (the loop's
+/// bounds, its remainder) is paid once per two rows (on the paper's run a fifth fewer
+/// instructions in the quadratures). The same sums in the same order as row by row: the
+/// same bits.
+#[inline]
+fn hilbert_form(sigma: &[f64]) -> f64 {
+    let d = sigma.len();
+    assert!(
+        d <= COEFFICIENTS,
+        "a signal of degree {d} above {MAX_DEGREE}"
+    );
+    let mut square = 0.0;
+    let mut i = 0;
+    while i + 1 < d {
+        let (a, b) = (sigma[i], sigma[i + 1]);
+        // Row i from its diagonal, row i + 1 from its own; then both over j ≥ i + 2,
+        // where row i reads H[i + j] and row i + 1 the entry after it.
+        let mut row_a = 0.5 * HANKEL[2 * i] * a + HANKEL[2 * i + 1] * b;
+        let mut row_b = 0.5 * HANKEL[2 * i + 2] * b;
+        let rest = &sigma[i + 2..];
+        let n = rest.len();
+        let (h_a, h_b) = (&HANKEL[2 * i + 2..][..n], &HANKEL[2 * i + 3..][..n]);
+        for ((s_j, h_aj), h_bj) in rest.iter().zip(h_a).zip(h_b) {
+            row_a += h_aj * s_j;
+            row_b += h_bj * s_j;
+        }
+        square += a * row_a;
+        square += b * row_b;
+        i += 2;
+    }
+    if i < d {
+        square += sigma[i] * (0.5 * HANKEL[2 * i] * sigma[i]);
+    }
+    square
 }
 
 /// (∫₀^τ S, ∫₀^τ σ S(σ) dσ) = (Σₖ sₖ τ^{k+1}/(k+1), Σₖ sₖ τ^{k+2}/(k+2)), in one pass.
@@ -681,6 +714,44 @@ mod tests {
                 }
             }
             proptest::prop_assert!((q[0] - direct).abs() <= 1e-13 * size, "{} vs {direct}", q[0]);
+        }
+
+        /// Two rows at a time is row by row: the same sums in the same order, bit for bit.
+        #[test]
+        fn the_hilbert_form_two_rows_at_a_time_is_the_form_row_by_row(
+            sigma in proptest::collection::vec(-2.0..2.0f64, 0..=COEFFICIENTS),
+        ) {
+            let d = sigma.len();
+            let mut row_by_row = 0.0;
+            for i in 0..d {
+                let mut acc = 0.5 * HANKEL[2 * i] * sigma[i];
+                for j in i + 1..d {
+                    acc += HANKEL[i + j] * sigma[j];
+                }
+                row_by_row += sigma[i] * acc;
+            }
+            proptest::prop_assert_eq!(hilbert_form(&sigma).to_bits(), row_by_row.to_bits());
+        }
+
+        /// A signal known to be ≥ 0 has its moments from the scaled coefficients' sums:
+        /// Horner's rule at the step's end gives the same to round-off.
+        #[test]
+        fn the_moments_of_a_nonnegative_signal_are_those_of_horners_rule(
+            s in proptest::collection::vec(-2.0..2.0f64, 1..18),
+            t in 0.0..100.0f64,
+            h in 0.01..1.5f64,
+        ) {
+            let mut q = [0.0; 3];
+            add_quadratures(&s, t, h, true, &mut [0.0; COEFFICIENTS], &mut q);
+            let (first, second) = moments(&s, h);
+            let size: f64 = s.iter().enumerate().map(|(k, c)| c.abs() * h.powi(k as i32 + 1)).sum();
+            proptest::prop_assert!((q[1] - first).abs() <= 1e-14 * size, "{} vs {first}", q[1]);
+            let expected = t * first + second;
+            proptest::prop_assert!(
+                (q[2] - expected).abs() <= 1e-14 * size * (t + h),
+                "{} vs {expected}",
+                q[2]
+            );
         }
     }
 
