@@ -167,17 +167,22 @@ impl DelayLine {
 
     /// Puts a packet in flight at its place in the release order.
     pub fn push(&mut self, packet: Packet) {
-        // Packets are nearly always sent in release order: search from the back.
+        // Packets are nearly always sent in release order: after the last one, or else
+        // searched for from the back.
+        if self
+            .in_flight
+            .back()
+            .is_none_or(|q| q.release_order(&packet) != Ordering::Greater)
+        {
+            self.in_flight.push_back(packet);
+            return;
+        }
         let at = self
             .in_flight
             .iter()
             .rposition(|q| q.release_order(&packet) != Ordering::Greater)
             .map_or(0, |i| i + 1);
-        if at == self.in_flight.len() {
-            self.in_flight.push_back(packet);
-        } else {
-            self.in_flight.insert(at, packet);
-        }
+        self.in_flight.insert(at, packet);
     }
 
     /// The next packet to be released, if any.

@@ -368,13 +368,13 @@ fn run_piecewise(
     // The sensor over the link, at a breakpoint and inside a piece alike.
     macro_rules! sensor {
         () => {
-            Sampler {
-                link: &mut link,
-                packets: &mut packets,
-                next: &mut next_sample,
-                last: last_sample,
-                time: &sample_time,
-            }
+            Sampler::new(
+                &mut link,
+                &mut packets,
+                &mut next_sample,
+                last_sample,
+                &sample_time,
+            )
         };
     }
     loop {
@@ -573,19 +573,43 @@ struct Sampler<'a, F> {
     next: &'a mut u64,
     last: u64,
     time: &'a F,
+    /// The time of sample `next` (none after the last): asked for at every step of a
+    /// piece, computed once per sample.
+    at: Option<f64>,
+}
+
+impl<'a, F: Fn(u64) -> f64> Sampler<'a, F> {
+    fn new(
+        link: &'a mut NetworkLink,
+        packets: &'a mut Vec<PacketRecord>,
+        next: &'a mut u64,
+        last: u64,
+        time: &'a F,
+    ) -> Self {
+        let at = (*next <= last).then(|| time(*next));
+        Self {
+            link,
+            packets,
+            next,
+            last,
+            time,
+            at,
+        }
+    }
 }
 
 impl<F: Fn(u64) -> f64> InnerSamples for Sampler<'_, F> {
     fn next(&self) -> Option<f64> {
-        (*self.next <= self.last).then(|| (self.time)(*self.next))
+        self.at
     }
     fn take(&mut self, y1: &[f64]) -> Option<f64> {
-        let t = (self.time)(*self.next);
+        let t = self.at.expect("a sample is taken only while one is left");
         // The continuous-time link has no grid: its apply ticks are all 0.
         if let Some(p) = self.link.on_sample(*self.next, 0, t, y1) {
             self.packets.push(PacketRecord::from(p));
         }
         *self.next += 1;
+        self.at = (*self.next <= self.last).then(|| (self.time)(*self.next));
         self.next_arrival()
     }
     fn next_arrival(&self) -> Option<f64> {
