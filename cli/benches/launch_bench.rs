@@ -19,7 +19,8 @@
 //!    `HAMNET_SOAK_SECONDS` (default 600) at speed 1, dt = 1 ms, the resident memory of the
 //!    launcher and of each process sampled every minute, nothing lost (every sample offered,
 //!    every row recorded, the comparison within tolerance), and the deadline misses next to
-//!    the machine floor measured in the same bench run (target: ≤ 1.2× the floor's rate).
+//!    the machine floor measured in the same bench run, before and after the soak
+//!    (target: ≤ 1.2× the floor's rate).
 //!
 //! Run: `cargo bench -p hamnet-cli --bench launch_bench` (after `cargo build --release`).
 //! `HAMNET_BENCH_QUICK=1` shortens parts 2 and 3;
@@ -182,22 +183,9 @@ fn realtime_timing() {
 /// the emulator's clock (sleep, then spin; 0 µs CPU wake-up latency requested), no IPC,
 /// no model, no traces. Deadline misses counted as the emulator counts them.
 fn bare_periodic_floor() {
-    let me = std::env::current_exe().expect("bench exe");
-    let children: Vec<_> = (0..2)
-        .map(|_| {
-            Command::new(&me)
-                .env(ROLE_VAR, "bare-periodic")
-                .env("HAMNET_BENCH_SECONDS", realtime_duration())
-                .stdout(Stdio::piped())
-                .spawn()
-                .expect("bench child")
-        })
-        .collect();
     let (mut cycles, mut misses) = (0, 0);
     let mut p99 = Vec::new();
-    for c in children {
-        let out = c.wait_with_output().expect("bare periodic child");
-        let st: CycleStats = serde_json::from_slice(&out.stdout).expect("cycle stats");
+    for st in bare_periodic(realtime_duration()) {
         cycles += st.cycles;
         misses += st.deadline_misses;
         p99.push(format!("{:.1}", st.jitter.p99_us));
@@ -208,6 +196,29 @@ fn bare_periodic_floor() {
         100.0 * misses as f64 / cycles.max(1) as f64,
         p99.join(" / ")
     );
+}
+
+/// Two bare periodic processes (the emulator's clock, nothing else) side by side for
+/// `seconds`: the timing of each.
+fn bare_periodic(seconds: &str) -> Vec<CycleStats> {
+    let me = std::env::current_exe().expect("bench exe");
+    let children: Vec<_> = (0..2)
+        .map(|_| {
+            Command::new(&me)
+                .env(ROLE_VAR, "bare-periodic")
+                .env("HAMNET_BENCH_SECONDS", seconds)
+                .stdout(Stdio::piped())
+                .spawn()
+                .expect("bench child")
+        })
+        .collect();
+    children
+        .into_iter()
+        .map(|c| {
+            let out = c.wait_with_output().expect("bare periodic child");
+            serde_json::from_slice(&out.stdout).expect("cycle stats")
+        })
+        .collect()
 }
 
 fn realtime_timing_with(extra: &[&str]) {
@@ -251,33 +262,24 @@ fn rss_kb(pid: u64) -> Option<u64> {
         .ok()
 }
 
+/// The (cycles, deadline misses) of [`bare_periodic`] for `seconds`.
+fn bare_floor(seconds: u64) -> (u64, u64) {
+    bare_periodic(&seconds.to_string())
+        .iter()
+        .fold((0, 0), |(c, m), st| (c + st.cycles, m + st.deadline_misses))
+}
+
 /// The realtime soak (part 4).
 fn soak() {
     let seconds = env_number_or("HAMNET_SOAK_SECONDS", 600);
-    // The floor first, for a fifth of the soak (at least 60 s), in the same bench run.
-    let floor_s = (seconds / 5).max(60);
-    let me = std::env::current_exe().expect("bench exe");
-    let children: Vec<_> = (0..2)
-        .map(|_| {
-            Command::new(&me)
-                .env(ROLE_VAR, "bare-periodic")
-                .env("HAMNET_BENCH_SECONDS", floor_s.to_string())
-                .stdout(Stdio::piped())
-                .spawn()
-                .expect("bench child")
-        })
-        .collect();
-    let (mut f_cycles, mut f_misses) = (0u64, 0u64);
-    for c in children {
-        let out = c.wait_with_output().expect("bare periodic child");
-        let st: CycleStats = serde_json::from_slice(&out.stdout).expect("cycle stats");
-        f_cycles += st.cycles;
-        f_misses += st.deadline_misses;
-    }
-    let floor = f_misses as f64 / f_cycles.max(1) as f64;
+    // The floor in the same bench run, a tenth of the soak (at least 60 s) before it and as
+    // much after it: the VM's stalls come and go over minutes, and a floor on one side of
+    // the soak only measures another stretch of the machine's time than the soak's.
+    let floor_s = (seconds / 10).max(60);
+    let (before_cycles, before_misses) = bare_floor(floor_s);
     println!(
-        "soak: machine floor {floor_s} s: {f_misses} of {f_cycles} cycles missed ({:.3} %)",
-        100.0 * floor
+        "soak: machine floor before, {floor_s} s: {before_misses} of {before_cycles} cycles missed ({:.3} %)",
+        100.0 * before_misses as f64 / before_cycles.max(1) as f64
     );
     let dir = run_dir();
     let _ = std::fs::remove_dir_all(&dir);
@@ -341,6 +343,18 @@ fn soak() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let (after_cycles, after_misses) = bare_floor(floor_s);
+    println!(
+        "soak: machine floor after, {floor_s} s: {after_misses} of {after_cycles} cycles missed ({:.3} %)",
+        100.0 * after_misses as f64 / after_cycles.max(1) as f64
+    );
+    let (f_cycles, f_misses) = (before_cycles + after_cycles, before_misses + after_misses);
+    let floor = f_misses as f64 / f_cycles.max(1) as f64;
+    println!(
+        "soak: machine floor, before and after ({} s): {f_misses} of {f_cycles} cycles missed ({:.3} %)",
+        2 * floor_s,
+        100.0 * floor
+    );
     let t = &v["timing"];
     let cycles = t["plant"]["cycles"].as_u64().unwrap_or(0)
         + t["controller"]["cycles"].as_u64().unwrap_or(0);
