@@ -30,7 +30,7 @@ use std::net::UdpSocket;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use transport::clock::{minimise_timer_slack, monotonic_ns, RealClock};
+use transport::clock::{monotonic_ns, tune_for_deadlines, RealClock};
 use transport::cpu_latency::CpuLatencyRequest;
 use transport::payloads::{net_kind, NetMsg, SampleMsg, MAX_PORT};
 use transport::stats::{CycleStats, Percentiles};
@@ -604,7 +604,7 @@ fn env_number(key: &str) -> u64 {
 }
 
 fn child(role: &str) {
-    minimise_timer_slack();
+    tune_for_deadlines();
     // What the emulator's processes do unless --allow-cpu-idle is given.
     let _cpu_latency = if std::env::var_os("HAMNET_BENCH_ALLOW_IDLE").is_some() {
         CpuLatencyRequest::declined()

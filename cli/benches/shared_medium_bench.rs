@@ -14,7 +14,7 @@ use hamnet::sim::simulate_multi;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Instant;
-use transport::clock::{minimise_timer_slack, monotonic_ns, RealClock};
+use transport::clock::{monotonic_ns, tune_for_deadlines, RealClock};
 use transport::cpu_latency::CpuLatencyRequest;
 use transport::stats::{CycleStats, Percentiles};
 
@@ -29,7 +29,7 @@ fn seconds() -> f64 {
 
 /// A bare periodic process: keeps a 1 ms period with the emulator's clock and nothing else.
 fn bare_periodic() {
-    minimise_timer_slack();
+    tune_for_deadlines();
     let _latency = CpuLatencyRequest::hold(0);
     let period = 1_000_000u64;
     let clock = RealClock::new(monotonic_ns() + 50_000_000, 1.0, period);

@@ -370,7 +370,7 @@ fn run_realtime(
         l.clock = Some(RealClock::punctual(l.session.origin_ns, speed));
         l.heard = Instant::now();
     }
-    transport::clock::minimise_timer_slack();
+    transport::clock::tune_for_deadlines();
     let mut role = SharedNetworkRole::new(ms);
     let mut out: Vec<LoopEvent> = Vec::new();
     let mut last_check = Instant::now();

@@ -73,12 +73,86 @@ impl RealClock {
     }
 }
 
+/// What every realtime loop of the emulator asks for before its first deadline (and the
+/// benches' bare periodic processes, the machine's floor, as they): the smallest timer
+/// slack and a short scheduler slice ([`request_short_slice`], where the kernel has it).
+pub fn tune_for_deadlines() {
+    minimise_timer_slack();
+    // On an older kernel the default slice stays (the request changes nothing else).
+    let _ = request_short_slice(SHORT_SLICE_NS);
+}
+
 /// Asks the kernel for the smallest timer slack (1 ns) so that sleeps end on time.
-pub fn minimise_timer_slack() {
+fn minimise_timer_slack() {
     // SAFETY: prctl(PR_SET_TIMERSLACK) only changes this thread's timer slack.
     unsafe {
         libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
     }
+}
+
+/// The slice a periodic process asks the scheduler for ([`request_short_slice`]): three
+/// times what a cycle runs (its work and the spin before the next deadline).
+pub const SHORT_SLICE_NS: u64 = 300_000;
+
+/// `struct sched_attr` of sched_setattr(2) (its first version, 56 bytes).
+#[repr(C)]
+#[derive(Debug, Default)]
+struct SchedAttr {
+    size: u32,
+    sched_policy: u32,
+    sched_flags: u64,
+    sched_nice: i32,
+    sched_priority: u32,
+    sched_runtime: u64,
+    sched_deadline: u64,
+    sched_period: u64,
+    sched_util_min: u32,
+    sched_util_max: u32,
+}
+
+/// Asks the (EEVDF, Linux ≥ 6.12) scheduler for a time slice of `slice_ns` instead of
+/// its default of a few ms, keeping the policy and the nice value: a task with the shorter
+/// slice has the earlier virtual deadline, so at its wake-up it preempts a task on a
+/// default slice (another process, a kernel thread) instead of waiting for that slice to
+/// end — which on a 2-core machine was a deadline missed. Unprivileged, unlike
+/// SCHED_FIFO; an older kernel refuses the request (the error says why) and nothing
+/// changes. Only SCHED_OTHER tasks take it (a SCHED_FIFO one keeps its priority).
+pub fn request_short_slice(slice_ns: u64) -> Result<(), String> {
+    let mut attr = SchedAttr {
+        size: std::mem::size_of::<SchedAttr>() as u32,
+        ..SchedAttr::default()
+    };
+    // SAFETY: sched_getattr fills the struct we own, of the size we pass.
+    let rc = unsafe {
+        libc::syscall(
+            libc::SYS_sched_getattr,
+            0,
+            &mut attr as *mut SchedAttr,
+            std::mem::size_of::<SchedAttr>() as u32,
+            0,
+        )
+    };
+    if rc != 0 {
+        return Err(format!(
+            "sched_getattr: {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+    if attr.sched_policy != libc::SCHED_OTHER as u32 {
+        return Ok(());
+    }
+    attr.size = std::mem::size_of::<SchedAttr>() as u32;
+    attr.sched_flags = 0;
+    attr.sched_runtime = slice_ns;
+    // SAFETY: sched_setattr reads the struct we own; pid 0 is this thread.
+    let rc = unsafe { libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const SchedAttr, 0) };
+    if rc != 0 {
+        return Err(format!(
+            "sched_setattr (a {slice_ns} ns slice; Linux ≥ 6.12): {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+    Ok(())
 }
 
 /// Puts this process under SCHED_FIFO with `priority` (1–99) and locks its memory, so
@@ -109,6 +183,35 @@ pub fn realtime_priority(priority: u8) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Read back by sched_getattr: the slice asked for, or a reason where the kernel has
+    /// no custom slices (before 6.12).
+    #[test]
+    fn a_short_slice_is_granted_as_asked_or_refused_with_a_reason() {
+        std::thread::spawn(|| match request_short_slice(SHORT_SLICE_NS) {
+            Ok(()) => {
+                let mut attr = SchedAttr {
+                    size: std::mem::size_of::<SchedAttr>() as u32,
+                    ..SchedAttr::default()
+                };
+                // SAFETY: as in request_short_slice.
+                let rc = unsafe {
+                    libc::syscall(
+                        libc::SYS_sched_getattr,
+                        0,
+                        &mut attr as *mut SchedAttr,
+                        std::mem::size_of::<SchedAttr>() as u32,
+                        0,
+                    )
+                };
+                assert_eq!(rc, 0);
+                assert_eq!(attr.sched_runtime, SHORT_SLICE_NS);
+            }
+            Err(why) => assert!(why.contains("sched_"), "{why}"),
+        })
+        .join()
+        .expect("the thread asked");
+    }
 
     #[test]
     fn the_monotonic_clock_moves_forward() {

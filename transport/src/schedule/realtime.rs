@@ -2,7 +2,7 @@
 //! run's speed. Control logic never reads it; the schedulers here do.
 
 use super::{send_all, Ports, StallWatch};
-use crate::clock::{minimise_timer_slack, monotonic_ns, RealClock};
+use crate::clock::{monotonic_ns, tune_for_deadlines, RealClock};
 use crate::error::RunError;
 use crate::session::Session;
 use crate::stats::CycleStats;
@@ -38,7 +38,7 @@ where
     R: TickRole,
     P: Ports<Role = R, Out = R::Output>,
 {
-    minimise_timer_slack();
+    tune_for_deadlines();
     let clock = tick_clock(session, dt);
     let period = period_ns(session, dt);
     let peer = ports.peer();
@@ -80,7 +80,7 @@ where
     R: EventRole,
     P: Ports<Role = R, Out = R::Output>,
 {
-    minimise_timer_slack();
+    tune_for_deadlines();
     // Due instants are rare (a few per second), so the longest spin before each one is
     // affordable: that is what makes them punctual.
     let clock = RealClock::punctual(session.origin_ns, session.spec.speed);
