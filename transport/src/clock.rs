@@ -110,19 +110,14 @@ struct SchedAttr {
     sched_util_max: u32,
 }
 
-/// Asks the (EEVDF, Linux ≥ 6.12) scheduler for a time slice of `slice_ns` instead of
-/// its default of a few ms, keeping the policy and the nice value: a task with the shorter
-/// slice has the earlier virtual deadline, so at its wake-up it preempts a task on a
-/// default slice (another process, a kernel thread) instead of waiting for that slice to
-/// end — which on a 2-core machine was a deadline missed. Unprivileged, unlike
-/// SCHED_FIFO; an older kernel refuses the request (the error says why) and nothing
-/// changes. Only SCHED_OTHER tasks take it (a SCHED_FIFO one keeps its priority).
-pub fn request_short_slice(slice_ns: u64) -> Result<(), String> {
+/// This thread's scheduling attributes (sched_getattr(2)).
+fn sched_attr() -> Result<SchedAttr, String> {
     let mut attr = SchedAttr {
         size: std::mem::size_of::<SchedAttr>() as u32,
         ..SchedAttr::default()
     };
-    // SAFETY: sched_getattr fills the struct we own, of the size we pass.
+    // SAFETY: sched_getattr fills the struct we own, of the size we pass; pid 0 is this
+    // thread.
     let rc = unsafe {
         libc::syscall(
             libc::SYS_sched_getattr,
@@ -138,6 +133,18 @@ pub fn request_short_slice(slice_ns: u64) -> Result<(), String> {
             std::io::Error::last_os_error()
         ));
     }
+    Ok(attr)
+}
+
+/// Asks the (EEVDF, Linux ≥ 6.12) scheduler for a time slice of `slice_ns` instead of
+/// its default of a few ms, keeping the policy and the nice value: a task with the shorter
+/// slice has the earlier virtual deadline, so at its wake-up it preempts a task on a
+/// default slice (another process, a kernel thread) instead of waiting for that slice to
+/// end — which on a 2-core machine was a deadline missed. Unprivileged, unlike
+/// SCHED_FIFO; an older kernel refuses the request (the error says why) and nothing
+/// changes. Only SCHED_OTHER tasks take it (a SCHED_FIFO one keeps its priority).
+pub fn request_short_slice(slice_ns: u64) -> Result<(), String> {
+    let mut attr = sched_attr()?;
     if attr.sched_policy != libc::SCHED_OTHER as u32 {
         return Ok(());
     }
@@ -190,21 +197,7 @@ mod tests {
     fn a_short_slice_is_granted_as_asked_or_refused_with_a_reason() {
         std::thread::spawn(|| match request_short_slice(SHORT_SLICE_NS) {
             Ok(()) => {
-                let mut attr = SchedAttr {
-                    size: std::mem::size_of::<SchedAttr>() as u32,
-                    ..SchedAttr::default()
-                };
-                // SAFETY: as in request_short_slice.
-                let rc = unsafe {
-                    libc::syscall(
-                        libc::SYS_sched_getattr,
-                        0,
-                        &mut attr as *mut SchedAttr,
-                        std::mem::size_of::<SchedAttr>() as u32,
-                        0,
-                    )
-                };
-                assert_eq!(rc, 0);
+                let attr = sched_attr().expect("read back");
                 assert_eq!(attr.sched_runtime, SHORT_SLICE_NS);
             }
             Err(why) => assert!(why.contains("sched_"), "{why}"),
