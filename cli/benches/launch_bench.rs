@@ -180,8 +180,9 @@ fn realtime_timing() {
 }
 
 /// The machine's own floor: two processes that do nothing but keep a 1 ms period with
-/// the emulator's clock (sleep, then spin; 0 µs CPU wake-up latency requested), no IPC,
-/// no model, no traces. Deadline misses counted as the emulator counts them.
+/// the emulator's clock (sleep, then spin; its timer slack and scheduler slice; 0 µs CPU
+/// wake-up latency requested), no IPC, no model, no traces. Deadline misses counted as
+/// the emulator counts them.
 fn bare_periodic_floor() {
     let (mut cycles, mut misses) = (0, 0);
     let mut p99 = Vec::new();

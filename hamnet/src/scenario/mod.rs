@@ -453,8 +453,8 @@ fn default_dt() -> f64 {
 }
 
 /// The dotted key `{at}.{field}`, formatted only when a check fails: a run validates its
-/// scenario before it starts, and a key built for every check that passes was a fifth of
-/// the validation of the paper's scenario.
+/// scenario before it starts, and the keys built for every check that passed were two
+/// fifths of the validation of the paper's scenario (9.7 k of its instructions: 5.8 k).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Field<'a>(pub(crate) &'a str, pub(crate) &'static str);
 

@@ -7,7 +7,7 @@ use super::{matrix, DelayKind, Field, LossConfig, Scenario, ScenarioError, Trigg
 pub const MAX_GRID_STEPS: f64 = 1e10;
 use crate::ph::{asymmetry, min_eigenvalue, Model, PortHamiltonian};
 
-fn probability(key: Field<'_>, v: f64) -> Result<(), ScenarioError> {
+fn probability(key: impl std::fmt::Display, v: f64) -> Result<(), ScenarioError> {
     if (0.0..=1.0).contains(&v) {
         Ok(())
     } else {

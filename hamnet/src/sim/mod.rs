@@ -586,15 +586,20 @@ impl<'a, F: Fn(u64) -> f64> Sampler<'a, F> {
         last: u64,
         time: &'a F,
     ) -> Self {
-        let at = (*next <= last).then(|| time(*next));
-        Self {
+        let mut sampler = Self {
             link,
             packets,
             next,
             last,
             time,
-            at,
-        }
+            at: None,
+        };
+        sampler.at = sampler.time_of_next();
+        sampler
+    }
+
+    fn time_of_next(&self) -> Option<f64> {
+        (*self.next <= self.last).then(|| (self.time)(*self.next))
     }
 }
 
@@ -609,7 +614,7 @@ impl<F: Fn(u64) -> f64> InnerSamples for Sampler<'_, F> {
             self.packets.push(PacketRecord::from(p));
         }
         *self.next += 1;
-        self.at = (*self.next <= self.last).then(|| (self.time)(*self.next));
+        self.at = self.time_of_next();
         self.next_arrival()
     }
     fn next_arrival(&self) -> Option<f64> {
